@@ -1,0 +1,1 @@
+//! hifihead-assets: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

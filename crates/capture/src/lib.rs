@@ -1,0 +1,1 @@
+//! hifihead-capture: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

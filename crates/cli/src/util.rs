@@ -1,0 +1,121 @@
+//! Shared CLI plumbing: context, errors with exit codes, logging, output.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+/// What every command gets: output mode and the asset home.
+#[derive(Debug, Clone)]
+#[allow(dead_code)]
+pub struct Ctx {
+    pub json: bool,
+    pub home: Option<PathBuf>,
+}
+
+impl Ctx {
+    pub fn new(json: bool, home: Option<PathBuf>) -> Self {
+        Ctx { json, home }
+    }
+
+    /// Whether progress bars may be drawn (stderr is a terminal and not in JSON mode
+    /// is irrelevant: bars go to stderr, so only the terminal matters).
+    #[allow(dead_code)]
+    pub fn progress_enabled(&self) -> bool {
+        std::io::stderr().is_terminal()
+    }
+
+    /// A progress bar on stderr, hidden when stderr is not a terminal.
+    #[allow(dead_code)]
+    pub fn progress(&self, len: u64, msg: &str) -> indicatif::ProgressBar {
+        if !self.progress_enabled() {
+            return indicatif::ProgressBar::hidden();
+        }
+        let pb = indicatif::ProgressBar::new(len);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {elapsed_precise}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        pb.set_message(msg.to_string());
+        pb
+    }
+}
+
+/// A failure with its exit code: 1 processing failure, 2 bad usage or unreadable input.
+#[derive(Debug)]
+#[allow(dead_code)]
+pub struct CliError {
+    pub code: i32,
+    pub error: anyhow::Error,
+}
+
+#[allow(dead_code)]
+impl CliError {
+    /// Exit 1: processing failed; the message names the stage and the reason.
+    pub fn failure(error: impl Into<anyhow::Error>) -> Self {
+        CliError { code: 1, error: error.into() }
+    }
+    /// Exit 2: bad usage or unreadable input.
+    pub fn usage(error: impl Into<anyhow::Error>) -> Self {
+        CliError { code: 2, error: error.into() }
+    }
+    /// Exit 1 with "not implemented yet: <stage>".
+    pub fn not_implemented(stage: &str) -> Self {
+        CliError::failure(anyhow::anyhow!("not implemented yet: {stage}"))
+    }
+}
+
+pub type CmdResult = Result<Outcome, CliError>;
+
+/// What a successful command reports: the JSON document (printed with `--json`) and
+/// the human-readable text (printed otherwise).
+#[derive(Debug)]
+pub struct Outcome {
+    pub json: serde_json::Value,
+    pub text: String,
+}
+
+impl Outcome {
+    pub fn new(json: serde_json::Value, text: impl Into<String>) -> Self {
+        Outcome { json, text: text.into() }
+    }
+}
+
+/// Logs go to stderr through `tracing`; `RUST_LOG` overrides the level.
+pub fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn,hifihead=info",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .without_time()
+        .try_init();
+}
+
+/// Prints the outcome or the error and returns the exit code.
+pub fn finish(result: CmdResult, ctx: &Ctx) -> i32 {
+    match result {
+        Ok(out) => {
+            if ctx.json {
+                println!("{}", serde_json::to_string_pretty(&out.json).unwrap_or_else(|_| "{}".into()));
+            } else if !out.text.is_empty() {
+                println!("{}", out.text);
+            }
+            0
+        }
+        Err(e) => {
+            eprintln!("error: {:#}", e.error);
+            if ctx.json {
+                let doc = serde_json::json!({"error": format!("{:#}", e.error), "exit_code": e.code});
+                println!("{doc}");
+            }
+            e.code
+        }
+    }
+}

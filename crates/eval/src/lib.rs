@@ -1,0 +1,1 @@
+//! hifihead-eval: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

@@ -1,0 +1,1 @@
+//! hifihead-export: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

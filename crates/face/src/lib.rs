@@ -1,0 +1,1 @@
+//! hifihead-face: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

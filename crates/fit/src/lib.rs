@@ -1,0 +1,1 @@
+//! hifihead-fit: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

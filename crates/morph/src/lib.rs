@@ -1,0 +1,1 @@
+//! hifihead-morph: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

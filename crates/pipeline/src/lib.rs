@@ -1,0 +1,1 @@
+//! hifihead-pipeline: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

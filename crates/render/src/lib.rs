@@ -1,0 +1,1 @@
+//! hifihead-render: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

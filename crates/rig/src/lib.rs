@@ -1,0 +1,1 @@
+//! hifihead-rig: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

@@ -1,0 +1,1 @@
+//! hifihead-synth: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)

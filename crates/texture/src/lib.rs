@@ -1,0 +1,1 @@
+//! hifihead-texture: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)
