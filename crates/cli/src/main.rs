@@ -79,7 +79,3 @@ fn main() {
     };
     std::process::exit(util::finish(result, &ctx));
 }
-
-
-
-

@@ -20,12 +20,7 @@ pub enum CoreError {
     Decode { path: PathBuf, reason: String },
     /// The input exceeds a limit of DESIGN §10.
     #[error("{path}: {what} exceeds the limit ({value} > {limit})")]
-    Limit {
-        path: PathBuf,
-        what: &'static str,
-        value: u64,
-        limit: u64,
-    },
+    Limit { path: PathBuf, what: &'static str, value: u64, limit: u64 },
     /// A parameter is out of range or inconsistent.
     #[error("invalid parameter: {0}")]
     Param(String),

@@ -66,7 +66,9 @@ pub fn rgb8_from_linear(img: &Image<f32>) -> Image<u8> {
         .data()
         .iter()
         .enumerate()
-        .map(|(i, &v)| if c == 4 && i % 4 == 3 { (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8 } else { srgb8_from_linear(v) })
+        .map(
+            |(i, &v)| if c == 4 && i % 4 == 3 { (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8 } else { srgb8_from_linear(v) },
+        )
         .collect();
     Image::from_vec(img.width(), img.height(), c, data).unwrap_or_else(|_| Image::new(0, 0, 1, 0))
 }
@@ -138,11 +140,7 @@ pub fn read_depth_png(path: impl AsRef<Path>, unit_m: f64) -> Result<DepthMap> {
     let g = img.to_luma16();
     let scale = if img.color().bytes_per_pixel() == 1 { 257.0 } else { 1.0 };
     let (w, h) = (g.width() as usize, g.height() as usize);
-    let data = g
-        .as_raw()
-        .iter()
-        .map(|&c| if c == 0 { f32::NAN } else { (c as f64 / scale * unit_m) as f32 })
-        .collect();
+    let data = g.as_raw().iter().map(|&c| if c == 0 { f32::NAN } else { (c as f64 / scale * unit_m) as f32 }).collect();
     Image::from_vec(w, h, 1, data)
 }
 
@@ -191,11 +189,8 @@ pub fn read_depth_exr(path: impl AsRef<Path>) -> Result<DepthMap> {
         .find_map(|n| chans.iter().find(|c| c.name.to_string() == *n))
         .or(chans.first())
         .ok_or_else(|| decode_err(path, "EXR has no channels"))?;
-    let data: Vec<f32> = pick
-        .sample_data
-        .values_as_f32()
-        .map(|z| if z.is_finite() && z > 0.0 { z } else { f32::NAN })
-        .collect();
+    let data: Vec<f32> =
+        pick.sample_data.values_as_f32().map(|z| if z.is_finite() && z > 0.0 { z } else { f32::NAN }).collect();
     crate::image::Image::from_vec(w, h, 1, data).map_err(|e| decode_err(path, e))
 }
 
@@ -270,8 +265,8 @@ mod tests {
 
     #[test]
     fn real_truedepth_depth_png() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/truedepth-depth-sample/depth_1233714.png");
+        let p =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/truedepth-depth-sample/depth_1233714.png");
         if !p.exists() {
             eprintln!("skipping: {} not present", p.display());
             return;

@@ -36,17 +36,7 @@ const C4: f64 = 0.546_274_215_296_039_6; // √(15 / 16π)
 #[inline]
 pub fn basis(n: [f64; 3]) -> [f64; 9] {
     let [x, y, z] = n;
-    [
-        C0,
-        C1 * y,
-        C1 * z,
-        C1 * x,
-        C2 * x * y,
-        C2 * y * z,
-        C3 * (3.0 * z * z - 1.0),
-        C2 * x * z,
-        C4 * (x * x - y * y),
-    ]
+    [C0, C1 * y, C1 * z, C1 * x, C2 * x * y, C2 * y * z, C3 * (3.0 * z * z - 1.0), C2 * x * z, C4 * (x * x - y * y)]
 }
 
 /// The Lambertian transfer per band, `A_l / π`.

@@ -1,6 +1,5 @@
 //! `hifihead bench`.
 
-
 use crate::util::{CliError, CmdResult, Ctx};
 
 #[derive(clap::Args, Debug)]

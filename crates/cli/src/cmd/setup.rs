@@ -1,6 +1,5 @@
 //! `hifihead setup`.
 
-
 use crate::util::{CliError, CmdResult, Ctx};
 
 #[derive(clap::Args, Debug)]
