@@ -267,6 +267,7 @@ impl AssetStore {
             return Ok(report);
         }
         let pip = find_pip()?;
+        let mut fetched = Vec::new();
         for pkg in missing {
             eprintln!(
                 "hifihead setup: fetching {}=={} with pip into {} (once; needs the package registry)",
@@ -286,11 +287,9 @@ impl AssetStore {
                 record.files.len(),
                 t0.elapsed().as_secs_f64()
             );
-            report = self.installed();
-            report.fetched.push(pkg.name.to_string());
+            fetched.push(pkg.name.to_string());
         }
-        let fetched = report.fetched.clone();
-        let mut report = self.installed();
+        report = self.installed();
         report.fetched = fetched;
         Ok(report)
     }
