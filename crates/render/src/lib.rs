@@ -1,1 +1,53 @@
-//! hifihead-render: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)
+//! # hifihead-render
+//!
+//! The CPU rasteriser of hifihead: a differentiable renderer for fitting (forward
+//! and backward, tf_mesh_renderer-style hard visibility), UV-space rasterisation
+//! for unwrapping and baking, and a preview renderer for pictures people look at.
+//!
+//! * [`rasterize`] — watertight fixed-point z-buffer rasteriser (row bands, rayon):
+//!   the triangle id seen at each pixel centre (pixel (i, j) is at (i, j), DESIGN §3).
+//! * [`render`] / [`backward`] — SH-Lambert shading of per-vertex, uniform or
+//!   textured albedo with normals from the current geometry, and the gradients of a
+//!   per-pixel loss on colour and depth w.r.t. vertex positions, albedo, the 27 SH
+//!   coefficients and the 6-number pose. See [`render`](mod@render) for the model.
+//! * [`Real`] — the scalar: `f32` for speed, `f64` for the finite-difference tests
+//!   (one generic implementation, so both are the same code).
+//! * [`uv`] — UV-space rasterisation (triangle, barycentrics, position, normal per texel).
+//! * [`preview`] — Lambert + GGX + normal maps, supersampled.
+//! * [`shapes`] — procedural test meshes (a head-like closed ellipsoid with UVs).
+//!
+//! ```
+//! use hifihead_core::{sh, Camera, Pose};
+//! use hifihead_render::{render, shapes, Albedo, RenderOptions, Scene, View};
+//! let mesh = shapes::head_like(20, 24);
+//! let scene = Scene { positions: &mesh.positions, triangles: &mesh.triangles, albedo: Albedo::Uniform([0.8f32, 0.6, 0.5]) };
+//! let sh = sh::ambient(1.0).map(|v| v as f32);
+//! let view = View { camera: Camera::new(300.0, 300.0, 63.5, 63.5, 128, 128),
+//!                   camera_from_head: Pose::head_from_yaw_pitch_roll_deg(20.0, 0.0, 0.0, [0.0, 0.0, 0.5]), sh };
+//! let frame = render(&scene, &view, &RenderOptions::default()).unwrap();
+//! assert!(frame.covered() > 1000);
+//! assert!((frame.rgb.get(64, 64, 0) - 0.8).abs() < 1e-4); // ambient light shades to the albedo
+//! ```
+
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod preview;
+pub mod raster;
+pub mod real;
+pub mod render;
+pub mod sh;
+pub mod shapes;
+pub mod uv;
+
+pub use raster::{rasterize, Cull, NO_TRIANGLE, SUBPIXEL_BITS};
+pub use real::Real;
+pub use render::{
+    backward, render, reshade, Albedo, Frame, Gradients, ImageGrads, Outputs, RenderOptions, Scene, View,
+};
+
+/// Errors of the renderer: bad parameters (sizes, indices) named in `what`.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("render: invalid input: {what}")]
+    Param { what: String },
+}
