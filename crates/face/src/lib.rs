@@ -9,6 +9,7 @@
 //! # Ok::<(), hifihead_face::FaceError>(())
 //! ```
 
+pub mod descriptor;
 pub mod dlib;
 pub mod error;
 

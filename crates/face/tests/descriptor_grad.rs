@@ -1,0 +1,131 @@
+//! The descriptor network's backward pass against finite differences (f64), on a small
+//! net using every layer kind and on the full 150×150 architecture with random weights.
+#![allow(clippy::unwrap_used)]
+
+use hifihead_face::descriptor::ops::{Conv, Window};
+use hifihead_face::descriptor::resnet::RandomParams;
+use hifihead_face::descriptor::{random_network, Layer, Network, Tensor, CHIP_SIZE, DESCRIPTOR_LEN};
+
+fn rnd_vec(r: &mut RandomParams, n: usize, s: f64) -> Vec<f64> {
+    (0..n).map(|_| s * r.uniform()).collect()
+}
+
+fn conv(r: &mut RandomParams, cout: usize, cin: usize, k: usize, s: usize, p: usize) -> Layer<f64> {
+    Layer::Conv(Conv {
+        cout,
+        cin,
+        win: Window { kh: k, kw: k, sy: s, sx: s, py: p, px: p },
+        filters: rnd_vec(r, cout * cin * k * k, 0.5),
+        bias: rnd_vec(r, cout, 0.1),
+    })
+}
+
+/// A small net with every layer kind, including an add_prev of different sizes
+/// (channels and rows) as in the real network.
+fn small_net() -> Network<f64> {
+    let mut r = RandomParams::new(7);
+    let layers = vec![
+        conv(&mut r, 4, 3, 3, 2, 0),
+        Layer::Affine { gamma: rnd_vec(&mut r, 4, 1.0), beta: rnd_vec(&mut r, 4, 0.1) },
+        Layer::Relu,
+        Layer::MaxPool(Window { kh: 3, kw: 3, sy: 1, sx: 1, py: 1, px: 1 }),
+        Layer::Tag(1),
+        conv(&mut r, 6, 4, 3, 2, 0),
+        Layer::Relu,
+        conv(&mut r, 6, 6, 3, 1, 1),
+        Layer::Tag(2),
+        Layer::Skip(1),
+        Layer::AvgPool(Window { kh: 2, kw: 2, sy: 2, sx: 2, py: 0, px: 0 }),
+        Layer::AddPrev(2),
+        Layer::Relu,
+        Layer::Tag(1),
+        conv(&mut r, 6, 6, 3, 1, 1),
+        Layer::AddPrev(1),
+        Layer::AvgPool(Window { kh: 0, kw: 0, sy: 1, sx: 1, py: 0, px: 0 }),
+        Layer::FcNoBias { n_out: 5, w: rnd_vec(&mut r, 6 * 5, 1.0) },
+    ];
+    Network::new(layers)
+}
+
+/// L(x) = Σ wᵢ f(x)ᵢ; returns L and the input gradient from the backward pass.
+fn loss_and_grad(net: &Network<f64>, x: &Tensor<f64>, w: &[f64]) -> (f64, Tensor<f64>) {
+    let tr = net.forward(x.clone()).unwrap();
+    let out = tr.output();
+    let l = out.data.iter().zip(w).map(|(a, b)| a * b).sum();
+    let dy = Tensor { c: out.c, h: out.h, w: out.w, data: w.to_vec() };
+    (l, net.backward(&tr, &dy))
+}
+
+fn loss(net: &Network<f64>, x: &Tensor<f64>, w: &[f64]) -> f64 {
+    let tr = net.forward(x.clone()).unwrap();
+    tr.output().data.iter().zip(w).map(|(a, b)| a * b).sum()
+}
+
+#[test]
+fn small_net_gradient_matches_central_differences() {
+    let net = small_net();
+    let mut r = RandomParams::new(11);
+    let x = Tensor { c: 3, h: 19, w: 17, data: rnd_vec(&mut r, 3 * 19 * 17, 1.0) };
+    let tr = net.forward(x.clone()).unwrap();
+    // conv s2: 9×8; maxpool 3/1/1: 9×8; conv s2 → 4×3, avgpool 2/2 → 4×4 (add pads to 4×4).
+    assert_eq!(tr.output().dims(), (5, 1, 1));
+    let w = rnd_vec(&mut r, 5, 1.0);
+    let (_, g) = loss_and_grad(&net, &x, &w);
+    // Every coordinate: L is piecewise linear in x (ReLU, max), so central differences
+    // with h = 1e-6 are exact up to rounding (≈1e-10) unless a kink lies within h;
+    // random inputs make that improbable, and a miss would show as a large error.
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for i in 0..x.len() {
+        let mut xp = x.clone();
+        xp.data[i] += h;
+        let mut xm = x.clone();
+        xm.data[i] -= h;
+        let fd = (loss(&net, &xp, &w) - loss(&net, &xm, &w)) / (2.0 * h);
+        worst = worst.max((fd - g.data[i]).abs());
+    }
+    assert!(worst < 1e-7, "worst |fd - analytic| = {worst}");
+}
+
+#[test]
+fn full_architecture_shapes_and_directional_derivative() {
+    let net = random_network::<f64>(3);
+    let mut r = RandomParams::new(5);
+    let n = 3 * CHIP_SIZE * CHIP_SIZE;
+    // A chip in dlib units (0..255), through the input normalisation.
+    let rgb: Vec<f64> = (0..n).map(|_| 127.5 + 127.5 * r.uniform()).collect();
+    let x = net.input_tensor(&rgb, CHIP_SIZE, CHIP_SIZE);
+    let tr = net.forward(x.clone()).unwrap();
+    assert_eq!(tr.output().len(), DESCRIPTOR_LEN);
+    assert!(tr.output().data.iter().all(|v| v.is_finite()));
+    let w = rnd_vec(&mut r, DESCRIPTOR_LEN, 1.0);
+    let (_, g) = loss_and_grad(&net, &x, &w);
+    // Directional derivative along a random v: (L(x+hv) − L(x−hv))/2h vs ⟨∇L, v⟩.
+    // L is piecewise linear; with ~5·10⁵ ReLU/max cells a step h = 1e-5 already crosses
+    // kinks (seen: 0.2 % off), so h = 1e-8: f64 rounding then costs ≈ 1e-16/1e-8 = 1e-8
+    // relative, and 1e-6 relative tolerance leaves room for it.
+    let v = rnd_vec(&mut r, x.len(), 1.0);
+    let h = 1e-8;
+    let shift = |s: f64| Tensor { data: x.data.iter().zip(&v).map(|(a, b)| a + s * b).collect(), ..x.clone() };
+    let fd = (loss(&net, &shift(h), &w) - loss(&net, &shift(-h), &w)) / (2.0 * h);
+    let an: f64 = g.data.iter().zip(&v).map(|(a, b)| a * b).sum();
+    assert!((fd - an).abs() <= 1e-6 * an.abs().max(1e-3), "fd {fd} vs analytic {an}");
+    // The pixel-space gradient is the tensor gradient / 256, de-interleaved.
+    let gp = net.input_gradient(&g);
+    assert!((gp[3 * 10 + 1] - g.data[CHIP_SIZE * CHIP_SIZE + 10] / 256.0).abs() < 1e-15);
+}
+
+#[test]
+fn f32_matches_f64() {
+    let net64 = random_network::<f64>(9);
+    let net32: Network<f32> = net64.cast();
+    let mut r = RandomParams::new(1);
+    let n = 3 * CHIP_SIZE * CHIP_SIZE;
+    let rgb: Vec<f64> = (0..n).map(|_| 127.5 + 127.5 * r.uniform()).collect();
+    let rgb32: Vec<f32> = rgb.iter().map(|&v| v as f32).collect();
+    let o64 = net64.forward(net64.input_tensor(&rgb, CHIP_SIZE, CHIP_SIZE)).unwrap().output().data.clone();
+    let o32 = net32.forward(net32.input_tensor(&rgb32, CHIP_SIZE, CHIP_SIZE)).unwrap().output().data.clone();
+    let a: Vec<f32> = o64.iter().map(|&v| v as f32).collect();
+    let cos = hifihead_face::descriptor::cosine(&a, &o32);
+    assert!(cos > 0.999999, "cosine f32 vs f64 {cos}");
+}
