@@ -478,8 +478,11 @@ fn pip_download(pip: &Pip, pkg: &Package, dir: &Path) -> Result<PathBuf> {
     let file = dir.join(pkg.file_name);
     if !out.status.success() || !file.is_file() {
         let stderr = String::from_utf8_lossy(&out.stderr);
-        let tail: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-        let tail = tail[tail.len().saturating_sub(4)..].join(" | ");
+        // pip's own ERROR lines say what went wrong; else the last lines it printed.
+        let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("ERROR")).collect();
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+        let tail = if errors.is_empty() { &lines[lines.len().saturating_sub(3)..] } else { &errors[..] };
+        let tail = tail.join(" | ");
         let detail = if out.status.success() {
             format!("pip finished but {} is not in {}", pkg.file_name, dir.display())
         } else {

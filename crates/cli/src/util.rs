@@ -103,9 +103,9 @@ pub fn finish(result: CmdResult, ctx: &Ctx) -> i32 {
     match result {
         Ok(out) => {
             if ctx.json {
-                println!("{}", serde_json::to_string_pretty(&out.json).unwrap_or_else(|_| "{}".into()));
+                print_stdout(&serde_json::to_string_pretty(&out.json).unwrap_or_else(|_| "{}".into()));
             } else if !out.text.is_empty() {
-                println!("{}", out.text);
+                print_stdout(&out.text);
             }
             0
         }
@@ -113,9 +113,16 @@ pub fn finish(result: CmdResult, ctx: &Ctx) -> i32 {
             eprintln!("error: {:#}", e.error);
             if ctx.json {
                 let doc = serde_json::json!({"error": format!("{:#}", e.error), "exit_code": e.code});
-                println!("{doc}");
+                print_stdout(&doc.to_string());
             }
             e.code
         }
     }
+}
+
+/// Writes one line to stdout; a closed pipe (`hifihead ... | head`) is not an error.
+fn print_stdout(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{text}").and_then(|_| out.flush());
 }

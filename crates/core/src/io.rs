@@ -155,7 +155,7 @@ pub fn write_depth_png(path: impl AsRef<Path>, depth: &DepthMap, unit_m: f64) ->
         .iter()
         .map(|&z| {
             let c = (z as f64 / unit_m).round();
-            if z.is_finite() && z > 0.0 && c >= 1.0 && c <= 65535.0 {
+            if z.is_finite() && z > 0.0 && (1.0..=65535.0).contains(&c) {
                 c as u16
             } else {
                 0
