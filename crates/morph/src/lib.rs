@@ -22,6 +22,7 @@
 //! ```
 
 pub mod error;
+pub mod file;
 pub mod model;
 
 pub use error::{Mat5Error, MorphError, Result};
@@ -30,4 +31,5 @@ pub use model::{
     LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, ShapeBasis, SurfacePoint, Topology, UvLabelMap,
     VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
 };
+pub use file::LoadOptions;
 

@@ -791,8 +791,8 @@ impl MorphableModel {
             if line.is_empty() || l >= pts.len() {
                 continue;
             }
-            let mean_x: f32 = line.iter().filter_map(|&v| shape.get(v as usize)).map(|p| p[0]).sum::<f32>()
-                / line.len() as f32;
+            let mean_x: f32 =
+                line.iter().filter_map(|&v| shape.get(v as usize)).map(|p| p[0]).sum::<f32>() / line.len() as f32;
             let side = if mean_x < 0.0 { -1.0 } else { 1.0 };
             let mut best: Option<(f64, u32)> = None;
             for &v in line {
@@ -875,7 +875,11 @@ impl MorphableModel {
         }
         for m in &self.regions.vertex {
             if m.weights.len() != n {
-                return Err(MorphError::Invalid(format!("region '{}' has {} weights for {n} vertices", m.name, m.weights.len())));
+                return Err(MorphError::Invalid(format!(
+                    "region '{}' has {} weights for {n} vertices",
+                    m.name,
+                    m.weights.len()
+                )));
             }
             if m.weights.iter().any(|w| !w.is_finite()) {
                 return Err(MorphError::Invalid(format!("region '{}': non-finite weight", m.name)));
@@ -883,7 +887,11 @@ impl MorphableModel {
         }
         if let Some(u) = &self.regions.uv {
             if u.size == 0 || u.size > 8192 || u.labels.len() != (u.size as usize).pow(2) {
-                return Err(MorphError::Invalid(format!("UV label map: {} labels for size {}", u.labels.len(), u.size)));
+                return Err(MorphError::Invalid(format!(
+                    "UV label map: {} labels for size {}",
+                    u.labels.len(),
+                    u.size
+                )));
             }
             if u.labels.iter().any(|&l| l != 255 && l as usize >= u.names.len()) {
                 return Err(MorphError::Invalid("UV label map: label without a name".into()));
@@ -891,7 +899,12 @@ impl MorphableModel {
         }
         for e in &self.expressions {
             if e.indices.len() != e.deltas.len() {
-                return Err(MorphError::Invalid(format!("expression '{}': {} indices, {} deltas", e.name, e.indices.len(), e.deltas.len())));
+                return Err(MorphError::Invalid(format!(
+                    "expression '{}': {} indices, {} deltas",
+                    e.name,
+                    e.indices.len(),
+                    e.deltas.len()
+                )));
             }
             if e.indices.iter().any(|&v| v as u64 >= n64) {
                 return Err(MorphError::Invalid(format!("expression '{}': vertex out of range", e.name)));
@@ -909,6 +922,146 @@ impl MorphableModel {
             a.mesh.validate().map_err(|e| MorphError::Invalid(format!("accessory '{}': {e}", a.name)))?;
         }
         Ok(())
+    }
+}
+
+impl MorphableModel {
+    /// A small synthetic model with every part filled (an ellipsoidal "head" of
+    /// 218 vertices, 5 shape components, a 16² albedo, landmarks with jaw lines,
+    /// all regions, the 52 ARKit names, eyes and one accessory mesh), for tests of
+    /// code that consumes models. Deterministic.
+    pub fn toy() -> MorphableModel {
+        let (rings, segs) = (14usize, 16usize);
+        let (rx, ry, rz) = (0.075f32, 0.11f32, 0.09f32);
+        let mut mean = vec![[0.0, ry, 0.0]];
+        for i in 1..rings {
+            let th = std::f32::consts::PI * i as f32 / rings as f32;
+            for j in 0..segs {
+                let ph = std::f32::consts::TAU * j as f32 / segs as f32;
+                // φ = 0 points to +Z (the face), increasing towards +X (subject's left).
+                mean.push([rx * th.sin() * ph.sin(), ry * th.cos(), rz * th.sin() * ph.cos()]);
+            }
+        }
+        mean.push([0.0, -ry, 0.0]);
+        let n = mean.len();
+        let ring = |i: usize, j: usize| (1 + (i - 1) * segs + j % segs) as u32;
+        let mut tri = Vec::new();
+        let mut uvt = Vec::new();
+        let mut uvs = Vec::new();
+        // UVs: one per (ring, segment) corner with a seam column at j = segs.
+        let uv_index = |i: usize, j: usize| (i * (segs + 1) + j) as u32;
+        for i in 0..=rings {
+            for j in 0..=segs {
+                uvs.push([j as f32 / segs as f32, i as f32 / rings as f32]);
+            }
+        }
+        for j in 0..segs {
+            // Counter-clockwise seen from outside: top cap, bands, bottom cap.
+            tri.push([0, ring(1, j), ring(1, j + 1)]);
+            uvt.push([uv_index(0, j), uv_index(1, j), uv_index(1, j + 1)]);
+            for i in 1..rings - 1 {
+                let (a, b, c, d) = (ring(i, j), ring(i + 1, j), ring(i + 1, j + 1), ring(i, j + 1));
+                tri.push([a, b, c]);
+                tri.push([a, c, d]);
+                let (ua, ub, uc, ud) = (uv_index(i, j), uv_index(i + 1, j), uv_index(i + 1, j + 1), uv_index(i, j + 1));
+                uvt.push([ua, ub, uc]);
+                uvt.push([ua, uc, ud]);
+            }
+            tri.push([ring(rings - 1, j), (n - 1) as u32, ring(rings - 1, j + 1)]);
+            uvt.push([uv_index(rings - 1, j), uv_index(rings, j), uv_index(rings - 1, j + 1)]);
+        }
+        let src = ModelSource::MakeHumanSynthetic { package: "toy".into(), identities: 0, seed: 0, augmented: false };
+        let mut m = MorphableModel::new("toy", src, mean.clone(), tri);
+        m.topology.uvs = uvs;
+        m.topology.uv_triangles = uvt;
+        // Smooth shape fields: scale per axis, a nose bump, asymmetry.
+        let fields: Vec<Vec<f32>> = (0..5)
+            .map(|c| {
+                let mut f = vec![0.0f32; 3 * n];
+                for (i, p) in mean.iter().enumerate() {
+                    let nose = (-((p[0] / 0.02).powi(2) + (p[1] / 0.02).powi(2))).exp() * (p[2] > 0.0) as i32 as f32;
+                    let d = match c {
+                        0 => [p[0], 0.0, 0.0],
+                        1 => [0.0, p[1], 0.0],
+                        2 => [0.0, 0.0, p[2]],
+                        3 => [0.0, 0.0, nose * 0.1],
+                        _ => [p[1] * 0.3, 0.0, p[0] * 0.3],
+                    };
+                    f[3 * i..3 * i + 3].copy_from_slice(&d);
+                }
+                let norm = f.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-12);
+                let target = [0.008, 0.006, 0.005, 0.003, 0.002][c];
+                f.iter().map(|x| x / norm * target).collect()
+            })
+            .collect();
+        let refs: Vec<&[f32]> = fields.iter().map(|f| f.as_slice()).collect();
+        m.shape = ShapeBasis::from_scaled_components(3 * n, &refs).unwrap_or_default();
+        m.shape_plain = ShapeBasis::from_scaled_components(3 * n, &refs[..3]).ok();
+        let size = 16u32;
+        let p = (size * size) as usize;
+        let mean_rgb: Vec<f32> = (0..p).flat_map(|t| [0.6 + 0.001 * (t % 7) as f32, 0.45, 0.38]).collect();
+        let alb: Vec<Vec<f32>> =
+            (0..3).map(|c| (0..3 * p).map(|r| if r % 3 == c { 0.05 } else { 0.0 }).collect()).collect();
+        let arefs: Vec<&[f32]> = alb.iter().map(|f| f.as_slice()).collect();
+        m.albedo = Some(AlbedoModel {
+            size,
+            texels: None,
+            mean: mean_rgb.into(),
+            basis: ShapeBasis::from_scaled_components(3 * p, &arefs).unwrap_or_default(),
+            encoding: ColourEncoding::Linear,
+            synthetic: true,
+            description: "toy".into(),
+        });
+        // Landmarks: spread over the front (z > 0) of the ellipsoid; jaw lines on ring 10.
+        let front: Vec<u32> = (0..n as u32).filter(|&v| mean[v as usize][2] > 0.03).collect();
+        m.landmarks.points = (0..LANDMARK_COUNT).map(|l| SurfacePoint::vertex(front[l % front.len()])).collect();
+        m.landmarks.points[30] =
+            SurfacePoint { vertices: [ring(7, 0), ring(7, 1), ring(8, 0)], weights: [0.5, 0.25, 0.25] };
+        m.landmarks.jaw_candidates = (0..17usize)
+            .map(|l| {
+                let j = (segs * 3 / 4 + l * segs / 32) % segs;
+                (9..12).map(|i| ring(i, j)).collect()
+            })
+            .collect();
+        m.landmarks.provenance = LandmarkProvenance::HandPicked;
+        for name in region::ALL {
+            let weights = mean
+                .iter()
+                .map(|p| {
+                    let inside = match name {
+                        region::FACE => p[2] > 0.02,
+                        region::BACK_HEAD => p[2] < -0.02,
+                        region::INTERMEDIATE => p[2].abs() <= 0.02,
+                        region::OVERLAP => p[2] > 0.0 && p[2] < 0.04,
+                        region::NOSE => p[2] > 0.07 && p[1].abs() < 0.03,
+                        region::MOUTH => p[2] > 0.05 && p[1] < -0.03 && p[1] > -0.07,
+                        _ => p[2] > 0.05 && p[1] > 0.0 && p[1] < 0.04,
+                    };
+                    inside as i32 as f32
+                })
+                .collect();
+            m.regions.vertex.push(VertexMask { name: name.into(), weights });
+        }
+        let names: Vec<String> =
+            ["eyebrows", "eyes", "nose", "mouth", "cheeks", "forehead", "chin", "rest"].map(String::from).into();
+        m.regions.uv = Some(UvLabelMap { size, labels: (0..p).map(|t| ((t / 32) % 8) as u8).collect(), names });
+        m.expressions = ARKIT_BLENDSHAPES
+            .iter()
+            .enumerate()
+            .map(|(e, name)| {
+                let v = front[e % front.len()];
+                Expression { name: (*name).into(), indices: vec![v], deltas: vec![[0.0, -0.002, 0.001]] }
+            })
+            .collect();
+        m.accessories.left_eye = Some(Eyeball { centre: [0.03, 0.02, 0.06], radius: 0.012 });
+        m.accessories.right_eye = Some(Eyeball { centre: [-0.03, 0.02, 0.06], radius: 0.012 });
+        let teeth = TriMesh::new(
+            vec![[0.0, -0.04, 0.06], [0.01, -0.04, 0.05], [-0.01, -0.04, 0.05], [0.0, -0.035, 0.055]],
+            vec![[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]],
+        );
+        m.accessories.meshes.push(AccessoryMesh { name: "teeth_upper".into(), mesh: teeth });
+        m.metadata = serde_json::json!({"toy": true, "rings": rings, "segments": segs});
+        m
     }
 }
 
@@ -938,7 +1091,12 @@ mod tests {
     /// A tetrahedron-ish model with two components and one expression.
     pub(crate) fn tiny() -> MorphableModel {
         let mean = vec![[0.0, 0.0, 0.1], [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.0, 0.1, 0.0]];
-        let mut m = MorphableModel::new("tiny", ModelSource::Scans { count: 1, augmented: false, description: String::new() }, mean, vec![[0, 1, 3], [0, 3, 2], [0, 2, 1]]);
+        let mut m = MorphableModel::new(
+            "tiny",
+            ModelSource::Scans { count: 1, augmented: false, description: String::new() },
+            mean,
+            vec![[0, 1, 3], [0, 3, 2], [0, 2, 1]],
+        );
         let c0: Vec<f32> = (0..12).map(|r| if r == 2 { 0.02 } else { 0.0 }).collect();
         let c1: Vec<f32> = (0..12).map(|r| if r == 3 { -0.01 } else { 0.0 }).collect();
         m.shape = ShapeBasis::from_scaled_components(12, &[&c0, &c1]).unwrap();
@@ -1002,6 +1160,19 @@ mod tests {
         let mut m = tiny();
         m.expressions[0].indices[0] = 4;
         assert!(m.validate().is_err());
+    }
+
+    #[test]
+    fn toy_is_valid_and_faces_outwards() {
+        let m = MorphableModel::toy();
+        m.validate().unwrap();
+        let mesh = m.to_trimesh(&m.shape(&[1.0, -1.0, 2.0]));
+        // The vertex at the front (+Z) has a normal pointing to +Z.
+        let front =
+            (0..mesh.positions.len()).max_by(|&a, &b| mesh.positions[a][2].total_cmp(&mesh.positions[b][2])).unwrap();
+        assert!(mesh.normals[front][2] > 0.9, "{:?}", mesh.normals[front]);
+        assert_eq!(m.expressions.len(), 52);
+        assert!(m.landmarks_3d(&m.mean, None).iter().all(|p| p[2] > 0.0));
     }
 
     #[test]
