@@ -1,0 +1,315 @@
+//! Procedural albedo population and basis (synthetic, labelled so), the head
+//! completion masks A/B/C/D and the 8 UV texture regions of §6.1.
+//!
+//! Skin colour uses a two-chromophore model: linear reflectance
+//! `R_c = base_c · exp(−(m · ε_mel,c + h · ε_hb,c))` with melanin `m` and
+//! haemoglobin `h` drawn per subject (m ~ U(0.05, 1.1), h ~ U(0.15, 0.6)) and
+//! modulated in space: lips (`mpfb_lips.jpg`) and cheeks/nose redden (more `h`),
+//! eyelids (`mpfb_eyelids.jpg`) darken slightly, eyebrows (support of the
+//! `eyebrows` targets) blend towards a drawn hair colour, plus smooth random
+//! blotches (sums of Gaussians over the head surface). The maps live in the
+//! re-packed UV square; the hm08 masks are looked up through each texel's
+//! position in the original atlas.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::default_model::{BuildOptions, HeadTemplate};
+use crate::model::region;
+use crate::pca::thin_svd_gram;
+use crate::{AlbedoModel, ColourEncoding, MorphError, RegionMasks, Result, ShapeBasis, UvLabelMap, VertexMask};
+
+/// The 8 UV texture regions (§6.1), label order of the UV map.
+pub const TEXTURE_REGIONS: [&str; 8] =
+    ["forehead", "eye_right", "eye_left", "nose", "cheek_right", "cheek_left", "mouth", "chin"];
+
+fn sample_gray(img: &hifihead_core::Image<u8>, u: f64, v_obj: f64) -> f32 {
+    let (w, h) = img.dims();
+    let x = (u * w as f64 - 0.5) as f32;
+    let y = ((1.0 - v_obj) * h as f64 - 0.5) as f32;
+    let img_f = img.sample_bilinear_u8(x, y);
+    img_f / 255.0
+}
+
+trait SampleU8 {
+    fn sample_bilinear_u8(&self, x: f32, y: f32) -> f32;
+}
+impl SampleU8 for hifihead_core::Image<u8> {
+    fn sample_bilinear_u8(&self, x: f32, y: f32) -> f32 {
+        let (w, h) = self.dims();
+        let x = x.clamp(0.0, (w - 1) as f32);
+        let y = y.clamp(0.0, (h - 1) as f32);
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let g = |xx, yy| self.get(xx, yy, 0) as f32;
+        (g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx) * (1.0 - fy) + (g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx) * fy
+    }
+}
+
+fn read_mask(tpl: &HeadTemplate, name: &str) -> Result<hifihead_core::Image<u8>> {
+    let p = tpl.paths.texture_mask(name);
+    hifihead_core::io::read_gray8(&p).map_err(|e| MorphError::import(&p, e))
+}
+
+/// One atlas UV per fine vertex (any of its corners).
+fn vertex_atlas_uv(tpl: &HeadTemplate) -> Vec<[f64; 2]> {
+    let mut out = vec![[0.0; 2]; tpl.fine_count()];
+    for (q, t) in tpl.subdivision.quads.iter().zip(&tpl.subdivision.quad_uvs) {
+        for i in 0..4 {
+            out[q[i] as usize] = tpl.atlas_uvs[t[i] as usize];
+        }
+    }
+    out
+}
+
+/// Head-completion masks A (face), B (back of head), C (intermediate), D (overlap A∩C)
+/// on the fine mesh: A from `mpfb_face.jpg`; D = A within 15 mm of A's border;
+/// C = outside A within 30 mm of the border, plus D; B = the rest.
+pub fn completion_masks(tpl: &HeadTemplate, mean: &[[f32; 3]]) -> Result<Vec<VertexMask>> {
+    let face = read_mask(tpl, "face")?;
+    let uv = vertex_atlas_uv(tpl);
+    let n = mean.len();
+    let a: Vec<bool> = uv.iter().map(|p| sample_gray(&face, p[0], p[1]) > 0.5).collect();
+    let mut border = Vec::new();
+    for q in &tpl.subdivision.quads {
+        for i in 0..4 {
+            let (x, y) = (q[i] as usize, q[(i + 1) % 4] as usize);
+            if a[x] != a[y] {
+                border.push(x);
+                border.push(y);
+            }
+        }
+    }
+    border.sort_unstable();
+    border.dedup();
+    let dist: Vec<f32> = (0..n)
+        .map(|i| {
+            border
+                .iter()
+                .map(|&b| {
+                    let (p, q) = (mean[i], mean[b]);
+                    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)
+                })
+                .fold(f32::INFINITY, f32::min)
+                .sqrt()
+        })
+        .collect();
+    let d: Vec<bool> = (0..n).map(|i| a[i] && dist[i] < 0.015).collect();
+    let c: Vec<bool> = (0..n).map(|i| (!a[i] && dist[i] < 0.03) || d[i]).collect();
+    let b: Vec<bool> = (0..n).map(|i| !a[i] && !c[i]).collect();
+    let mk = |name: &str, m: &[bool]| VertexMask {
+        name: name.into(),
+        weights: m.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect(),
+    };
+    Ok(vec![mk(region::FACE, &a), mk(region::BACK_HEAD, &b), mk(region::INTERMEDIATE, &c), mk(region::OVERLAP, &d)])
+}
+
+/// A texel covered by the head's UVs.
+struct Texel {
+    index: u32,
+    atlas_uv: [f64; 2],
+    pos: [f32; 3],
+    /// Interpolated per-vertex values: face, nose, mouth, eyes, brows.
+    vals: [f32; 5],
+}
+
+fn rasterise(tpl: &HeadTemplate, size: usize, mean: &[[f32; 3]], vvals: &[[f32; 5]]) -> Vec<Texel> {
+    let tris = tpl.subdivision.triangles();
+    let uvt = tpl.subdivision.uv_triangles();
+    let mut owner: Vec<Option<(u32, [f32; 3])>> = vec![None; size * size];
+    for (ti, t) in uvt.iter().enumerate() {
+        let p: Vec<[f32; 2]> = t.iter().map(|&i| tpl.uvs[i as usize]).collect();
+        let minx = p.iter().map(|q| q[0]).fold(f32::INFINITY, f32::min);
+        let maxx = p.iter().map(|q| q[0]).fold(f32::NEG_INFINITY, f32::max);
+        let miny = p.iter().map(|q| q[1]).fold(f32::INFINITY, f32::min);
+        let maxy = p.iter().map(|q| q[1]).fold(f32::NEG_INFINITY, f32::max);
+        let s = size as f32;
+        let x0 = ((minx * s - 0.5).floor().max(0.0)) as usize;
+        let x1 = ((maxx * s - 0.5).ceil().min(s - 1.0)) as usize;
+        let y0 = ((miny * s - 0.5).floor().max(0.0)) as usize;
+        let y1 = ((maxy * s - 0.5).ceil().min(s - 1.0)) as usize;
+        let den = (p[1][1] - p[2][1]) * (p[0][0] - p[2][0]) + (p[2][0] - p[1][0]) * (p[0][1] - p[2][1]);
+        if den.abs() < 1e-14 {
+            continue;
+        }
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (u, v) = ((x as f32 + 0.5) / s, (y as f32 + 0.5) / s);
+                let l0 = ((p[1][1] - p[2][1]) * (u - p[2][0]) + (p[2][0] - p[1][0]) * (v - p[2][1])) / den;
+                let l1 = ((p[2][1] - p[0][1]) * (u - p[2][0]) + (p[0][0] - p[2][0]) * (v - p[2][1])) / den;
+                let l2 = 1.0 - l0 - l1;
+                if l0 >= -1e-4 && l1 >= -1e-4 && l2 >= -1e-4 {
+                    owner[y * size + x] = Some((ti as u32, [l0, l1, l2]));
+                }
+            }
+        }
+    }
+    owner
+        .iter()
+        .enumerate()
+        .filter_map(|(i, o)| {
+            let (ti, w) = (*o)?;
+            let t = tris[ti as usize];
+            let tu = uvt[ti as usize];
+            let mut pos = [0.0f32; 3];
+            let mut vals = [0.0f32; 5];
+            let mut auv = [0.0f64; 2];
+            for j in 0..3 {
+                let m = mean[t[j] as usize];
+                for a in 0..3 {
+                    pos[a] += w[j] * m[a];
+                }
+                for k in 0..5 {
+                    vals[k] += w[j] * vvals[t[j] as usize][k];
+                }
+                let a = tpl.atlas_uvs[tu[j] as usize];
+                auv[0] += w[j] as f64 * a[0];
+                auv[1] += w[j] as f64 * a[1];
+            }
+            Some(Texel { index: i as u32, atlas_uv: auv, pos, vals })
+        })
+        .collect()
+}
+
+fn gauss_field(rng: &mut ChaCha8Rng, count: usize, amp: f64, radius: (f64, f64)) -> Vec<([f32; 3], f32, f32)> {
+    (0..count)
+        .map(|_| {
+            let c = [rng.gen_range(-0.08..0.08f32), rng.gen_range(-0.08..0.1f32), rng.gen_range(0.0..0.12f32)];
+            let a = rng.gen_range(-amp..amp) as f32;
+            let r = rng.gen_range(radius.0..radius.1) as f32;
+            (c, a, r)
+        })
+        .collect()
+}
+
+fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
+    f.iter()
+        .map(|(c, a, r)| {
+            let d2 = (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2);
+            a * (-d2 / (2.0 * r * r)).exp()
+        })
+        .sum()
+}
+
+/// One procedural albedo sample (linear RGB per texel).
+fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index: u64) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xA1BE);
+    let m: f32 = rng.gen_range(0.05..1.1);
+    let h: f32 = rng.gen_range(0.15..0.6);
+    let hair = [rng.gen_range(0.01..0.25f32), 0.0, 0.0];
+    let hair = [hair[0], hair[0] * rng.gen_range(0.55..0.8), hair[0] * rng.gen_range(0.3..0.6)];
+    let brow_density: f32 = rng.gen_range(0.4..0.9);
+    let mel_field = gauss_field(&mut rng, 8, 0.25, (0.01, 0.04));
+    let hb_field = gauss_field(&mut rng, 8, 0.35, (0.01, 0.04));
+    let lip_red: f32 = rng.gen_range(0.8..1.8);
+    // Extinction per channel (R, G, B), relative units.
+    let e_mel = [0.7f32, 1.3, 2.2];
+    let e_hb = [0.25f32, 1.6, 1.1];
+    let base = [0.92f32, 0.85, 0.78];
+    let mut out = Vec::with_capacity(3 * texels.len());
+    for (i, t) in texels.iter().enumerate() {
+        let [_, nose, _, _, brows] = t.vals;
+        let cheek = {
+            let dx = t.pos[0].abs() - 0.035;
+            let r2 = dx * dx + (t.pos[1] + 0.005).powi(2);
+            (-r2 / (2.0 * 0.02f32.powi(2))).exp()
+        };
+        let hh = h * (1.0 + lip_red * lips[i] + 0.5 * cheek + 0.3 * nose + eval_field(&hb_field, t.pos)).max(0.05);
+        let mm = m * (1.0 + 0.25 * lids[i] + eval_field(&mel_field, t.pos)).max(0.02);
+        let brow = (brows * brow_density).clamp(0.0, 1.0);
+        for c in 0..3 {
+            let skin = base[c] * (-(mm * e_mel[c] + hh * e_hb[c])).exp();
+            let v = skin * (1.0 - brow) + hair[c] * brow;
+            out.push(v.clamp(0.0, 1.0) as f64);
+        }
+    }
+    out
+}
+
+/// Builds the procedural albedo basis and the 8-region UV label map.
+pub fn build_albedo(
+    tpl: &HeadTemplate,
+    mean: &[[f32; 3]],
+    regions: &RegionMasks,
+    opts: &BuildOptions,
+) -> Result<(AlbedoModel, UvLabelMap)> {
+    let size = opts.albedo_size as usize;
+    let n = mean.len();
+    let get = |name: &str| regions.get(name).map(|m| m.weights.clone()).unwrap_or_else(|| vec![0.0; n]);
+    let (face, nose, mouth, eyes) = (get(region::FACE), get(region::NOSE), get(region::MOUTH), get(region::EYES));
+    let brows_c = tpl.generator.family_support("eyebrows");
+    let nc = tpl.coarse_count();
+    let bmax = brows_c[..nc].iter().copied().fold(0.0, f64::max).max(1e-12);
+    let brows_coarse: Vec<[f64; 3]> =
+        brows_c[..nc].iter().map(|&v| [((v / bmax - 0.3) / 0.4).clamp(0.0, 1.0), 0.0, 0.0]).collect();
+    let brows: Vec<f32> = tpl.subdivision.op.apply3(&brows_coarse).iter().map(|p| p[0] as f32).collect();
+    let vvals: Vec<[f32; 5]> = (0..n).map(|i| [face[i], nose[i], mouth[i], eyes[i], brows[i]]).collect();
+    let texels = rasterise(tpl, size, mean, &vvals);
+    if texels.is_empty() {
+        return Err(MorphError::Invalid("albedo: UV islands cover no texel".into()));
+    }
+    let lips_img = read_mask(tpl, "lips")?;
+    let lids_img = read_mask(tpl, "eyelids")?;
+    let lips: Vec<f32> = texels.iter().map(|t| sample_gray(&lips_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
+    let lids: Vec<f32> = texels.iter().map(|t| sample_gray(&lids_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
+    use rayon::prelude::*;
+    let samples: Vec<Vec<f64>> = (0..opts.albedo_samples as u64)
+        .into_par_iter()
+        .map(|i| albedo_sample(&texels, &lips, &lids, opts.seed, i))
+        .collect();
+    let d = 3 * texels.len();
+    let ns = samples.len();
+    let mean_alb: Vec<f64> = (0..d).map(|r| samples.iter().map(|s| s[r]).sum::<f64>() / ns as f64).collect();
+    let x = faer::Mat::from_fn(d, ns, |r, c| samples[c][r] - mean_alb[r]);
+    drop(samples);
+    let (u, s2) = thin_svd_gram(&x, ns.saturating_sub(1));
+    drop(x);
+    let sigma: Vec<f32> = s2.iter().map(|v| (v / (ns as f64 - 1.0).max(1.0)).sqrt() as f32).collect();
+    let comps: Vec<Vec<f32>> = (0..u.ncols()).map(|c| (0..d).map(|r| u.read(r, c) as f32).collect()).collect();
+    let refs: Vec<&[f32]> = comps.iter().map(|c| c.as_slice()).collect();
+    let basis = ShapeBasis::from_unit_components(d, &refs, sigma)?;
+    let albedo = AlbedoModel {
+        size: size as u32,
+        texels: Some(texels.iter().map(|t| t.index).collect()),
+        mean: mean_alb.iter().map(|&v| v as f32).collect::<Vec<f32>>().into(),
+        basis,
+        encoding: ColourEncoding::Linear,
+        synthetic: true,
+        description: format!(
+            "SYNTHETIC procedural albedo: {} seeded two-chromophore (melanin/haemoglobin) skin samples with lips, eyelids, eyebrows and blotches; PCA; not measured from real people",
+            opts.albedo_samples
+        ),
+    };
+    // UV regions.
+    let eye_top = (0..n).filter(|&i| eyes[i] > 0.5).map(|i| mean[i][1]).fold(f32::NEG_INFINITY, f32::max);
+    let mouth_bottom = (0..n).filter(|&i| mouth[i] > 0.5).map(|i| mean[i][1]).fold(f32::INFINITY, f32::min);
+    let mut labels = vec![255u8; size * size];
+    for t in &texels {
+        let [f, no, mo, ey, _] = t.vals;
+        let l = if f < 0.5 {
+            255
+        } else if no > 0.5 {
+            3
+        } else if mo > 0.5 {
+            6
+        } else if ey > 0.5 {
+            if t.pos[0] > 0.0 {
+                2
+            } else {
+                1
+            }
+        } else if t.pos[1] > eye_top {
+            0
+        } else if t.pos[1] < mouth_bottom {
+            7
+        } else if t.pos[0] > 0.0 {
+            5
+        } else {
+            4
+        };
+        labels[t.index as usize] = l;
+    }
+    let uv = UvLabelMap { size: size as u32, labels, names: TEXTURE_REGIONS.iter().map(|s| s.to_string()).collect() };
+    Ok((albedo, uv))
+}

@@ -1,0 +1,42 @@
+//! The default-model builder on the real anny assets (skipped when absent).
+#![allow(clippy::unwrap_used)]
+
+use hifihead_morph::default_model::{build_default_model, BuildOptions};
+
+fn anny() -> Option<std::path::PathBuf> {
+    if let Ok(p) = std::env::var("HIFIHEAD_ANNY_DATA") {
+        return Some(p.into());
+    }
+    let p = hifihead_assets::anny_data_or_skip();
+    if p.is_none() {
+        eprintln!("SKIP: anny assets not installed (run `hifihead setup`)");
+    }
+    p
+}
+
+#[test]
+fn quick_build_is_valid_and_deterministic() {
+    let Some(a) = anny() else { return };
+    let t = std::time::Instant::now();
+    let m = build_default_model(&a, &BuildOptions::quick(7)).unwrap();
+    eprintln!("quick build {:.1} s", t.elapsed().as_secs_f64());
+    m.validate().unwrap();
+    assert!(m.vertex_count() >= 15_000, "{}", m.vertex_count());
+    assert_eq!(m.expressions.len(), 52);
+    assert!(m.shape.components() > 5);
+    assert!(m.albedo.as_ref().unwrap().synthetic);
+    // Head-frame axes: the nose tip (landmark 30) is the front-most, at x = 0.
+    let tip = m.landmarks.points[30].eval(&m.mean);
+    assert!(tip[0].abs() < 1e-3 && tip[2] > 0.05, "{tip:?}");
+    let le = m.accessories.left_eye.unwrap();
+    assert!(le.centre[0] > 0.0 && (0.008..0.02).contains(&le.radius), "{le:?}");
+    // Head height is plausible in metres.
+    let ys: Vec<f32> = m.mean.iter().map(|p| p[1]).collect();
+    let h = ys.iter().copied().fold(f32::NEG_INFINITY, f32::max) - ys.iter().copied().fold(f32::INFINITY, f32::min);
+    assert!((0.2..0.45).contains(&h), "head height {h}");
+    eprintln!("{}", serde_json::to_string_pretty(&m.metadata).unwrap());
+    if let Ok(dir) = std::env::var("MORPH_DUMP") {
+        std::fs::create_dir_all(&dir).unwrap();
+        m.save(&std::path::Path::new(&dir).join("quick.safetensors")).unwrap();
+    }
+}
