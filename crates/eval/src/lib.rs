@@ -1,1 +1,352 @@
-//! hifihead-eval: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)
+//! hifihead-eval: geometry and texture metrics against ground truth (DESIGN §8).
+//!
+//! The geometry protocol follows NoW (Sanyal et al. 2019):
+//! 1. **rigid alignment** of the ground truth to the prediction from landmarks when
+//!    both sides have the 68 iBUG points (Umeyama on points 17–67; the jaw contour
+//!    0–16 slides with the pose and is left out), optionally with scale;
+//! 2. **ICP** refinement (point-to-point, trimmed at 3× the median distance) of the
+//!    ground-truth face points onto the predicted surface;
+//! 3. **scan-to-mesh distance**: for every ground-truth vertex of the face region,
+//!    the exact distance to the closest point on the predicted triangles ([`bvh`]);
+//!    mean / median / std in millimetres, and the same per REALY-style region
+//!    (nose, mouth, forehead, cheek, [`regions`]).
+//!
+//! The face region is the model's face mask for model subjects, or the NoW-like crop
+//! ([`regions::external_face_region`]: within 95 mm of the nose tip, in front of the
+//! ears) for an external mesh. [`heatmap::render_heatmap`] draws the error on the
+//! ground truth. [`albedo_psnr`] compares albedo maps in one UV layout over the
+//! face region's texels.
+//!
+//! ```
+//! use hifihead_core::TriMesh;
+//! use hifihead_eval::{evaluate_geometry, EvalOptions, GroundTruth, Prediction};
+//! let mesh = TriMesh::new(vec![[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0]], vec![[0, 1, 2]]);
+//! let gt = GroundTruth { mesh: mesh.clone(), face: vec![0, 1, 2], landmarks: None, albedo: None };
+//! let pred = Prediction { mesh, landmarks: None, albedo: None };
+//! let r = evaluate_geometry(&gt, &pred, &EvalOptions::default()).unwrap();
+//! assert!(r.report.mean_mm < 1e-6);
+//! ```
+
+pub mod align;
+pub mod bvh;
+pub mod heatmap;
+pub mod regions;
+
+use hifihead_core::{Image, TriMesh};
+use rayon::prelude::*;
+use serde::Serialize;
+
+pub use align::{icp, umeyama, IcpOptions, Similarity};
+pub use bvh::MeshBvh;
+pub use regions::{define_regions, external_face_region, Regions};
+
+/// Errors of the evaluation.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("eval: {what}")]
+    Input { what: String },
+}
+
+pub type Result<T, E = EvalError> = std::result::Result<T, E>;
+
+/// The ground truth: a mesh in the head frame (metres), its face region (vertex
+/// indices), optionally 68 3D landmarks (head frame) and an albedo map in the mesh's UV layout.
+#[derive(Clone, Debug)]
+pub struct GroundTruth {
+    pub mesh: TriMesh,
+    pub face: Vec<u32>,
+    pub landmarks: Option<Vec<[f64; 3]>>,
+    pub albedo: Option<Image<f32>>,
+}
+
+/// A reconstruction to evaluate.
+#[derive(Clone, Debug)]
+pub struct Prediction {
+    pub mesh: TriMesh,
+    pub landmarks: Option<Vec<[f64; 3]>>,
+    pub albedo: Option<Image<f32>>,
+}
+
+/// Options of [`evaluate_geometry`].
+#[derive(Clone, Copy, Debug)]
+pub struct EvalOptions {
+    pub icp: IcpOptions,
+    /// Most ground-truth points used by ICP (evenly strided); all are measured.
+    pub icp_points: usize,
+    /// Skip ICP (landmark alignment only, or none).
+    pub no_icp: bool,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions { icp: IcpOptions::default(), icp_points: 4000, no_icp: false }
+    }
+}
+
+/// Mean / median / std of a set of distances in mm.
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Stats {
+    pub mean_mm: f64,
+    pub median_mm: f64,
+    pub std_mm: f64,
+    pub count: usize,
+}
+
+impl Stats {
+    pub fn of(v: &[f64]) -> Stats {
+        let mut d: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        if d.is_empty() {
+            return Stats { mean_mm: f64::NAN, median_mm: f64::NAN, std_mm: f64::NAN, count: 0 };
+        }
+        d.sort_by(f64::total_cmp);
+        let n = d.len();
+        let mean = d.iter().sum::<f64>() / n as f64;
+        let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        let median = if n % 2 == 1 { d[n / 2] } else { 0.5 * (d[n / 2 - 1] + d[n / 2]) };
+        Stats { mean_mm: mean, median_mm: median, std_mm: var.sqrt(), count: n }
+    }
+}
+
+/// Mean errors per region (mm; NaN for an empty region).
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct RegionErrors {
+    pub nose: f64,
+    pub mouth: f64,
+    pub forehead: f64,
+    pub cheek: f64,
+}
+
+/// The `geometry` object of `eval --json`.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct GeometryReport {
+    pub mean_mm: f64,
+    pub median_mm: f64,
+    pub std_mm: f64,
+    pub regions: RegionErrors,
+    /// Ground-truth face points measured.
+    pub points: usize,
+    /// How the ground truth was aligned: "landmarks+icp", "icp", "landmarks" or "none".
+    pub alignment: String,
+    /// Scale of the alignment (1 unless scale was allowed).
+    pub scale: f64,
+}
+
+/// The report plus the per-vertex errors (mm, NaN outside the face region, on the ground-truth mesh).
+#[derive(Clone, Debug)]
+pub struct GeometryResult {
+    pub report: GeometryReport,
+    pub errors_mm: Vec<f64>,
+    pub regions: Regions,
+    /// The transform applied to the ground truth to bring it onto the prediction.
+    pub gt_to_pred: Similarity,
+}
+
+fn to_f64(p: [f32; 3]) -> [f64; 3] {
+    [p[0] as f64, p[1] as f64, p[2] as f64]
+}
+
+/// Runs the NoW-style protocol (crate doc).
+pub fn evaluate_geometry(gt: &GroundTruth, pred: &Prediction, opts: &EvalOptions) -> Result<GeometryResult> {
+    if pred.mesh.triangles.is_empty() || pred.mesh.positions.is_empty() {
+        return Err(EvalError::Input { what: "the predicted mesh has no triangles".into() });
+    }
+    let nv = gt.mesh.positions.len();
+    let face: Vec<u32> = gt.face.iter().copied().filter(|&v| (v as usize) < nv).collect();
+    if face.len() < 3 {
+        return Err(EvalError::Input { what: format!("the ground-truth face region has {} vertices", face.len()) });
+    }
+    let bvh = MeshBvh::new(&pred.mesh.positions, &pred.mesh.triangles);
+    let mut alignment = vec![];
+    let mut init = Similarity::IDENTITY;
+    if let (Some(a), Some(b)) = (&gt.landmarks, &pred.landmarks) {
+        if a.len() >= 68 && b.len() >= 68 {
+            init = umeyama(&a[17..68], &b[17..68], None, opts.icp.with_scale);
+            alignment.push("landmarks");
+        }
+    }
+    let pts: Vec<[f64; 3]> = face.iter().map(|&v| to_f64(gt.mesh.positions[v as usize])).collect();
+    let xf = if opts.no_icp {
+        init
+    } else {
+        let stride = pts.len().div_ceil(opts.icp_points.max(3));
+        let sub: Vec<[f64; 3]> = pts.iter().step_by(stride.max(1)).copied().collect();
+        alignment.push("icp");
+        icp(&sub, &bvh, init, &opts.icp)
+    };
+    let dists: Vec<f64> =
+        pts.par_iter().map(|&p| bvh.closest(xf.apply(p)).map(|c| c.distance * 1000.0).unwrap_or(f64::NAN)).collect();
+    let mut errors_mm = vec![f64::NAN; nv];
+    for (k, &v) in face.iter().enumerate() {
+        errors_mm[v as usize] = dists[k];
+    }
+    let regions = define_regions(&gt.mesh.positions, &face, gt.landmarks.as_deref());
+    let region_mean = |r: &[u32]| {
+        let v: Vec<f64> = r.iter().map(|&i| errors_mm[i as usize]).collect();
+        Stats::of(&v).mean_mm
+    };
+    let s = Stats::of(&dists);
+    let report = GeometryReport {
+        mean_mm: s.mean_mm,
+        median_mm: s.median_mm,
+        std_mm: s.std_mm,
+        regions: RegionErrors {
+            nose: region_mean(&regions.nose),
+            mouth: region_mean(&regions.mouth),
+            forehead: region_mean(&regions.forehead),
+            cheek: region_mean(&regions.cheek),
+        },
+        points: s.count,
+        alignment: if alignment.is_empty() { "none".into() } else { alignment.join("+") },
+        scale: xf.scale,
+    };
+    Ok(GeometryResult { report, errors_mm, regions, gt_to_pred: xf })
+}
+
+/// Whether two meshes share one UV layout (same wedge UVs and UV triangles).
+pub fn same_uv_layout(a: &TriMesh, b: &TriMesh) -> bool {
+    a.has_uvs()
+        && a.uvs.len() == b.uvs.len()
+        && a.uv_triangles == b.uv_triangles
+        && a.uvs.iter().zip(&b.uvs).all(|(p, q)| (p[0] - q[0]).abs() < 1e-4 && (p[1] - q[1]).abs() < 1e-4)
+}
+
+/// The texels (of a `w`×`h` map) covered by the UV triangles of faces whose three
+/// vertices are all in `face`.
+pub fn face_uv_mask(mesh: &TriMesh, face: &[u32], w: usize, h: usize) -> Image<u8> {
+    let mut mask = Image::new(w, h, 1, 0u8);
+    let mut in_face = vec![false; mesh.positions.len()];
+    for &v in face {
+        if let Some(f) = in_face.get_mut(v as usize) {
+            *f = true;
+        }
+    }
+    for (t, uvt) in mesh.triangles.iter().zip(&mesh.uv_triangles) {
+        if !t.iter().all(|&i| in_face.get(i as usize).copied().unwrap_or(false)) {
+            continue;
+        }
+        let Some(p) = uvt
+            .iter()
+            .map(|&i| mesh.uvs.get(i as usize).map(|uv| [uv[0] as f64 * w as f64 - 0.5, uv[1] as f64 * h as f64 - 0.5]))
+            .collect::<Option<Vec<_>>>()
+        else {
+            continue;
+        };
+        let area = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let x0 = p.iter().map(|q| q[0]).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+        let x1 = (p.iter().map(|q| q[0]).fold(f64::NEG_INFINITY, f64::max).ceil().max(0.0) as usize).min(w - 1);
+        let y0 = p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+        let y1 = (p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max).ceil().max(0.0) as usize).min(h - 1);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (px, py) = (x as f64, y as f64);
+                let w0 = ((p[1][0] - px) * (p[2][1] - py) - (p[2][0] - px) * (p[1][1] - py)) / area;
+                let w1 = ((p[2][0] - px) * (p[0][1] - py) - (p[0][0] - px) * (p[2][1] - py)) / area;
+                if w0 >= 0.0 && w1 >= 0.0 && w0 + w1 <= 1.0 {
+                    mask.set(x, y, 0, 255);
+                }
+            }
+        }
+    }
+    mask
+}
+
+/// PSNR (dB) of `pred` against `gt` over the texels where `mask` is set, on
+/// sRGB-encoded values in [0, 1] (what a person sees in the map). `pred` is resampled
+/// bilinearly to `gt`'s size when they differ. `None` when the mask is empty.
+pub fn albedo_psnr(gt: &Image<f32>, pred: &Image<f32>, mask: &Image<u8>) -> Option<f64> {
+    let (w, h) = gt.dims();
+    if gt.channels() < 3 || pred.channels() < 3 || mask.dims() != (w, h) {
+        return None;
+    }
+    let pred = if pred.dims() != (w, h) { pred.resize_bilinear(w, h) } else { pred.clone() };
+    let (mut se, mut n) = (0.0f64, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            if mask.get(x, y, 0) == 0 {
+                continue;
+            }
+            for c in 0..3 {
+                let a = hifihead_core::colour::srgb_from_linear(gt.get(x, y, c)) as f64;
+                let b = hifihead_core::colour::srgb_from_linear(pred.get(x, y, c)) as f64;
+                se += (a - b).powi(2);
+            }
+            n += 3;
+        }
+    }
+    if n == 0 {
+        return None;
+    }
+    let mse = se / n as f64;
+    Some(if mse <= 1e-12 { 120.0 } else { 10.0 * (1.0 / mse).log10() })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn sphere(n: usize, r: f32) -> TriMesh {
+        let mut pos = vec![];
+        for j in 0..=n {
+            let th = std::f32::consts::PI * j as f32 / n as f32;
+            for i in 0..2 * n {
+                let ph = std::f32::consts::PI * i as f32 / n as f32;
+                pos.push([r * th.sin() * ph.cos(), r * th.cos(), r * th.sin() * ph.sin()]);
+            }
+        }
+        let mut tris = vec![];
+        let m = 2 * n as u32;
+        for j in 0..n as u32 {
+            for i in 0..m {
+                let a = j * m + i;
+                let b = j * m + (i + 1) % m;
+                tris.push([a, b, a + m]);
+                tris.push([b, b + m, a + m]);
+            }
+        }
+        TriMesh::new(pos, tris)
+    }
+
+    #[test]
+    fn self_is_zero_and_offsets_are_recovered() {
+        let m = sphere(24, 0.09);
+        let face: Vec<u32> = (0..m.positions.len() as u32).filter(|&i| m.positions[i as usize][2] > 0.02).collect();
+        let gt = GroundTruth { mesh: m.clone(), face, landmarks: None, albedo: None };
+        let r = evaluate_geometry(
+            &gt,
+            &Prediction { mesh: m.clone(), landmarks: None, albedo: None },
+            &EvalOptions::default(),
+        )
+        .unwrap();
+        assert!(r.report.mean_mm < 0.05, "{:?}", r.report);
+        // A rigidly moved copy: ICP must bring it back (error ≪ the 5 mm shift).
+        let mut moved = m.clone();
+        moved.scale_translate(1.0, [0.004, -0.003, 0.002]);
+        let r =
+            evaluate_geometry(&gt, &Prediction { mesh: moved, landmarks: None, albedo: None }, &EvalOptions::default())
+                .unwrap();
+        assert!(r.report.mean_mm < 0.3, "{:?}", r.report);
+        // A 2 mm larger sphere: ICP slides the cap inside it; the curvature mismatch remains.
+        let big = sphere(24, 0.092);
+        let r =
+            evaluate_geometry(&gt, &Prediction { mesh: big, landmarks: None, albedo: None }, &EvalOptions::default())
+                .unwrap();
+        assert!(r.report.mean_mm > 0.3 && r.report.mean_mm < 2.5, "{:?}", r.report);
+    }
+
+    #[test]
+    fn stats_and_psnr() {
+        let s = Stats::of(&[1.0, 2.0, 3.0, f64::NAN]);
+        assert_eq!((s.mean_mm, s.median_mm, s.count), (2.0, 2.0, 3));
+        let a = Image::new(4, 4, 3, 0.5f32);
+        let mut b = a.clone();
+        b.set(0, 0, 0, 0.6);
+        let mask = Image::new(4, 4, 1, 255u8);
+        assert!(albedo_psnr(&a, &a, &mask).unwrap() > 100.0);
+        let p = albedo_psnr(&a, &b, &mask).unwrap();
+        assert!(p > 20.0 && p < 60.0, "{p}");
+    }
+}

@@ -1,0 +1,182 @@
+//! Face regions on the ground-truth geometry.
+//!
+//! **Face crop of an external mesh** (NoW-like): the vertices within 95 mm of the nose
+//! tip and in front of the ears. The nose tip is the most +Z vertex (head frame: +Z
+//! out of the face) among those within ±4 cm of the mesh's x-centre; the ear plane is
+//! the mean z of the 1 % of vertices with the largest |x − x_centre| (the widest part
+//! of a head is at the ears); "in front" means z above it.
+//!
+//! **REALY-style regions** (nose, mouth, forehead, cheek), defined in a face frame
+//! centred on the nose tip. With 68 iBUG landmarks (0-based, `L[i]`) the frame's x
+//! axis runs from L36 to L45 (outer eye corners), y up from the mouth to the eyes,
+//! and with `iod = |L45 − L36|`:
+//! - nose: y from L33 − 0.04·iod up to L27; |x| ≤ half the nostril width (L31–L35)
+//!   + 0.03·iod below L31, 0.6 × that above;
+//! - mouth: the box of L48–L59 grown by 0.06·iod;
+//! - forehead: y from the highest brow point (L17–L26) + 0.1·iod to + 0.6·iod, x
+//!   within the brows' outer ends (L17, L26);
+//! - cheek: y from the mouth corners (L48, L54) to the lower eyelids (L40, L41,
+//!   L46, L47) − 0.1·iod; |x| from the nostril edge + 0.1·iod to the outer eye corner.
+//!
+//! Without landmarks, the same boxes in millimetres for an average adult
+//! (iod = 90 mm), relative to the nose tip: nose |x| < 18, −15 < y < 45; mouth
+//! |x| < 28, −55 < y < −18; forehead |x| < 45, 60 < y < 100; cheek 22 < |x| < 60,
+//! −40 < y < 15. All regions are intersected with the face region.
+
+/// Vertex indices of the four regions.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Regions {
+    pub nose: Vec<u32>,
+    pub mouth: Vec<u32>,
+    pub forehead: Vec<u32>,
+    pub cheek: Vec<u32>,
+}
+
+type V3 = [f64; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn norm(a: V3) -> f64 {
+    dot(a, a).sqrt()
+}
+fn scale(a: V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+/// The nose tip of a head mesh in the head frame (see module doc).
+pub fn nose_tip(positions: &[[f32; 3]]) -> Option<V3> {
+    if positions.is_empty() {
+        return None;
+    }
+    let (lo, hi) = positions.iter().fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(mut lo, mut hi), p| {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a] as f64);
+            hi[a] = hi[a].max(p[a] as f64);
+        }
+        (lo, hi)
+    });
+    let xc = 0.5 * (lo[0] + hi[0]);
+    positions
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .filter(|p| (p[0] - xc).abs() < 0.04)
+        .max_by(|a, b| a[2].total_cmp(&b[2]))
+}
+
+/// The NoW-like face crop of an external mesh: indices within `radius_m` (0.095) of
+/// the nose tip and in front of the ear plane.
+pub fn external_face_region(positions: &[[f32; 3]], radius_m: f64) -> Vec<u32> {
+    let Some(tip) = nose_tip(positions) else { return vec![] };
+    let (lo, hi) = positions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0] as f64), hi.max(p[0] as f64)));
+    let xc = 0.5 * (lo + hi);
+    let mut by_width: Vec<(f64, f64)> = positions.iter().map(|p| ((p[0] as f64 - xc).abs(), p[2] as f64)).collect();
+    by_width.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let k = (positions.len() / 100).max(1);
+    let ear_z = by_width[..k].iter().map(|v| v.1).sum::<f64>() / k as f64;
+    positions
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| {
+            let q = [p[0] as f64, p[1] as f64, p[2] as f64];
+            norm(sub(q, tip)) <= radius_m && q[2] > ear_z
+        })
+        .map(|(i, _)| i as u32)
+        .collect()
+}
+
+/// The four regions (module doc), restricted to `face` (vertex indices).
+pub fn define_regions(positions: &[[f32; 3]], face: &[u32], landmarks: Option<&[V3]>) -> Regions {
+    let lm = landmarks.filter(|l| l.len() >= 68);
+    // Face frame.
+    let (origin, ex, ey, ez, u) = match lm {
+        Some(l) => {
+            let mut ex = sub(l[45], l[36]);
+            let iod = norm(ex).max(1e-6);
+            ex = scale(ex, 1.0 / iod);
+            let eye_c = scale([l[36][0] + l[45][0], l[36][1] + l[45][1], l[36][2] + l[45][2]], 0.5);
+            let mouth_c = scale([l[48][0] + l[54][0], l[48][1] + l[54][1], l[48][2] + l[54][2]], 0.5);
+            let mut ey = sub(eye_c, mouth_c);
+            ey = sub(ey, scale(ex, dot(ey, ex)));
+            let ny = norm(ey).max(1e-9);
+            ey = scale(ey, 1.0 / ny);
+            let ez = cross(ex, ey);
+            (l[30], ex, ey, ez, iod)
+        }
+        None => {
+            let tip = nose_tip(positions).unwrap_or([0.0; 3]);
+            (tip, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], 0.090)
+        }
+    };
+    let local = |p: V3| {
+        let d = sub(p, origin);
+        [dot(d, ex), dot(d, ey), dot(d, ez)]
+    };
+    let mut r = Regions::default();
+    match lm {
+        Some(l) => {
+            let ll: Vec<V3> = l.iter().map(|&p| local(p)).collect();
+            let nose_half = 0.5 * (ll[35][0] - ll[31][0]).abs() + 0.03 * u;
+            let nose_x0 = 0.5 * (ll[31][0] + ll[35][0]);
+            let nose_ylo = ll[33][1] - 0.04 * u;
+            let nose_yhi = ll[27][1];
+            let y31 = ll[31][1].max(ll[35][1]);
+            let (mut mx0, mut mx1, mut my0, mut my1) =
+                (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+            for p in &ll[48..60] {
+                mx0 = mx0.min(p[0]);
+                mx1 = mx1.max(p[0]);
+                my0 = my0.min(p[1]);
+                my1 = my1.max(p[1]);
+            }
+            let g = 0.06 * u;
+            let brow_y = ll[17..27].iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+            let (bx0, bx1) = (ll[17][0].min(ll[26][0]), ll[17][0].max(ll[26][0]));
+            let cheek_ylo = 0.5 * (ll[48][1] + ll[54][1]);
+            let lid = [40, 41, 46, 47].iter().map(|&i| ll[i][1]).fold(f64::INFINITY, f64::min);
+            let cheek_yhi = lid - 0.1 * u;
+            let cheek_in = nose_half + 0.1 * u - 0.03 * u;
+            let cheek_out = 0.5 * (ll[45][0] - ll[36][0]).abs();
+            for &v in face {
+                let Some(p) = positions.get(v as usize) else { continue };
+                let q = local([p[0] as f64, p[1] as f64, p[2] as f64]);
+                let (x, y) = (q[0], q[1]);
+                let half = if y > y31 { 0.6 * nose_half } else { nose_half };
+                if y >= nose_ylo && y <= nose_yhi && (x - nose_x0).abs() <= half {
+                    r.nose.push(v);
+                } else if x >= mx0 - g && x <= mx1 + g && y >= my0 - g && y <= my1 + g {
+                    r.mouth.push(v);
+                } else if y >= brow_y + 0.1 * u && y <= brow_y + 0.6 * u && x >= bx0 && x <= bx1 {
+                    r.forehead.push(v);
+                } else if y >= cheek_ylo && y <= cheek_yhi && x.abs() >= cheek_in && x.abs() <= cheek_out {
+                    r.cheek.push(v);
+                }
+            }
+        }
+        None => {
+            for &v in face {
+                let Some(p) = positions.get(v as usize) else { continue };
+                let q = local([p[0] as f64, p[1] as f64, p[2] as f64]);
+                let (x, y) = (q[0] * 1000.0, q[1] * 1000.0);
+                if x.abs() < 18.0 && y > -15.0 && y < 45.0 {
+                    r.nose.push(v);
+                } else if x.abs() < 28.0 && y > -55.0 && y < -18.0 {
+                    r.mouth.push(v);
+                } else if x.abs() < 45.0 && y > 60.0 && y < 100.0 {
+                    r.forehead.push(v);
+                } else if x.abs() > 22.0 && x.abs() < 60.0 && y > -40.0 && y < 15.0 {
+                    r.cheek.push(v);
+                }
+            }
+        }
+    }
+    r
+}
