@@ -26,10 +26,19 @@ pub mod file;
 pub mod model;
 
 pub use error::{Mat5Error, MorphError, Result};
+pub use file::LoadOptions;
 pub use model::{
-    AccessoryMesh, Accessories, AlbedoModel, Buffer, ColourEncoding, Expression, Eyeball, LandmarkEmbedding,
+    Accessories, AccessoryMesh, AlbedoModel, Buffer, ColourEncoding, Expression, Eyeball, LandmarkEmbedding,
     LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, ShapeBasis, SurfacePoint, Topology, UvLabelMap,
     VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
 };
-pub use file::LoadOptions;
 
+// Default-model construction (morph-builder).
+pub mod albedo;
+pub mod augment;
+pub mod default_model;
+pub mod embedding;
+pub mod makehuman;
+pub mod pca;
+pub mod population;
+pub mod subdivide;
