@@ -10,6 +10,7 @@
 //! ```
 
 pub mod descriptor;
+pub mod detect;
 pub mod dlib;
 pub mod error;
 

@@ -1,0 +1,54 @@
+//! The CNN detector against dlib's own output (tests/reference/*.json, written by
+//! tools/dlib_reference.sh): same count, IoU >= 0.9, for upsample 0 and 1.
+#![allow(clippy::unwrap_used)]
+mod common;
+
+use hifihead_face::detect::{DRect, FaceDetector};
+
+fn drect(b: &[i64]) -> DRect {
+    DRect { left: b[0] as f64, top: b[1] as f64, right: b[2] as f64, bottom: b[3] as f64 }
+}
+
+fn check(name: &str, upsamples: &[u32]) {
+    let Some(model) = common::dlib_model("mmod_human_face_detector") else {
+        return;
+    };
+    let Some(reference) = common::reference(name) else {
+        return;
+    };
+    let Some(img) = common::reference_image(&reference) else {
+        return;
+    };
+    let det = FaceDetector::open(&model).unwrap();
+    for &up in upsamples {
+        let t = std::time::Instant::now();
+        let ours = det.detect(&img, up).unwrap();
+        eprintln!("{name} upsample {up}: {:?} in {:?}", ours, t.elapsed());
+        let theirs = reference["detections"][up.to_string()].as_array().unwrap();
+        assert_eq!(ours.len(), theirs.len(), "{name} upsample {up}: count");
+        for (o, t) in ours.iter().zip(theirs) {
+            let tb: Vec<i64> = t["box"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
+            let iou = drect(&o.rect).iou(&drect(&tb));
+            let ts = t["score"].as_f64().unwrap();
+            eprintln!("  ours {:?} {:.4} dlib {:?} {:.4} IoU {:.3}", o.rect, o.score, tb, ts, iou);
+            assert!(iou >= 0.9, "{name} upsample {up}: IoU {iou}");
+            assert!((o.score as f64 - ts).abs() < 0.02, "{name}: score {} vs {ts}", o.score);
+        }
+    }
+}
+
+#[test]
+fn iphone_frame_upsample_0_and_1() {
+    check("iphone_frame", &[0, 1]);
+}
+
+#[test]
+fn astronaut_upsample_0() {
+    check("astronaut", &[0]);
+}
+
+#[test]
+#[ignore = "slow in the dev profile (1026x1025 pyramid): run with --release --ignored"]
+fn astronaut_upsample_1() {
+    check("astronaut", &[1]);
+}
