@@ -9,6 +9,7 @@
 //! # Ok::<(), hifihead_face::FaceError>(())
 //! ```
 
+pub mod chip;
 pub mod descriptor;
 pub mod detect;
 pub mod dlib;

@@ -129,3 +129,44 @@ fn f32_matches_f64() {
     let cos = hifihead_face::descriptor::cosine(&a, &o32);
     assert!(cos > 0.999999, "cosine f32 vs f64 {cos}");
 }
+
+/// End to end in f64: image → bilinear chip (dlib's 5-point alignment) → network →
+/// ‖f − t‖, against a central difference along a random image direction.
+#[test]
+fn image_gradient_through_chip_matches_central_difference() {
+    use hifihead_face::chip::face_chip_map;
+    let net = random_network::<f64>(21);
+    let (w, h) = (160usize, 150usize);
+    let mut r = RandomParams::new(8);
+    let image: Vec<f64> = (0..w * h * 3).map(|_| 127.5 + 127.5 * r.uniform()).collect();
+    // Eye corners (subject's left eye outer/inner, right eye outer/inner) and nose base.
+    let lm = [[112.0, 62.0], [92.0, 63.0], [44.0, 60.0], [64.0, 62.0], [79.0, 98.0]];
+    let map = face_chip_map(&lm, w, h).unwrap();
+    let target = rnd_vec(&mut r, DESCRIPTOR_LEN, 0.3);
+    let dist = |img: &[f64]| {
+        let chip = map.forward_slice(img, 3);
+        let tr = net.forward(net.input_tensor(&chip, CHIP_SIZE, CHIP_SIZE)).unwrap();
+        let d: Vec<f64> = tr.output().data.iter().zip(&target).map(|(a, b)| a - b).collect();
+        (d.iter().map(|v| v * v).sum::<f64>().sqrt(), d, tr)
+    };
+    let (l0, diff, tr) = dist(&image);
+    let dy = Tensor { c: DESCRIPTOR_LEN, h: 1, w: 1, data: diff.iter().map(|v| v / l0).collect() };
+    let g_chip = net.input_gradient(&net.backward(&tr, &dy));
+    let mut g_img = vec![0.0; image.len()];
+    map.backward_slice(&g_chip, 3, &mut g_img);
+    // Only pixels under the chip get a gradient.
+    assert!(g_img.iter().any(|&v| v != 0.0));
+    assert_eq!(g_img[0], 0.0);
+    // Direction: random plus the gradient's own direction (same length), so that
+    // ⟨∇L, v⟩ is not a near-cancelling sum of ±terms.
+    let mut v = rnd_vec(&mut r, image.len(), 1.0);
+    let (nv, ng) = (v.iter().map(|x| x * x).sum::<f64>().sqrt(), g_img.iter().map(|x| x * x).sum::<f64>().sqrt());
+    v.iter_mut().zip(&g_img).for_each(|(a, b)| *a += b * nv / ng);
+    // Kink crossings again (see above): h = 1e-7 on pixel values of ~100; the distance is
+    // smooth away from 0. Relative tolerance 1e-5.
+    let step = 1e-7;
+    let shifted = |s: f64| image.iter().zip(&v).map(|(a, b)| a + s * b).collect::<Vec<_>>();
+    let fd = (dist(&shifted(step)).0 - dist(&shifted(-step)).0) / (2.0 * step);
+    let an: f64 = g_img.iter().zip(&v).map(|(a, b)| a * b).sum();
+    assert!((fd - an).abs() <= 1e-5 * an.abs().max(1e-6), "fd {fd} vs analytic {an}");
+}

@@ -204,6 +204,30 @@ impl FaceDescriptor {
     }
 }
 
+impl FaceDescriptor {
+    /// End to end: the chip of `image` (interleaved RGB, dlib units 0..255) for the
+    /// 68 or 5 `landmarks`, its descriptor distance to `target`, and the gradient of that
+    /// distance on the full image (through the bilinear chip sampling).
+    pub fn image_distance_gradient(
+        &self,
+        image: &Image<f32>,
+        landmarks: &[[f64; 2]],
+        target: &[f32],
+    ) -> Result<(f32, Image<f32>)> {
+        let map = crate::chip::face_chip_map(landmarks, image.width(), image.height())?;
+        let chip = map.extract(image)?;
+        let (d, g_chip) = self.distance_gradient(&chip, target)?;
+        Ok((d, map.backward(&g_chip)?))
+    }
+
+    /// The descriptor of the face with these 68 or 5 landmarks in `image` (dlib's
+    /// `compute_face_descriptor(img, shape, 0, 0.25)`).
+    pub fn compute_from_image(&self, image: &Image<f32>, landmarks: &[[f64; 2]]) -> Result<Descriptor> {
+        let map = crate::chip::face_chip_map(landmarks, image.width(), image.height())?;
+        self.compute(&map.extract(image)?)
+    }
+}
+
 /// Euclidean distance of two descriptors (dlib: same person below ≈ 0.6).
 pub fn distance(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()

@@ -1,0 +1,125 @@
+//! Agreement with dlib 20.0.1 (reference JSON + chips written by tools/dlib_reference.py):
+//! chip geometry, chip pixels, descriptors (cosine ≥ 0.9999).
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+
+use hifihead_assets::{dlib_model_or_skip, DlibModel};
+use hifihead_core::Image;
+use hifihead_face::chip::{face_chip_map, ChipDetails};
+use hifihead_face::descriptor::{cosine, FaceDescriptor};
+
+fn dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
+}
+
+/// An 8-bit RGB file as f32 in dlib units (0..255, no colour conversion).
+fn read_rgb8(path: &Path) -> Option<Image<f32>> {
+    let img = image::open(path).ok()?.to_rgb8();
+    let (w, h) = img.dimensions();
+    Image::from_vec(w as usize, h as usize, 3, img.into_raw().into_iter().map(f32::from).collect()).ok()
+}
+
+struct Case {
+    json: serde_json::Value,
+    image: Image<f32>,
+}
+
+fn cases() -> Vec<Case> {
+    let mut out = Vec::new();
+    for name in ["astronaut", "iphone_frame"] {
+        let jp = dir().join("reference").join(format!("{name}.json"));
+        let Ok(text) = std::fs::read_to_string(&jp) else {
+            eprintln!("skipping {name}: {} absent (run tools/dlib_reference.sh)", jp.display());
+            continue;
+        };
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        // "image" is relative to the repository root.
+        let ip = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(json["image"].as_str().unwrap());
+        let Some(image) = read_rgb8(&ip) else {
+            eprintln!("skipping {name}: image {} absent", ip.display());
+            continue;
+        };
+        out.push(Case { json, image });
+    }
+    out
+}
+
+fn points(v: &serde_json::Value) -> Vec<[f64; 2]> {
+    v.as_array().unwrap().iter().map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]).collect()
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f32> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect()
+}
+
+/// dlib's landmarks for the descriptor's box (the JSON keeps them per box).
+fn landmarks_for(case: &Case, b: &serde_json::Value) -> Vec<[f64; 2]> {
+    let l = case.json["landmarks"].as_array().unwrap().iter().find(|l| &l["box"] == b).unwrap();
+    points(&l["landmarks68"])
+}
+
+#[test]
+fn chip_details_match_dlib() {
+    for case in cases() {
+        for d in case.json["descriptors"].as_array().unwrap() {
+            let lm = landmarks_for(&case, &d["box"]);
+            let det = ChipDetails::from_landmarks(&lm, 150, 0.25).unwrap();
+            let want: Vec<f64> = d["chip_rect"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            // dlib computes in double from the same (float-printed) landmarks: 1e-6 px.
+            for k in 0..4 {
+                assert!((det.rect[k] - want[k]).abs() < 1e-6, "rect {:?} vs {want:?}", det.rect);
+            }
+            assert!((det.angle - d["chip_angle"].as_f64().unwrap()).abs() < 1e-9);
+            assert!(!det.needs_pyramid());
+        }
+    }
+}
+
+#[test]
+fn chip_pixels_match_dlib() {
+    for case in cases() {
+        for d in case.json["descriptors"].as_array().unwrap() {
+            let lm = landmarks_for(&case, &d["box"]);
+            let map = face_chip_map(&lm, case.image.width(), case.image.height()).unwrap();
+            let ours = map.extract(&case.image).unwrap();
+            let theirs = read_rgb8(&dir().join("reference").join(d["chip_png"].as_str().unwrap())).unwrap();
+            // dlib truncates the bilinear sample to an 8-bit pixel (mean difference 0.5 on
+            // the PNG), so ours, the exact float, is within 1 of dlib's. A JPEG is decoded
+            // by PIL's libjpeg there and by the `image` crate here: pixels differ by a few
+            // levels before sampling (seen: max 3.5, mean 0.7), hence 4 / 1 for JPEGs.
+            let jpeg = case.json["image"].as_str().unwrap().ends_with(".jpg");
+            let (max_tol, mean_tol) = if jpeg { (4.0, 1.0) } else { (1.0, 0.6) };
+            let diffs: Vec<f32> = ours.data().iter().zip(theirs.data()).map(|(a, b)| (a - b).abs()).collect();
+            let worst = diffs.iter().fold(0.0f32, |a, &b| a.max(b));
+            let mean = diffs.iter().sum::<f32>() / diffs.len() as f32;
+            eprintln!("{}: chip vs dlib: max {worst}, mean {mean}", case.json["image"]);
+            assert!(worst <= max_tol && mean <= mean_tol, "chip differs from dlib's by {worst} (mean {mean})");
+        }
+    }
+}
+
+#[test]
+fn descriptors_match_dlib() {
+    let Some(path) = dlib_model_or_skip(DlibModel::FaceRecognition) else { return };
+    let fd = FaceDescriptor::load(path).unwrap();
+    let mut n = 0;
+    for case in cases() {
+        for d in case.json["descriptors"].as_array().unwrap() {
+            // Same chip (dlib's own 8-bit chip) → same descriptor.
+            let chip = read_rgb8(&dir().join("reference").join(d["chip_png"].as_str().unwrap())).unwrap();
+            let ours = fd.compute(&chip).unwrap();
+            let c = cosine(&ours, &floats(&d["descriptor_of_chip"]));
+            eprintln!("{}: cosine(chip descriptor) = {c:.8}", case.json["image"]);
+            assert!(c >= 0.9999, "cosine {c}");
+            // Whole pipeline from dlib's landmarks: our float chip vs dlib's 8-bit one.
+            let lm = landmarks_for(&case, &d["box"]);
+            let ours = fd.compute_from_image(&case.image, &lm).unwrap();
+            let c = cosine(&ours, &floats(&d["descriptor68"]));
+            eprintln!("{}: cosine(image+landmarks descriptor) = {c:.8}", case.json["image"]);
+            assert!(c >= 0.9999, "cosine {c}");
+            n += 1;
+        }
+    }
+    eprintln!("{n} faces compared");
+}
