@@ -42,6 +42,7 @@ use safetensors::tensor::{SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MorphError, Result};
+use crate::model::SharedBytes;
 use crate::model::*;
 use hifihead_core::TriMesh;
 
@@ -279,8 +280,16 @@ impl MorphableModel {
         // SAFETY: the map is read-only; model files are replaced by rename (never
         // modified in place) by `save`, so the mapped bytes do not change under us.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| MorphError::io(path, e))?;
-        let map = Arc::new(map);
-        decode(path, map, opts)
+        decode(path, Arc::new(map), opts)
+    }
+
+    /// Decodes a model file held in memory (`label` names it in errors). Large
+    /// tensors borrow from `bytes` when aligned.
+    pub fn from_bytes(bytes: Vec<u8>, label: &Path, opts: LoadOptions) -> Result<Self> {
+        if bytes.len() < 16 {
+            return Err(MorphError::corrupt(label, format!("{} bytes, too short for a model file", bytes.len())));
+        }
+        decode(label, Arc::new(bytes), opts)
     }
 }
 
@@ -351,7 +360,7 @@ struct In<'a> {
     path: &'a Path,
     st: SafeTensors<'a>,
     base: usize,
-    map: &'a Arc<memmap2::Mmap>,
+    map: &'a SharedBytes,
 }
 
 impl<'a> In<'a> {
@@ -382,7 +391,7 @@ impl<'a> In<'a> {
     /// A buffer borrowing the map when aligned and little-endian, else a copy.
     fn buffer<T: bytemuck::Pod>(&self, v: &TensorView<'a>) -> Buffer<T> {
         let data = v.data();
-        let start = data.as_ptr() as usize - self.map.as_ptr() as usize;
+        let start = data.as_ptr() as usize - (**self.map).as_ref().as_ptr() as usize;
         debug_assert!(start >= self.base);
         if cfg!(target_endian = "little") {
             if let Some(b) = Buffer::mapped(self.map.clone(), start..start + data.len()) {
@@ -411,8 +420,8 @@ fn vec_of<T: bytemuck::Pod>(v: Option<&TensorView<'_>>) -> Vec<T> {
     v.map(|v| copy_le(v.data())).unwrap_or_default()
 }
 
-fn decode(path: &Path, map: Arc<memmap2::Mmap>, opts: LoadOptions) -> Result<MorphableModel> {
-    let bytes: &[u8] = &map;
+fn decode(path: &Path, map: SharedBytes, opts: LoadOptions) -> Result<MorphableModel> {
+    let bytes: &[u8] = (*map).as_ref();
     let (hlen, meta) = SafeTensors::read_metadata(bytes)
         .map_err(|e| MorphError::corrupt(path, format!("safetensors header: {e:?}")))?;
     let st = SafeTensors::deserialize(bytes).map_err(|e| MorphError::corrupt(path, format!("safetensors: {e:?}")))?;
@@ -579,7 +588,7 @@ fn split_csr(path: &Path, what: &str, offs: &[u32], all: &[u32]) -> Result<Vec<V
     }
     let mut lines = Vec::with_capacity(offs.len().saturating_sub(1));
     for w in offs.windows(2) {
-        if w[1] < w[0] {
+        if w[1] < w[0] || w[1] as usize > all.len() {
             return Err(bad());
         }
         lines.push(all[w[0] as usize..w[1] as usize].to_vec());

@@ -23,6 +23,7 @@
 
 pub mod error;
 pub mod file;
+pub mod mat5;
 pub mod model;
 
 pub use error::{Mat5Error, MorphError, Result};

@@ -118,9 +118,12 @@ pub struct Buffer<T: bytemuck::Pod> {
     inner: BufInner<T>,
 }
 
+/// Bytes that a mapped [`Buffer`] borrows from (a memory map, or a byte vector).
+pub(crate) type SharedBytes = Arc<dyn AsRef<[u8]> + Send + Sync>;
+
 enum BufInner<T> {
     Owned(Vec<T>),
-    Mapped { map: Arc<memmap2::Mmap>, range: Range<usize> },
+    Mapped { map: SharedBytes, range: Range<usize> },
 }
 
 impl<T: bytemuck::Pod> Buffer<T> {
@@ -131,8 +134,8 @@ impl<T: bytemuck::Pod> Buffer<T> {
 
     /// A view of `map[range]`; `None` unless the range is in bounds, its length a
     /// multiple of `size_of::<T>()` and its start aligned for `T` (then callers copy).
-    pub(crate) fn mapped(map: Arc<memmap2::Mmap>, range: Range<usize>) -> Option<Self> {
-        let bytes = map.get(range.clone())?;
+    pub(crate) fn mapped(map: SharedBytes, range: Range<usize>) -> Option<Self> {
+        let bytes = (*map).as_ref().get(range.clone())?;
         bytemuck::try_cast_slice::<u8, T>(bytes).ok()?;
         Some(Buffer { inner: BufInner::Mapped { map, range } })
     }
@@ -169,7 +172,7 @@ impl<T: bytemuck::Pod> Deref for Buffer<T> {
         match &self.inner {
             BufInner::Owned(v) => v,
             // Checked in `mapped`: in bounds, aligned and of whole elements.
-            BufInner::Mapped { map, range } => bytemuck::cast_slice(&map[range.clone()]),
+            BufInner::Mapped { map, range } => bytemuck::cast_slice(&(**map).as_ref()[range.clone()]),
         }
     }
 }

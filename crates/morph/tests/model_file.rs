@@ -185,3 +185,39 @@ fn other_files_are_rejected() {
     }
     assert!(matches!(MorphableModel::load(&dir.path().join("missing")), Err(MorphError::Io { .. })));
 }
+
+/// Seeded random mutations and random tails of a valid file never panic.
+#[test]
+fn random_bytes_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, _, bytes) = saved_toy(dir.path());
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let label = std::path::Path::new("<random>");
+    for i in 0..400 {
+        let mut b = bytes.clone();
+        if i % 4 == 0 {
+            let cut = (next() as usize) % b.len();
+            b.truncate(cut);
+            b.extend((0..(next() % 64)).map(|_| next() as u8));
+        }
+        for _ in 0..(1 + next() % 6) {
+            let at = (next() as usize) % b.len().max(1);
+            if at < b.len() {
+                b[at] = next() as u8;
+            }
+        }
+        for verify in [true, false] {
+            let _ =
+                MorphableModel::from_bytes(b.clone(), label, hifihead_morph::LoadOptions { verify_checksums: verify });
+        }
+    }
+    // An in-memory copy of a valid file decodes to the same model.
+    let m = MorphableModel::from_bytes(bytes, label, Default::default()).unwrap();
+    assert_eq!(m, MorphableModel::toy());
+}
