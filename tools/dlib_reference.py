@@ -15,6 +15,7 @@ Models come from $HIFIHEAD_HOME/dlib (default ~/.cache/hifihead/dlib), as instal
 `hifihead setup`. Images: the committed crates/face/tests/data/astronaut.png and, when
 present, ../shared/data/iphone-truedepth-frame/image_0.jpg (read in place, not copied).
 """
+import hashlib
 import json
 import os
 import sys
@@ -59,6 +60,9 @@ def main():
             "image": os.path.relpath(path, ROOT),
             "width": int(img.shape[1]),
             "height": int(img.shape[0]),
+            # JPEG decoders differ by a few grey levels: tests are strict only when
+            # their decoded pixels have this hash (always for PNG).
+            "pixels_sha256": hashlib.sha256(np.ascontiguousarray(img).tobytes()).hexdigest(),
             "detections": {},
             "landmarks": [],
             "descriptors": [],

@@ -14,5 +14,6 @@ pub mod descriptor;
 pub mod detect;
 pub mod dlib;
 pub mod error;
+pub mod shape;
 
 pub use error::{FaceError, FormatProblem};

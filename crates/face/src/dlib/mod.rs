@@ -8,3 +8,4 @@
 
 pub mod dnn;
 pub mod ser;
+pub mod shape_predictor;

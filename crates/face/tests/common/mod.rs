@@ -7,9 +7,7 @@ use std::path::PathBuf;
 /// possible), or None with a message saying the test is skipped.
 pub fn dlib_model(name: &str) -> Option<PathBuf> {
     use hifihead_assets::DlibModel;
-    let model = DlibModel::ALL
-        .into_iter()
-        .find(|m| m.file_name() == format!("{name}.dat"))?;
+    let model = DlibModel::ALL.into_iter().find(|m| m.file_name() == format!("{name}.dat"))?;
     hifihead_assets::dlib_model_or_skip(model)
 }
 
@@ -51,4 +49,19 @@ pub fn reference_image(reference: &serde_json::Value) -> Option<hifihead_core::I
         return None;
     }
     hifihead_core::io::read_rgb8(&p).ok()
+}
+
+/// Whether our decoded pixels are exactly those dlib's reference was computed on (JPEG
+/// decoders differ by a few grey levels; the agreement tests are strict only then).
+pub fn same_pixels(reference: &serde_json::Value, img: &hifihead_core::Image<u8>) -> bool {
+    use sha2::Digest;
+    let ours = format!("{:x}", sha2::Sha256::digest(img.data()));
+    let same = reference["pixels_sha256"].as_str() == Some(ours.as_str());
+    if !same {
+        eprintln!(
+            "NOTE: decoded pixels of {} differ from the reference decoder's: loose tolerances",
+            reference["image"]
+        );
+    }
+    same
 }
