@@ -14,6 +14,9 @@ pub mod descriptor;
 pub mod detect;
 pub mod dlib;
 pub mod error;
+pub mod openness;
+pub mod pose;
 pub mod shape;
+pub mod track;
 
 pub use error::{FaceError, FormatProblem};
