@@ -23,6 +23,7 @@
 
 pub mod error;
 pub mod file;
+pub mod import;
 pub mod mat5;
 pub mod model;
 
@@ -37,6 +38,7 @@ pub use model::{
 // Default-model construction (morph-builder).
 pub mod albedo;
 pub mod augment;
+pub mod capacity;
 pub mod default_model;
 pub mod embedding;
 pub mod makehuman;
