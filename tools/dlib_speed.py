@@ -3,7 +3,7 @@
 crates/face's benches). Prints one JSON object on stdout (milliseconds, median of runs).
 
 Usage: tools/dlib_reference.sh --speed [--runs N]
-Images: the 640x480 bench image (astronaut.png resized to 640x480, as the Rust bench does).
+Image: crates/face/tests/data/astronaut_640x480.png (astronaut.png resized), as the Rust benches.
 """
 import json
 import os
@@ -32,8 +32,7 @@ def timeit(f, runs):
 
 def main():
     runs = int(sys.argv[sys.argv.index("--runs") + 1]) if "--runs" in sys.argv else 3
-    img = Image.open(ROOT / "crates/face/tests/data/astronaut.png").convert("RGB")
-    img640 = np.array(img.resize((640, 480), Image.BILINEAR))
+    img640 = np.array(Image.open(ROOT / "crates/face/tests/data/astronaut_640x480.png").convert("RGB"))
     det = dlib.cnn_face_detection_model_v1(str(MODELS / "mmod_human_face_detector.dat"))
     sp68 = dlib.shape_predictor(str(MODELS / "shape_predictor_68_face_landmarks.dat"))
     rec = dlib.face_recognition_model_v1(str(MODELS / "dlib_face_recognition_resnet_model_v1.dat"))
@@ -42,7 +41,7 @@ def main():
     shape = sp68(img640, box)
     res = {
         "dlib_version": dlib.__version__,
-        "image": "astronaut.png resized to 640x480",
+        "image": "astronaut_640x480.png",
         "detector_ms_upsample0": timeit(lambda: det(img640, 0), runs),
         "landmarks68_ms": timeit(lambda: [sp68(img640, box) for _ in range(100)], runs) / 100.0,
         "descriptor_ms": timeit(lambda: rec.compute_face_descriptor(img640, shape, 0, 0.25), runs),
