@@ -2,6 +2,10 @@
 //! `cargo run -p hifihead-render --example pictures --release -- OUT_DIR`.
 
 use hifihead_core::{io::write_srgb, sh, Camera, Image, Pose};
+use hifihead_render::preview::{
+    contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
+};
+use hifihead_render::uv::{rasterize_uv, UvOptions};
 use hifihead_render::{render, shapes, Albedo, Outputs, RenderOptions, Scene, View};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -41,5 +45,53 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         write_srgb(out.join(format!("depth_y{yaw}_p{pitch}.png")), &d)?;
         println!("yaw {yaw} pitch {pitch}: {} px covered, depth {lo:.3}..{hi:.3} m", f.covered());
     }
+    // Preview: a texture with stripes and a normal map of bumps baked through the UV raster.
+    let (tw, th) = (512, 512);
+    let uvmap = rasterize_uv(&mesh, tw, th, &UvOptions::default())?;
+    let mut albedo_tex = Image::new(tw, th, 3, 0.0f32);
+    let mut normal_tex = Image::new(tw, th, 3, 0.5f32);
+    for y in 0..th {
+        for x in 0..tw {
+            let p = uvmap.position.pixel(x, y);
+            let stripe = if ((p[1] * 60.0).floor() as i32) % 2 == 0 { 1.0 } else { 0.85 };
+            albedo_tex.pixel_mut(x, y).copy_from_slice(&[0.62 * stripe, 0.42 * stripe, 0.33 * stripe]);
+            // Tangent-space bumps: a height field h = sin(a u) sin(b v), normal ∝ (−∂h/∂u, +∂h/∂v, 1)
+            // (+Y of the map points to the top of the texture, i.e. −v).
+            let (u, v) = ((x as f32 + 0.5) / tw as f32, (y as f32 + 0.5) / th as f32);
+            let (a, b) = (2.0 * std::f32::consts::PI * 40.0, 2.0 * std::f32::consts::PI * 20.0);
+            let k = 0.004;
+            let dhdu = k * a * (a * u).cos() * (b * v).sin();
+            let dhdv = k * b * (a * u).sin() * (b * v).cos();
+            let n = [-dhdu, dhdv, 1.0];
+            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            normal_tex.pixel_mut(x, y).copy_from_slice(&[
+                n[0] / l * 0.5 + 0.5,
+                n[1] / l * 0.5 + 0.5,
+                n[2] / l * 0.5 + 0.5,
+            ]);
+        }
+    }
+    write_srgb(out.join("uv_position.png"), &uvmap.position.map(|v| (v * 4.0 + 0.5).clamp(0.0, 1.0)))?;
+    let mut views = Vec::new();
+    for (yaw, pitch) in [(0.0, 0.0), (45.0, 0.0), (-90.0, 0.0), (180.0, 20.0)] {
+        let (cam, pose) = frame_camera(mesh.bounds().ok_or("empty")?, 320, yaw, pitch, 25.0);
+        let plain = PreviewMesh {
+            mesh: &mesh,
+            material: PreviewMaterial { base_colour_texture: Some(&albedo_tex), ..Default::default() },
+        };
+        let bumpy = PreviewMesh {
+            mesh: &mesh,
+            material: PreviewMaterial {
+                base_colour_texture: Some(&albedo_tex),
+                normal_texture: Some(&normal_tex),
+                roughness: 0.45,
+                f0: 0.04,
+                ..Default::default()
+            },
+        };
+        views.push(render_preview(&[plain], &cam, &pose, &PreviewOptions::default())?);
+        views.push(render_preview(&[bumpy], &cam, &pose, &PreviewOptions::default())?);
+    }
+    write_srgb(out.join("preview_sheet.png"), &contact_sheet(&views, 4, [0.0; 3]))?;
     Ok(())
 }
