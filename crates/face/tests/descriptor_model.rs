@@ -41,3 +41,42 @@ fn short(l: &Layer<f32>) -> String {
         other => format!("{other:?}"),
     }
 }
+
+#[test]
+fn inconsistent_networks_are_errors_not_panics() {
+    use hifihead_face::dlib::dnn::{self, LossLayer};
+    let Some(path) = dlib_model_or_skip(DlibModel::FaceRecognition) else { return };
+    let good = dnn::read_net(&path).unwrap();
+    // First conv, first affine, last conv, the fc (each clone is 22 MB: keep it short).
+    let convs: Vec<usize> = (0..good.layers.len()).filter(|&i| matches!(good.layers[i], dnn::Layer::Conv(_))).collect();
+    let aff = (0..good.layers.len()).find(|&i| matches!(good.layers[i], dnn::Layer::Affine(_))).unwrap();
+    let fc = (0..good.layers.len()).find(|&i| matches!(good.layers[i], dnn::Layer::Fc(_))).unwrap();
+    let mut n = 0;
+    for i in [convs[0], aff, convs[convs.len() - 1], fc] {
+        let mut bad = good.clone();
+        match &mut bad.layers[i] {
+            dnn::Layer::Conv(c) => {
+                c.weights.pop();
+            }
+            dnn::Layer::Affine(a) => {
+                a.gamma.pop();
+            }
+            dnn::Layer::Fc(f) => {
+                f.weights.truncate(10);
+            }
+            _ => continue,
+        }
+        assert!(FaceDescriptor::from_dnn(&bad).is_err(), "layer {i}");
+        n += 1;
+    }
+    assert_eq!(n, 4);
+    let mut wrong_loss = good.clone();
+    wrong_loss.loss = LossLayer::Mmod(match dnn::read_net(path.with_file_name("mmod_human_face_detector.dat")) {
+        Ok(d) => match d.loss {
+            LossLayer::Mmod(m) => m,
+            _ => return,
+        },
+        Err(_) => return,
+    });
+    assert!(FaceDescriptor::from_dnn(&wrong_loss).is_err());
+}

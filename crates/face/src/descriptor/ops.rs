@@ -209,12 +209,12 @@ impl<T: Real> Conv<T> {
 
     /// `y = W ⋆ x + b`. Returns `None` when `x` does not fit the layer.
     pub fn forward(&self, x: &Tensor<T>, scratch: &mut Vec<T>, threads: Threads) -> Option<Tensor<T>> {
-        if x.c != self.cin {
+        let k = self.k();
+        if x.c != self.cin || self.filters.len() != self.cout * k || self.bias.len() != self.cout {
             return None;
         }
         let (ho, wo) = self.win.out_dims(x.h, x.w)?;
         let n = ho * wo;
-        let k = self.k();
         scratch.resize(k * n, T::zero());
         im2col(x, &self.win, ho, wo, scratch);
         let mut y = Tensor::zeros(self.cout, ho, wo);
