@@ -60,6 +60,13 @@ fn main() {
             // --help and --version are successes; everything else is bad usage (exit 2).
             let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
+            // With --json, a usage error still prints exactly one JSON document.
+            if code != 0 && std::env::args().any(|a| a == "--json") {
+                let rendered = e.render().to_string();
+                let first = rendered.lines().next().unwrap_or("bad usage").trim_start_matches("error: ");
+                let doc = serde_json::json!({"error": first, "exit_code": code});
+                util::print_stdout(&doc.to_string());
+            }
             std::process::exit(code);
         }
     };

@@ -121,8 +121,29 @@ pub fn finish(result: CmdResult, ctx: &Ctx) -> i32 {
 }
 
 /// Writes one line to stdout; a closed pipe (`hifihead ... | head`) is not an error.
-fn print_stdout(text: &str) {
+pub fn print_stdout(text: &str) {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "{text}").and_then(|_| out.flush());
+}
+
+/// Exit 2 unless `path` exists (an unreadable input is bad usage, DESIGN §7).
+#[allow(dead_code)]
+pub fn require_input(path: &std::path::Path, what: &str) -> Result<(), CliError> {
+    match std::fs::metadata(path) {
+        Ok(_) => Ok(()),
+        Err(e) => Err(CliError::usage(anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))),
+    }
+}
+
+/// Exit 2 when the output folder exists and `--force` is not given (DESIGN §10).
+#[allow(dead_code)]
+pub fn check_output_dir(out: &std::path::Path, force: bool) -> Result<(), CliError> {
+    if out.exists() && !force {
+        return Err(CliError::usage(anyhow::anyhow!(
+            "output folder {} exists; pass --force to replace it",
+            out.display()
+        )));
+    }
+    Ok(())
 }

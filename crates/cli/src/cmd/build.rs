@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::util::{CliError, CmdResult, Ctx};
+use crate::util::{check_output_dir, require_input, CliError, CmdResult, Ctx};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -19,6 +19,11 @@ pub struct Args {
     pub force: bool,
 }
 
-pub fn run(_args: &Args, _ctx: &Ctx) -> CmdResult {
+pub fn run(args: &Args, _ctx: &Ctx) -> CmdResult {
+    require_input(&args.capture, "capture")?;
+    if let Some(m) = &args.model {
+        require_input(m, "model")?;
+    }
+    check_output_dir(&args.out, args.force)?;
     Err(CliError::not_implemented("build"))
 }

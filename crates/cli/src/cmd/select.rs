@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::util::{CliError, CmdResult, Ctx};
+use crate::util::{require_input, CliError, CmdResult, Ctx};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -10,6 +10,7 @@ pub struct Args {
     pub capture: PathBuf,
 }
 
-pub fn run(_args: &Args, _ctx: &Ctx) -> CmdResult {
+pub fn run(args: &Args, _ctx: &Ctx) -> CmdResult {
+    require_input(&args.capture, "capture")?;
     Err(CliError::not_implemented("selection"))
 }
