@@ -31,7 +31,7 @@ pub use error::{Mat5Error, MorphError, Result};
 pub use file::LoadOptions;
 pub use model::{
     Accessories, AccessoryMesh, AlbedoModel, Buffer, ColourEncoding, Expression, Eyeball, LandmarkEmbedding,
-    LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, ShapeBasis, SurfacePoint, Topology, UvLabelMap,
+    LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, SampleOptions, ShapeBasis, SurfacePoint, Topology, UvLabelMap,
     VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
 };
 

@@ -930,7 +930,7 @@ impl MorphableModel {
 
 impl MorphableModel {
     /// A small synthetic model with every part filled (an ellipsoidal "head" of
-    /// 218 vertices, 5 shape components, a 16² albedo, landmarks with jaw lines,
+    /// 210 vertices, 5 shape components, a 16² albedo, landmarks with jaw lines,
     /// all regions, the 52 ARKit names, eyes and one accessory mesh), for tests of
     /// code that consumes models. Deterministic.
     pub fn toy() -> MorphableModel {
@@ -1068,6 +1068,119 @@ impl MorphableModel {
     }
 }
 
+/// What to sample with [`MorphableModel::sample`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SampleOptions {
+    /// Seed of the standard-normal coefficients.
+    pub seed: u64,
+    /// The mean face (all coefficients 0) instead of a random one.
+    pub mean: bool,
+    /// Scale of the coefficients in standard deviations (1 = a typical face).
+    pub sigma: f32,
+    /// Expressions to add, `(name, weight)`.
+    pub expressions: Vec<(String, f32)>,
+}
+
+impl MorphableModel {
+    /// A face to look at: seeded coefficients (or the mean) plus expressions, as a
+    /// mesh with UVs and normals. Returns the mesh and the coefficients used.
+    pub fn sample(&self, opts: &SampleOptions) -> Result<(TriMesh, Vec<f32>)> {
+        let coeffs = if opts.mean {
+            vec![0.0; self.shape_components()]
+        } else {
+            self.sample_coefficients(opts.seed, opts.sigma)
+        };
+        let shape = self.shape(&coeffs);
+        let w: Vec<(&str, f32)> = opts.expressions.iter().map(|(n, w)| (n.as_str(), *w)).collect();
+        let shape = self.with_expression(&shape, &w)?;
+        Ok((self.to_trimesh(&shape), coeffs))
+    }
+
+    /// The summary that `hifihead model info --json` prints.
+    pub fn info_json(&self) -> serde_json::Value {
+        let eyes = |e: &Option<Eyeball>| e.map(|e| serde_json::json!({"centre": e.centre, "radius": e.radius}));
+        serde_json::json!({
+            "name": self.name,
+            "source": self.source.describe(),
+            "source_kind": self.source.kind(),
+            "source_detail": self.source,
+            "vertices": self.vertex_count(),
+            "triangles": self.triangle_count(),
+            "uvs": self.topology.uvs.len(),
+            "shape_components": self.shape_components(),
+            "shape_components_plain": self.shape_plain.as_ref().map(|p| p.components()),
+            "shape_sigma_mm": {
+                "first": self.shape.sigma.first().map(|s| s * 1000.0),
+                "last": self.shape.sigma.last().map(|s| s * 1000.0),
+            },
+            "albedo_components": self.albedo.as_ref().map_or(0, |a| a.basis.components()),
+            "albedo": self.albedo.as_ref().map(|a| serde_json::json!({
+                "size": a.size,
+                "texels": a.texel_count(),
+                "encoding": a.encoding,
+                "synthetic": a.synthetic,
+                "description": a.description,
+            })),
+            "landmarks": self.landmarks.points.len(),
+            "landmark_provenance": self.landmarks.provenance,
+            "jaw_candidate_lines": self.landmarks.jaw_candidates.iter().filter(|l| !l.is_empty()).count(),
+            "expressions": self.expressions.iter().map(|e| e.name.as_str()).collect::<Vec<_>>(),
+            "regions": self.regions.vertex.iter().map(|m| m.name.as_str()).collect::<Vec<_>>(),
+            "uv_regions": self.regions.uv.as_ref().map(|u| u.names.clone()).unwrap_or_default(),
+            "uv_size": self.uv_size(),
+            "accessories": {
+                "left_eye": eyes(&self.accessories.left_eye),
+                "right_eye": eyes(&self.accessories.right_eye),
+                "meshes": self.accessories.meshes.iter().map(|m| serde_json::json!({
+                    "name": m.name, "vertices": m.mesh.vertex_count(), "triangles": m.mesh.triangle_count()
+                })).collect::<Vec<_>>(),
+            },
+            "metadata": self.metadata,
+        })
+    }
+
+    /// A few human-readable lines for `model info` without `--json`.
+    pub fn info_text(&self) -> String {
+        let mut s = format!("{} — {}\n", self.name, self.source.describe());
+        s += &format!(
+            "  mesh: {} vertices, {} triangles, {} UVs\n",
+            self.vertex_count(),
+            self.triangle_count(),
+            self.topology.uvs.len()
+        );
+        s += &format!(
+            "  shape: {} components{}\n",
+            self.shape_components(),
+            self.shape_plain.as_ref().map(|p| format!(" ({} non-augmented)", p.components())).unwrap_or_default()
+        );
+        match &self.albedo {
+            Some(a) => {
+                s += &format!(
+                    "  albedo: {} components at {}² ({}{})\n",
+                    a.basis.components(),
+                    a.size,
+                    if a.synthetic { "synthetic, " } else { "" },
+                    a.description
+                )
+            }
+            None => s += "  albedo: none\n",
+        }
+        s += &format!(
+            "  landmarks: {} ({:?}), {} sliding jaw lines\n",
+            self.landmarks.points.len(),
+            self.landmarks.provenance,
+            self.landmarks.jaw_candidates.iter().filter(|l| !l.is_empty()).count()
+        );
+        s += &format!("  expressions: {}\n", self.expressions.len());
+        let regions: Vec<&str> = self.regions.vertex.iter().map(|m| m.name.as_str()).collect();
+        s += &format!("  regions: {}\n", if regions.is_empty() { "none".into() } else { regions.join(", ") });
+        if let Some(u) = &self.regions.uv {
+            s += &format!("  UV regions ({}²): {}\n", u.size, u.names.join(", "));
+        }
+        s
+    }
+}
+
 /// `n` seeded standard-normal numbers (ChaCha8 stream, Box–Muller).
 pub fn standard_normals(seed: u64, n: usize) -> Vec<f32> {
     use rand::{Rng, SeedableRng};
@@ -1176,6 +1289,39 @@ mod tests {
         assert!(mesh.normals[front][2] > 0.9, "{:?}", mesh.normals[front]);
         assert_eq!(m.expressions.len(), 52);
         assert!(m.landmarks_3d(&m.mean, None).iter().all(|p| p[2] > 0.0));
+    }
+
+    #[test]
+    fn sample_and_info() {
+        let m = MorphableModel::toy();
+        let opts =
+            SampleOptions { seed: 3, sigma: 2.0, expressions: vec![("jawOpen".into(), 1.0)], ..Default::default() };
+        let (mesh, c) = m.sample(&opts).unwrap();
+        assert_eq!(c, m.sample_coefficients(3, 2.0));
+        assert_eq!(mesh.vertex_count(), m.vertex_count());
+        let (mean, c0) = m.sample(&SampleOptions { mean: true, ..Default::default() }).unwrap();
+        assert!(c0.iter().all(|&x| x == 0.0));
+        assert_eq!(mean.positions, m.mean.to_vec());
+        let bad = SampleOptions { expressions: vec![("smile".into(), 1.0)], ..Default::default() };
+        assert!(m.sample(&bad).is_err());
+        let info = m.info_json();
+        for key in [
+            "name",
+            "source",
+            "vertices",
+            "triangles",
+            "shape_components",
+            "albedo_components",
+            "landmarks",
+            "expressions",
+            "regions",
+            "uv_size",
+        ] {
+            assert!(info.get(key).is_some(), "{key}");
+        }
+        assert_eq!(info["expressions"].as_array().unwrap().len(), 52);
+        assert!(info["source"].as_str().unwrap().contains("MakeHuman"));
+        assert!(m.info_text().contains("210 vertices"));
     }
 
     #[test]

@@ -1,8 +1,12 @@
 //! `hifihead model ...`: morphable-model tools.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use crate::util::{CliError, CmdResult, Ctx};
+use anyhow::Context;
+use hifihead_morph::import::{bfm, hifi3d, Units};
+use hifihead_morph::{MorphableModel, SampleOptions};
+
+use crate::util::{CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Subcommand, Debug)]
 pub enum ModelCommand {
@@ -46,6 +50,9 @@ pub struct SampleArgs {
     /// Output .glb, .obj or .ply.
     #[arg(short, long)]
     pub out: PathBuf,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -74,19 +81,39 @@ pub struct BuildArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct ImportHifi3dArgs {
+    /// The shape file (AI-NExT-Shape.mat).
     #[arg(long)]
     pub shape: PathBuf,
+    /// The global albedo file (AI-NExT-Albedo-Global.mat).
     #[arg(long)]
     pub albedo: Option<PathBuf>,
+    /// Length unit of the file: auto, m, cm or mm (HiFi3D files are in cm).
+    #[arg(long, default_value = "auto")]
+    pub units: String,
+    /// REALY-style barycentric keypoints ([[triangle, b1, b2], ...]) to use as landmarks.
+    #[arg(long, value_name = "FILE")]
+    pub keypoints_bary: Option<PathBuf>,
+    /// Output model file.
     #[arg(short, long)]
     pub out: PathBuf,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(clap::Args, Debug)]
 pub struct ImportBfmArgs {
+    /// 01_MorphableModel.mat.
     pub mat: PathBuf,
+    /// Length unit of the file (BFM is in mm).
+    #[arg(long, default_value = "mm")]
+    pub units: String,
+    /// Output model file.
     #[arg(short, long)]
     pub out: PathBuf,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -98,15 +125,131 @@ pub struct EvalCapacityArgs {
     pub plot: Option<PathBuf>,
 }
 
-pub fn run(cmd: &ModelCommand, _ctx: &Ctx) -> CmdResult {
-    let stage = match cmd {
-        ModelCommand::Info(_) => "model info",
-        ModelCommand::Sample(_) => "model sample",
-        ModelCommand::BuildDefault(_) => "model build-default",
-        ModelCommand::Build(_) => "model build",
-        ModelCommand::ImportHifi3d(_) => "model import-hifi3d",
-        ModelCommand::ImportBfm(_) => "model import-bfm",
-        ModelCommand::EvalCapacity(_) => "model eval-capacity",
+pub fn run(cmd: &ModelCommand, ctx: &Ctx) -> CmdResult {
+    match cmd {
+        ModelCommand::Info(a) => info(a, ctx),
+        ModelCommand::Sample(a) => sample(a, ctx),
+        ModelCommand::BuildDefault(a) => build_default(a, ctx),
+        ModelCommand::Build(a) => build(a, ctx),
+        ModelCommand::ImportHifi3d(a) => import_hifi3d(a, ctx),
+        ModelCommand::ImportBfm(a) => import_bfm(a, ctx),
+        ModelCommand::EvalCapacity(a) => eval_capacity(a, ctx),
+    }
+}
+
+/// The model file to use: the given path, else the cached default model (built
+/// on first use).
+fn model_path(given: Option<&PathBuf>, ctx: &Ctx) -> Result<PathBuf, CliError> {
+    if let Some(p) = given {
+        return Ok(p.clone());
+    }
+    let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+    hifihead_morph::default_model::ensure_default_model(&store)
+        .context("default model (run `hifihead setup`, or pass a model file)")
+        .map_err(CliError::failure)
+}
+
+fn load(given: Option<&PathBuf>, ctx: &Ctx) -> Result<(PathBuf, MorphableModel), CliError> {
+    let path = model_path(given, ctx)?;
+    let model = MorphableModel::load(&path).map_err(CliError::usage)?;
+    Ok((path, model))
+}
+
+fn check_out(out: &Path, force: bool) -> Result<(), CliError> {
+    if out.exists() && !force {
+        return Err(CliError::usage(anyhow::anyhow!("{} exists (use --force to overwrite)", out.display())));
+    }
+    Ok(())
+}
+
+fn units(s: &str) -> Result<Units, CliError> {
+    Units::parse(s).ok_or_else(|| CliError::usage(anyhow::anyhow!("--units must be auto, m, cm or mm, not '{s}'")))
+}
+
+fn info(a: &InfoArgs, ctx: &Ctx) -> CmdResult {
+    let (path, model) = load(a.model.as_ref(), ctx)?;
+    let mut json = model.info_json();
+    json["path"] = path.display().to_string().into();
+    Ok(Outcome::new(json, format!("{}\n  file: {}", model.info_text().trim_end(), path.display())))
+}
+
+fn parse_expression(s: &str) -> Result<(String, f32), CliError> {
+    let bad = || CliError::usage(anyhow::anyhow!("--expression wants NAME=WEIGHT, got '{s}'"));
+    let (name, w) = s.split_once('=').ok_or_else(bad)?;
+    let w: f32 = w.trim().parse().map_err(|_| bad())?;
+    if !w.is_finite() {
+        return Err(bad());
+    }
+    Ok((name.trim().to_string(), w))
+}
+
+fn sample(a: &SampleArgs, ctx: &Ctx) -> CmdResult {
+    check_out(&a.out, a.force)?;
+    hifihead_export::MeshFormat::from_path(&a.out).map_err(CliError::usage)?;
+    if !(a.sigma.is_finite() && a.sigma >= 0.0) {
+        return Err(CliError::usage(anyhow::anyhow!("--sigma must be a non-negative number")));
+    }
+    let (path, model) = load(a.model.as_ref(), ctx)?;
+    let expressions = a.expression.iter().map(|e| parse_expression(e)).collect::<Result<Vec<_>, _>>()?;
+    let opts = SampleOptions { seed: a.seed, mean: a.mean, sigma: a.sigma as f32, expressions };
+    let (mesh, coeffs) = model.sample(&opts).map_err(CliError::usage)?;
+    hifihead_export::write_mesh(&a.out, &mesh).context("model sample: writing the mesh").map_err(CliError::failure)?;
+    let json = serde_json::json!({
+        "model": path.display().to_string(),
+        "out": a.out.display().to_string(),
+        "seed": a.seed,
+        "mean": a.mean,
+        "sigma": a.sigma,
+        "expressions": opts.expressions.iter().map(|(n, w)| serde_json::json!({"name": n, "weight": w})).collect::<Vec<_>>(),
+        "vertices": mesh.vertex_count(),
+        "triangles": mesh.triangle_count(),
+        "coefficients": coeffs.len(),
+    });
+    let what = if a.mean { "mean face".to_string() } else { format!("seed {} at {}σ", a.seed, a.sigma) };
+    Ok(Outcome::new(json, format!("wrote {} ({what}, {} vertices)", a.out.display(), mesh.vertex_count())))
+}
+
+fn saved(model: &MorphableModel, out: &Path, what: &str) -> CmdResult {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{what}: creating {}", dir.display()))
+            .map_err(CliError::failure)?;
+    }
+    model.save(out).with_context(|| format!("{what}: saving the model")).map_err(CliError::failure)?;
+    let mut json = model.info_json();
+    json["out"] = out.display().to_string().into();
+    Ok(Outcome::new(json, format!("{}\n  written to {}", model.info_text().trim_end(), out.display())))
+}
+
+fn import_hifi3d(a: &ImportHifi3dArgs, _ctx: &Ctx) -> CmdResult {
+    check_out(&a.out, a.force)?;
+    let opts = hifi3d::Hifi3dOptions {
+        units: units(&a.units)?,
+        keypoints_bary: a.keypoints_bary.clone(),
+        ..Default::default()
     };
-    Err(CliError::not_implemented(stage))
+    let model =
+        hifi3d::import(&a.shape, a.albedo.as_deref(), &opts).context("model import-hifi3d").map_err(CliError::usage)?;
+    saved(&model, &a.out, "model import-hifi3d")
+}
+
+fn import_bfm(a: &ImportBfmArgs, _ctx: &Ctx) -> CmdResult {
+    check_out(&a.out, a.force)?;
+    let model = bfm::import(&a.mat, Some(units(&a.units)?)).context("model import-bfm").map_err(CliError::usage)?;
+    saved(&model, &a.out, "model import-bfm")
+}
+
+// The arms below belong to the default-model builder (morph-builder): each calls
+// one library function of hifihead-morph.
+
+fn build_default(_a: &BuildDefaultArgs, _ctx: &Ctx) -> CmdResult {
+    Err(CliError::not_implemented("model build-default"))
+}
+
+fn build(_a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
+    Err(CliError::not_implemented("model build"))
+}
+
+fn eval_capacity(_a: &EvalCapacityArgs, _ctx: &Ctx) -> CmdResult {
+    Err(CliError::not_implemented("model eval-capacity"))
 }
