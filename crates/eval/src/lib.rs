@@ -30,6 +30,7 @@
 pub mod align;
 pub mod bvh;
 pub mod heatmap;
+pub mod io;
 pub mod regions;
 
 use hifihead_core::{Image, TriMesh};
@@ -162,6 +163,12 @@ pub fn evaluate_geometry(gt: &GroundTruth, pred: &Prediction, opts: &EvalOptions
         if a.len() >= 68 && b.len() >= 68 {
             init = umeyama(&a[17..68], &b[17..68], None, opts.icp.with_scale);
             alignment.push("landmarks");
+        }
+    }
+    if alignment.is_empty() {
+        // No landmarks: start from the nose tips (both meshes are in the head frame, +Z out of the face).
+        if let (Some(a), Some(b)) = (regions::nose_tip(&gt.mesh.positions), regions::nose_tip(&pred.mesh.positions)) {
+            init.translation = nalgebra::Vector3::new(b[0] - a[0], b[1] - a[1], b[2] - a[2]);
         }
     }
     let pts: Vec<[f64; 3]> = face.iter().map(|&v| to_f64(gt.mesh.positions[v as usize])).collect();

@@ -1,1 +1,437 @@
-//! hifihead-synth: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)
+//! hifihead-synth: synthetic RGB-D selfie captures with ground truth (DESIGN §8).
+//!
+//! [`synthesize`] renders a [`Subject`] (a random identity of a morphable model with
+//! out-of-span detail, or any mesh) along a head-turn trajectory and writes a
+//! canonical capture folder (`hifihead-capture`) plus `gt/` ([`gt`]).
+//!
+//! ## What a frame goes through
+//! 1. **Pose** ([`trajectory`]): front → left (+40° yaw, nose to the subject's left)
+//!    → right (−40°) → front → up (+25° pitch) → front, smoothstep between keyframes,
+//!    plus slow sinusoidal jitter (yaw ±1.5°, pitch ±1°, roll ±3°) and a face
+//!    distance breathing around a per-capture 0.40–0.50 m (always within 0.35–0.6 m).
+//! 2. **Expression**: 3–5 blinks (`eyeBlinkLeft/Right`, 3 frames each) and 2
+//!    mouth openings (`jawOpen` ≤ 0.6, ~8 frames) when the subject has those ARKit
+//!    blendshapes; otherwise skipped and said in `gt/subject.json`.
+//! 3. **Render** (hifihead-render): SH-Lambert shading of the albedo with a
+//!    per-capture light: ambient plus a key light from above-front (strength set by
+//!    `--lighting K`: 0 flat, 1 moderate, 2 strong, ≥ 3 harsh side light) with a
+//!    warm/cool tint, ±3 % flicker; a background wall at 1.5–2.2 m.
+//! 4. **Colour**: auto-exposure, white balance (per capture gains N(1, 0.06) on R
+//!    and B, slowly drifting), directional motion blur on ~4 % of frames (6–12 px,
+//!    flagged), sensor noise (read σ 0.01 + shot √(0.002·v), linear), 8-bit sRGB,
+//!    JPEG quality 85–92.
+//! 5. **Depth** (see [`sensor`]): axial noise σ_z(z, θ) = 0.0012 + 0.0019·(z − 0.4)² +
+//!    0.0001/√z · θ²/(π/2 − θ)² metres (Nguyen, Izadi & Lovell, "Modeling Kinect
+//!    Sensor Noise for Improved 3D Reconstruction and Tracking", 3DIMPVT 2012, eq. 5–6;
+//!    θ the angle between the surface normal and the viewing ray), holes at grazing
+//!    angles (θ > 72°, certain beyond 82°), holes (35 %) and flying pixels (25 %,
+//!    a random mix of the two depths) at depth edges (> 15 mm between
+//!    4-neighbours), 0.5 % speckle dropouts, 1 mm quantisation.
+//!
+//! Every random draw comes from a `ChaCha8Rng` seeded by (seed, frame): frames are
+//! rendered in parallel and the files are byte-identical for the same seed.
+
+pub mod crop;
+pub mod gt;
+pub mod preview;
+pub mod sensor;
+pub mod subject;
+pub mod trajectory;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use hifihead_capture::CaptureWriter;
+use hifihead_core::{Camera, DepthMap, Image, Pose};
+use hifihead_render::{render, Albedo, Outputs, RenderOptions, Scene, View};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+pub use gt::{read_ground_truth, FrameTruth, GroundTruthFiles};
+pub use subject::{Subject, SubjectAlbedo};
+
+/// Errors of the generator.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error("synth: bad input: {0}")]
+    Input(String),
+    #[error("synth: {0}")]
+    Io(String),
+    #[error("synth: render: {0}")]
+    Render(String),
+    #[error(transparent)]
+    Capture(#[from] hifihead_capture::CaptureError),
+}
+
+pub type Result<T, E = SynthError> = std::result::Result<T, E>;
+
+/// Options of [`synthesize`].
+#[derive(Clone, Debug)]
+pub struct SynthOptions {
+    pub seed: u64,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+    /// Lighting variation level (0 flat … 3 harsh).
+    pub lighting: u32,
+    /// Also write `preview.png` (contact sheet).
+    pub preview: bool,
+}
+
+impl Default for SynthOptions {
+    fn default() -> Self {
+        SynthOptions { seed: 0, frames: 250, width: 640, height: 480, lighting: 1, preview: false }
+    }
+}
+
+/// What [`synthesize`] did.
+#[derive(Clone, Debug, Serialize)]
+pub struct SynthReport {
+    pub dir: PathBuf,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+    pub subject: String,
+    pub blink_frames: usize,
+    pub mouth_open_frames: usize,
+    pub blur_frames: usize,
+    pub preview: Option<PathBuf>,
+    pub seconds: f64,
+    pub notes: Vec<String>,
+}
+
+/// The colour camera of a synthetic capture: an iPhone TrueDepth-like front camera
+/// (fx = fy = 436.8 at 640×480, the value measured on `shared/data/truedepth-depth-sample`;
+/// ~72° horizontal field of view), scaled with the width.
+pub fn default_camera(width: usize, height: usize) -> Camera {
+    let f = 0.6825 * width as f64;
+    Camera::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)
+}
+
+/// Per-capture random settings (drawn once from the seed).
+#[derive(Clone, Debug)]
+pub(crate) struct CaptureLook {
+    pub sh: [f32; 27],
+    pub wb: [f32; 3],
+    pub wall_rgb: [f32; 3],
+    pub wall_z: f64,
+    pub wall_tilt: [f64; 2],
+    pub jpeg_quality: u8,
+    pub exposure_target: f32,
+    pub cloth: [f32; 3],
+}
+
+fn capture_look(seed: u64, lighting: u32) -> CaptureLook {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x11);
+    let (ambient, key) = match lighting {
+        0 => (0.9, 0.4),
+        1 => (0.55, 1.6),
+        2 => (0.35, 2.6),
+        _ => (0.15, 3.6),
+    };
+    // Key light direction (towards the light, camera frame: −y up, −z towards the face's front).
+    let side: f64 = if lighting >= 3 { rng.gen_range(0.8..1.4) } else { rng.gen_range(-0.6..0.6) };
+    let dir = [side * if rng.gen::<bool>() { 1.0 } else { -1.0 }, -rng.gen_range(0.3..0.9), -1.0];
+    let warm: f64 = rng.gen_range(-0.08..0.08);
+    let tint = [1.0 + warm, 1.0, 1.0 - warm];
+    let d = hifihead_core::sh::directional(dir, key);
+    let mut sh = [0f32; 27];
+    for c in 0..3 {
+        sh[c * 9] = (hifihead_core::sh::AMBIENT_L00 * ambient * tint[c]) as f32;
+        for k in 0..9 {
+            sh[c * 9 + k] += (d[k] * tint[c]) as f32;
+        }
+    }
+    let n = |rng: &mut ChaCha8Rng| -> f64 {
+        let u1: f64 = rng.gen_range(1e-12..1.0);
+        let u2: f64 = rng.gen();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    };
+    let wb = [(1.0 + 0.06 * n(&mut rng)) as f32, 1.0, (1.0 + 0.06 * n(&mut rng)) as f32];
+    let g: f32 = rng.gen_range(0.25..0.6);
+    let wall_rgb = [g * rng.gen_range(0.85..1.1), g * rng.gen_range(0.85..1.05), g * rng.gen_range(0.8..1.1)];
+    CaptureLook {
+        sh,
+        wb,
+        wall_rgb,
+        wall_z: rng.gen_range(1.5..2.2),
+        wall_tilt: [rng.gen_range(-0.3..0.3), rng.gen_range(-0.2..0.2)],
+        jpeg_quality: rng.gen_range(85..=92),
+        exposure_target: rng.gen_range(0.30..0.42),
+        cloth: [rng.gen_range(0.03..0.5), rng.gen_range(0.03..0.4), rng.gen_range(0.03..0.5)],
+    }
+}
+
+/// Frame-level events: blink and mouth weights, blur length and direction.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Events {
+    pub blink: Vec<f64>,
+    pub mouth: Vec<f64>,
+    pub blur: Vec<(f64, f64)>,
+}
+
+fn plan_events(seed: u64, n: usize, can_blink: bool, can_open: bool) -> Events {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xE7E7_0001);
+    let mut ev = Events { blink: vec![0.0; n], mouth: vec![0.0; n], blur: vec![(0.0, 0.0); n] };
+    if n >= 10 && can_blink {
+        for _ in 0..rng.gen_range(3..=5) {
+            let c = rng.gen_range(1..n - 1);
+            for (d, w) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
+                let i = (c as i64 + d) as usize;
+                ev.blink[i] = ev.blink[i].max(w);
+            }
+        }
+    }
+    if n >= 20 && can_open {
+        for _ in 0..2 {
+            let c = rng.gen_range(4..n - 4);
+            let peak = rng.gen_range(0.35..0.6);
+            for d in -4i64..=4 {
+                let i = (c as i64 + d) as usize;
+                let w = peak * (0.5 + 0.5 * (std::f64::consts::PI * d as f64 / 5.0).cos());
+                ev.mouth[i] = ev.mouth[i].max(w);
+            }
+        }
+    }
+    let k = ((n as f64 * 0.04).round() as usize).max(usize::from(n >= 5));
+    for _ in 0..k {
+        let i = rng.gen_range(0..n);
+        ev.blur[i] = (rng.gen_range(6.0..12.0), rng.gen_range(0.0..std::f64::consts::PI));
+    }
+    ev
+}
+
+/// Renders the capture into `dir` (created; must not hold a capture unless the
+/// caller removed it).
+pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<SynthReport> {
+    let t0 = Instant::now();
+    if opts.frames == 0 || opts.frames > hifihead_capture::MAX_FRAMES {
+        return Err(SynthError::Input(format!("frames must be 1..=10000, got {}", opts.frames)));
+    }
+    if opts.width < 16 || opts.height < 16 || opts.width > 8192 || opts.height > 8192 {
+        return Err(SynthError::Input(format!("resolution {}×{} out of range", opts.width, opts.height)));
+    }
+    let cam = default_camera(opts.width, opts.height);
+    let look = capture_look(opts.seed, opts.lighting);
+    let writer = CaptureWriter::create(dir, cam, 0.001, Some(look.jpeg_quality))?;
+    let gtdir = dir.join("gt");
+    std::fs::create_dir_all(&gtdir).map_err(|e| SynthError::Io(format!("{}: {e}", gtdir.display())))?;
+    let model = subject.model.as_deref();
+    let ex = |name: &str| model.and_then(|m| m.expression_index(name));
+    let (blink_l, blink_r, jaw) = (ex("eyeBlinkLeft"), ex("eyeBlinkRight"), ex("jawOpen"));
+    let events = plan_events(opts.seed, opts.frames, blink_l.is_some() && blink_r.is_some(), jaw.is_some());
+    let traj = trajectory::Trajectory::new(opts.seed, opts.frames);
+    let pivot = trajectory::pivot_of(&subject.mesh);
+    let n = opts.frames;
+    let sheet = preview::sheet_frames(n);
+    let torso = torso_mesh();
+
+    let results: Vec<Result<(hifihead_capture::folder::FrameEntry, FrameTruth, Option<(Image<u8>, DepthMap)>)>> = (0
+        ..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = ChaCha8Rng::seed_from_u64(opts.seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ (i as u64 + 1));
+            let st = traj.state(i);
+            let pose = trajectory::camera_from_head(&st, pivot);
+            // Expression.
+            let mut positions = subject.mesh.positions.clone();
+            if let Some(m) = model {
+                if events.blink[i] > 0.0 {
+                    if let (Some(l), Some(r)) = (blink_l, blink_r) {
+                        m.add_expression(&mut positions, l, events.blink[i] as f32);
+                        m.add_expression(&mut positions, r, events.blink[i] as f32);
+                    }
+                }
+                if events.mouth[i] > 0.0 {
+                    if let Some(j) = jaw {
+                        m.add_expression(&mut positions, j, events.mouth[i] as f32);
+                    }
+                }
+            }
+            let albedo = match &subject.albedo {
+                SubjectAlbedo::Texture(t) => {
+                    Albedo::Texture { uvs: &subject.mesh.uvs, uv_triangles: &subject.mesh.uv_triangles, texture: t }
+                }
+                SubjectAlbedo::PerVertex(c) => Albedo::PerVertex(c),
+            };
+            let scene = Scene { positions: &positions, triangles: &subject.mesh.triangles, albedo };
+            let flicker = 1.0 + 0.03 * (i as f32 * 0.37).sin();
+            let sh = look.sh.map(|v| v * flicker);
+            let view = View { camera: cam, camera_from_head: pose, sh };
+            let ropts = RenderOptions {
+                outputs: Outputs { normal: true, ..Default::default() },
+                background: [0.0; 3],
+                cull: hifihead_render::Cull::None,
+                ..Default::default()
+            };
+            let mut frame = render(&scene, &view, &ropts).map_err(|e| SynthError::Render(e.to_string()))?;
+            // Shoulders: a clothed ellipsoid below the head that does not turn with it.
+            let neck = pose.transform_point(pivot);
+            let body_pose = Pose::from_translation([neck[0], neck[1] + 0.25, neck[2] + 0.08]);
+            let body_scene =
+                Scene { positions: &torso.positions, triangles: &torso.triangles, albedo: Albedo::Uniform(look.cloth) };
+            let body_view = View { camera: cam, camera_from_head: body_pose, sh };
+            let body = render(&body_scene, &body_view, &ropts).map_err(|e| SynthError::Render(e.to_string()))?;
+            composite(&mut frame, &body);
+            let normal = frame.normal.as_ref().ok_or_else(|| SynthError::Render("no normals".into()))?;
+            let (rgb, depth) =
+                sensor::make_frame(&cam, &frame.rgb, &frame.depth, normal, &look, &events, i, n, &mut rng);
+            let entry = writer.write_frame(i, &rgb, &depth, i as f64 / 30.0)?;
+            // Landmarks projected from the model's embedding.
+            let landmarks = model.filter(|m| m.landmarks.points.len() >= 68).map(|m| {
+                m.landmark_points(&positions, Some(&pose))
+                    .iter()
+                    .map(|sp| {
+                        let p = sp.eval(&positions);
+                        let q = pose.transform_point([p[0] as f64, p[1] as f64, p[2] as f64]);
+                        cam.project(q).unwrap_or([f64::NAN, f64::NAN])
+                    })
+                    .collect::<Vec<[f64; 2]>>()
+            });
+            let [yaw, pitch, roll] = pose.head_yaw_pitch_roll_deg();
+            let truth = FrameTruth {
+                frame: i,
+                camera_from_head: pose,
+                matrix: pose.to_matrix4(),
+                yaw_deg: yaw,
+                pitch_deg: pitch,
+                roll_deg: roll,
+                distance_m: st.distance_m,
+                landmarks,
+                blink: events.blink[i],
+                mouth_open: events.mouth[i],
+                blur: events.blur[i].0,
+            };
+            let keep = (opts.preview && sheet.contains(&i)).then_some((rgb, depth));
+            Ok((entry, truth, keep))
+        })
+        .collect();
+    let mut entries = Vec::with_capacity(n);
+    let mut truths = Vec::with_capacity(n);
+    let mut thumbs = Vec::new();
+    for r in results {
+        let (e, t, k) = r?;
+        entries.push(e);
+        if let Some(k) = k {
+            thumbs.push((t.frame, k));
+        }
+        truths.push(t);
+    }
+    // Ground truth.
+    gt::write_obj(&gtdir.join("mesh.obj"), &subject.mesh)?;
+    if let SubjectAlbedo::Texture(t) = &subject.albedo {
+        hifihead_core::io::write_srgb(gtdir.join("albedo.png"), t).map_err(|e| SynthError::Io(e.to_string()))?;
+    }
+    gt::write_json(&gtdir.join("face_mask.json"), &gt::FaceMask { vertices: subject.face.clone() })?;
+    let lm3d: Option<Vec<[f64; 3]>> = model.filter(|m| m.landmarks.points.len() >= 68).map(|m| {
+        m.landmark_points(&subject.mesh.positions, None)
+            .iter()
+            .map(|sp| {
+                let p = sp.eval(&subject.mesh.positions);
+                [p[0] as f64, p[1] as f64, p[2] as f64]
+            })
+            .collect()
+    });
+    gt::write_json(&gtdir.join("landmarks3d.json"), &lm3d)?;
+    gt::write_json(&gtdir.join("frames.json"), &truths)?;
+    let mut notes = subject.notes.clone();
+    notes.push(
+        "depth noise: sigma_z = 0.0012 + 0.0019 (z - 0.4)^2 + 0.0001/sqrt(z) theta^2/(pi/2 - theta)^2 m (Nguyen et al. 2012); 1 mm quantisation"
+            .to_string(),
+    );
+    let subject_json = serde_json::json!({
+        "kind": subject.kind,
+        "vertices": subject.mesh.positions.len(),
+        "triangles": subject.mesh.triangles.len(),
+        "has_albedo_texture": matches!(subject.albedo, SubjectAlbedo::Texture(_)),
+        "has_landmarks": lm3d.is_some(),
+        "blendshapes": {"eyeBlink": blink_l.is_some() && blink_r.is_some(), "jawOpen": jaw.is_some()},
+        "seed": opts.seed,
+        "lighting": opts.lighting,
+        "notes": notes,
+    });
+    gt::write_json(&gtdir.join("subject.json"), &subject_json)?;
+    let preview = if opts.preview {
+        let p = dir.join("preview.png");
+        preview::contact_sheet(&p, &thumbs, &truths)?;
+        Some(p)
+    } else {
+        None
+    };
+    writer.finish(entries)?;
+    Ok(SynthReport {
+        dir: dir.to_path_buf(),
+        frames: n,
+        width: opts.width,
+        height: opts.height,
+        subject: subject.kind.clone(),
+        blink_frames: events.blink.iter().filter(|&&b| b >= 0.5).count(),
+        mouth_open_frames: events.mouth.iter().filter(|&&m| m >= 0.2).count(),
+        blur_frames: events.blur.iter().filter(|b| b.0 > 0.0).count(),
+        preview,
+        seconds: t0.elapsed().as_secs_f64(),
+        notes,
+    })
+}
+
+/// The shoulders proxy: an ellipsoid 44 × 26 × 24 cm (camera-frame axes), outward CCW.
+fn torso_mesh() -> hifihead_core::TriMesh {
+    let (n_lat, n_lon) = (14usize, 28usize);
+    let mut pos = vec![];
+    for j in 0..=n_lat {
+        let th = std::f64::consts::PI * j as f64 / n_lat as f64;
+        for i in 0..n_lon {
+            let ph = std::f64::consts::TAU * i as f64 / n_lon as f64;
+            pos.push([
+                (0.22 * th.sin() * ph.cos()) as f32,
+                (-0.13 * th.cos()) as f32,
+                (0.12 * th.sin() * ph.sin()) as f32,
+            ]);
+        }
+    }
+    let mut tris = vec![];
+    let m = n_lon as u32;
+    for j in 0..n_lat as u32 {
+        for i in 0..m {
+            let a = j * m + i;
+            let b = j * m + (i + 1) % m;
+            tris.push([a, a + m, b]);
+            tris.push([b, a + m, b + m]);
+        }
+    }
+    let mut t = hifihead_core::TriMesh::new(pos, tris);
+    t.compute_normals();
+    t
+}
+
+/// Puts the pixels of `other` that are nearer than `frame`'s into `frame`.
+fn composite(frame: &mut hifihead_render::Frame<f32>, other: &hifihead_render::Frame<f32>) {
+    let (w, h) = (frame.width(), frame.height());
+    for y in 0..h {
+        for x in 0..w {
+            let zo = other.depth.get(x, y, 0);
+            if !zo.is_finite() {
+                continue;
+            }
+            let z = frame.depth.get(x, y, 0);
+            if z.is_finite() && z <= zo {
+                continue;
+            }
+            frame.depth.set(x, y, 0, zo);
+            for c in 0..3 {
+                frame.rgb.set(x, y, c, other.rgb.get(x, y, c));
+                if let (Some(n), Some(no)) = (frame.normal.as_mut(), other.normal.as_ref()) {
+                    n.set(x, y, c, no.get(x, y, c));
+                }
+            }
+        }
+    }
+}
+
+/// Pose of a frame for callers that want the trajectory alone.
+pub fn trajectory_pose(seed: u64, frames: usize, i: usize, mesh: &hifihead_core::TriMesh) -> Pose {
+    let t = trajectory::Trajectory::new(seed, frames);
+    trajectory::camera_from_head(&t.state(i), trajectory::pivot_of(mesh))
+}

@@ -1,8 +1,9 @@
 //! `hifihead synth`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use crate::util::{CliError, CmdResult, Ctx};
+use crate::util::{CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -19,17 +20,110 @@ pub struct Args {
     /// WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480")]
     pub resolution: String,
-    /// Lighting variation level.
+    /// Lighting variation level (0 flat, 1 moderate, 2 strong, 3 harsh).
     #[arg(long, default_value_t = 1)]
     pub lighting: u32,
-    /// Also write a contact-sheet PNG.
+    /// Also write a contact-sheet PNG (`preview.png`).
     #[arg(long)]
     pub preview: bool,
     /// Replace an existing output folder.
     #[arg(long)]
     pub force: bool,
+    /// Morphable model for `--subject random` (default: the built default model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
 }
 
-pub fn run(_args: &Args, _ctx: &Ctx) -> CmdResult {
-    Err(CliError::not_implemented("synth"))
+fn parse_resolution(s: &str) -> Result<(usize, usize), CliError> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| CliError::usage(anyhow::anyhow!("--resolution must be WIDTHxHEIGHT, got {s:?}")))?;
+    let p = |v: &str| v.trim().parse::<usize>().map_err(|_| CliError::usage(anyhow::anyhow!("bad --resolution {s:?}")));
+    Ok((p(w)?, p(h)?))
+}
+
+fn model_path(args: &Args, ctx: &Ctx) -> Result<PathBuf, CliError> {
+    if let Some(m) = &args.model {
+        return Ok(m.clone());
+    }
+    let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+    let p = hifihead_morph::default_model::default_model_path(&store);
+    if p.is_file() {
+        Ok(p)
+    } else {
+        Err(CliError::usage(anyhow::anyhow!(
+            "no default model at {}: run `hifihead setup` first, or pass --model FILE",
+            p.display()
+        )))
+    }
+}
+
+fn load_mesh_subject(path: &Path, seed: u64) -> Result<hifihead_synth::Subject, CliError> {
+    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    let (mesh, texture) = match ext.as_str() {
+        "obj" => (hifihead_synth::gt::read_obj(path).map_err(CliError::usage)?, None),
+        _ => {
+            return Err(CliError::usage(anyhow::anyhow!(
+                "{}: only OBJ subjects are readable in this build (GLB/PLY need the export reader)",
+                path.display()
+            )))
+        }
+    };
+    hifihead_synth::Subject::from_mesh(mesh, texture, seed).map_err(CliError::usage)
+}
+
+pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
+    let (width, height) = parse_resolution(&args.resolution)?;
+    if args.out.exists() {
+        if !args.force {
+            return Err(CliError::usage(anyhow::anyhow!("{} exists: pass --force to replace it", args.out.display())));
+        }
+        std::fs::remove_dir_all(&args.out)
+            .map_err(|e| CliError::failure(anyhow::anyhow!("synth: cannot remove {}: {e}", args.out.display())))?;
+    }
+    let subject = if args.subject == "random" {
+        let mp = model_path(args, ctx)?;
+        let model = hifihead_morph::MorphableModel::load(&mp).map_err(CliError::usage)?;
+        hifihead_synth::Subject::random_from_model(Arc::new(model), args.seed).map_err(CliError::failure)?
+    } else {
+        load_mesh_subject(Path::new(&args.subject), args.seed)?
+    };
+    let opts = hifihead_synth::SynthOptions {
+        seed: args.seed,
+        frames: args.frames,
+        width,
+        height,
+        lighting: args.lighting,
+        preview: args.preview,
+    };
+    // Write to a temporary sibling, rename when complete (DESIGN §10).
+    let tmp = hifihead_core::io::temp_sibling(&args.out);
+    let _ = std::fs::remove_dir_all(&tmp);
+    let report = match hifihead_synth::synthesize(&subject, &opts, &tmp) {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(CliError::failure(e));
+        }
+    };
+    std::fs::rename(&tmp, &args.out)
+        .map_err(|e| CliError::failure(anyhow::anyhow!("synth: cannot rename to {}: {e}", args.out.display())))?;
+    let mut json = serde_json::to_value(&report).unwrap_or_default();
+    json["dir"] = serde_json::json!(args.out);
+    if report.preview.is_some() {
+        json["preview"] = serde_json::json!(args.out.join("preview.png"));
+    }
+    let text = format!(
+        "wrote {} frames ({}x{}) of a {} subject to {} in {:.1} s ({} blink, {} mouth-open, {} blurred frames)",
+        report.frames,
+        width,
+        height,
+        report.subject,
+        args.out.display(),
+        report.seconds,
+        report.blink_frames,
+        report.mouth_open_frames,
+        report.blur_frames
+    );
+    Ok(Outcome::new(json, text))
 }

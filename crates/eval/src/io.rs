@@ -1,0 +1,80 @@
+//! Loading what `hifihead eval` compares: the ground truth of a synthetic capture
+//! (`gt/`, see `hifihead_synth::gt`) and a result (a build output folder holding
+//! `avatar.obj`, or a mesh file), plus the JSON document of `eval --json`.
+
+use std::path::{Path, PathBuf};
+
+use hifihead_core::Image;
+
+use crate::{EvalError, GeometryResult, GroundTruth, Prediction, Result};
+
+fn input(what: impl std::fmt::Display) -> EvalError {
+    EvalError::Input { what: what.to_string() }
+}
+
+/// The ground truth of a synthetic capture folder.
+pub fn load_ground_truth(capture: &Path) -> Result<GroundTruth> {
+    let g = hifihead_synth::read_ground_truth(capture).map_err(input)?;
+    Ok(GroundTruth { mesh: g.mesh, face: g.face, landmarks: g.landmarks3d, albedo: g.albedo })
+}
+
+/// The mesh file of a result: the path itself, or `avatar.obj` in a folder.
+pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
+    if result.is_dir() {
+        for name in ["avatar.obj", "mesh.obj", "gt/mesh.obj"] {
+            let p = result.join(name);
+            if p.is_file() {
+                return Ok(p);
+            }
+        }
+        return Err(input(format!("{}: no avatar.obj in this folder", result.display())));
+    }
+    if result.is_file() {
+        return Ok(result.to_path_buf());
+    }
+    Err(input(format!("{}: no such file or folder", result.display())))
+}
+
+/// Loads a result: its mesh (OBJ) and, beside it, `albedo.png` when present.
+pub fn load_prediction(result: &Path) -> Result<Prediction> {
+    let mp = result_mesh_path(result)?;
+    let ext = mp.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+    if ext != "obj" {
+        return Err(input(format!("{}: only OBJ results are readable in this build", mp.display())));
+    }
+    let mesh = hifihead_synth::gt::read_obj(&mp).map_err(input)?;
+    let dir = mp.parent().unwrap_or(Path::new("."));
+    let ap = dir.join("albedo.png");
+    let albedo: Option<Image<f32>> =
+        if ap.is_file() { Some(hifihead_core::io::read_rgb_linear(&ap).map_err(input)?) } else { None };
+    Ok(Prediction { mesh, landmarks: None, albedo })
+}
+
+/// The `eval --json` document: `{"geometry": {...}, "albedo": {"psnr_db"}?, "heatmap"?}`.
+pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&Path>) -> serde_json::Value {
+    let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
+    let r = &geo.report;
+    let mut doc = serde_json::json!({
+        "geometry": {
+            "mean_mm": num(r.mean_mm),
+            "median_mm": num(r.median_mm),
+            "std_mm": num(r.std_mm),
+            "regions": {
+                "nose": num(r.regions.nose),
+                "mouth": num(r.regions.mouth),
+                "forehead": num(r.regions.forehead),
+                "cheek": num(r.regions.cheek),
+            },
+            "points": r.points,
+            "alignment": r.alignment,
+            "scale": r.scale,
+        }
+    });
+    if let Some(p) = psnr_db {
+        doc["albedo"] = serde_json::json!({ "psnr_db": p });
+    }
+    if let Some(h) = heatmap {
+        doc["heatmap"] = serde_json::json!(h);
+    }
+    doc
+}

@@ -1,0 +1,192 @@
+//! Subjects: a head whose geometry (and albedo, when known) is the ground truth.
+
+use std::sync::Arc;
+
+use hifihead_core::{Image, TriMesh};
+use hifihead_morph::MorphableModel;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::{Result, SynthError};
+
+/// Surface colour of a subject (linear RGB).
+#[derive(Clone, Debug)]
+pub enum SubjectAlbedo {
+    /// A texture in the mesh's UV layout (v = 0 at the top).
+    Texture(Image<f32>),
+    /// One colour per vertex (procedural skin for untextured meshes).
+    PerVertex(Vec<[f32; 3]>),
+}
+
+/// A head in the head frame (DESIGN §3, metres).
+#[derive(Clone, Debug)]
+pub struct Subject {
+    /// `"model"` (a random identity of a morphable model) or `"mesh"` (an external mesh).
+    pub kind: String,
+    pub mesh: TriMesh,
+    pub albedo: SubjectAlbedo,
+    /// Vertex indices of the face region (the model's face mask, or the NoW-like crop).
+    pub face: Vec<u32>,
+    /// The model the subject came from: landmark embedding and ARKit blendshapes.
+    pub model: Option<Arc<MorphableModel>>,
+    /// What was done, and what could not be (written to `gt/subject.json`).
+    pub notes: Vec<String>,
+}
+
+fn normal_sample(rng: &mut ChaCha8Rng) -> f64 {
+    // Box–Muller (deterministic, no extra dependency).
+    let u1: f64 = rng.gen_range(1e-12..1.0);
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// Smooth local deformations the basis cannot represent ("out-of-span detail"):
+/// `count` Gaussian bumps along the vertex normals, centred on random face vertices,
+/// amplitude ±[0.6, 1.8] mm, radius [8, 20] mm, faded out by the face weight.
+pub fn add_out_of_span_detail(
+    positions: &mut [[f32; 3]],
+    normals: &[[f32; 3]],
+    face_weight: &[f32],
+    count: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<String> {
+    let face: Vec<usize> = (0..positions.len()).filter(|&i| face_weight.get(i).copied().unwrap_or(0.0) > 0.5).collect();
+    if face.is_empty() {
+        return vec![];
+    }
+    let mut log = vec![];
+    let orig: Vec<[f32; 3]> = positions.to_vec();
+    for _ in 0..count {
+        let c = orig[face[rng.gen_range(0..face.len())]];
+        let amp = rng.gen_range(0.0006..0.0018) * if rng.gen::<bool>() { 1.0 } else { -1.0 };
+        let r = rng.gen_range(0.008..0.020f64);
+        for (i, p) in positions.iter_mut().enumerate() {
+            let q = orig[i];
+            let d2 = ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)) as f64;
+            if d2 > 9.0 * r * r {
+                continue;
+            }
+            let w =
+                amp * (-d2 / (2.0 * r * r)).exp() * face_weight.get(i).copied().unwrap_or(0.0).clamp(0.0, 1.0) as f64;
+            let n = normals.get(i).copied().unwrap_or([0.0; 3]);
+            for a in 0..3 {
+                p[a] += (w * n[a] as f64) as f32;
+            }
+        }
+        log.push(format!(
+            "bump {:+.2} mm r {:.0} mm at ({:.3}, {:.3}, {:.3})",
+            amp * 1000.0,
+            r * 1000.0,
+            c[0],
+            c[1],
+            c[2]
+        ));
+    }
+    log
+}
+
+impl Subject {
+    /// A random identity of `model`: shape coefficients ~ N(0, 0.8²) σ-units (clipped
+    /// to ±2.5), 8 out-of-span bumps ([`add_out_of_span_detail`]) and a random albedo
+    /// from the model's albedo basis (N(0, 0.8²), mean when it has none: procedural skin).
+    ///
+    /// The default model's own source generator (MakeHuman macro/face targets on the
+    /// coarse mesh) is not used here: its identities live on the coarse hm08 head,
+    /// and mapping them needs the build's subdivision operator. The random-coefficient
+    /// identity plus bumps is out of the basis' span through the bumps.
+    pub fn random_from_model(model: Arc<MorphableModel>, seed: u64) -> Result<Subject> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005E_ED5B_1EC7_u64);
+        let k = model.shape_components();
+        let coeffs: Vec<f32> = (0..k).map(|_| (0.8 * normal_sample(&mut rng)).clamp(-2.5, 2.5) as f32).collect();
+        let mut shape = model.shape(&coeffs);
+        let face_w: Vec<f32> = model
+            .regions
+            .get(hifihead_morph::model::region::FACE)
+            .map(|m| m.weights.clone())
+            .unwrap_or_else(|| vec![1.0; shape.len()]);
+        let normals = hifihead_core::mesh::vertex_normals(&shape, &model.topology.triangles);
+        let mut notes = vec![format!(
+            "random identity of model {:?}: {k} shape coefficients ~ N(0, 0.8²)σ, clipped ±2.5σ",
+            model.name
+        )];
+        let bumps = add_out_of_span_detail(&mut shape, &normals, &face_w, 8, &mut rng);
+        notes.push(format!("out-of-span detail: {}", bumps.join("; ")));
+        let mesh = model.to_trimesh(&shape);
+        let face: Vec<u32> = (0..shape.len() as u32).filter(|&i| face_w[i as usize] > 0.5).collect();
+        let albedo = match &model.albedo {
+            Some(a) if mesh.has_uvs() => {
+                let ka = a.basis.components();
+                let ac: Vec<f32> = (0..ka).map(|_| (0.8 * normal_sample(&mut rng)).clamp(-2.5, 2.5) as f32).collect();
+                let vals = a.image(&ac);
+                let s = a.size as usize;
+                let lin: Vec<f32> = match a.encoding {
+                    hifihead_morph::ColourEncoding::Linear => vals.iter().map(|v| v.clamp(0.0, 1.0)).collect(),
+                    hifihead_morph::ColourEncoding::Srgb => {
+                        vals.iter().map(|v| hifihead_core::colour::linear_from_srgb(v.clamp(0.0, 1.0))).collect()
+                    }
+                };
+                notes.push(format!("albedo: model albedo basis ({s}², {ka} components, synthetic = {})", a.synthetic));
+                SubjectAlbedo::Texture(Image::from_vec(s, s, 3, lin).map_err(|e| SynthError::Input(e.to_string()))?)
+            }
+            _ => {
+                notes.push("albedo: the model has no albedo basis; procedural per-vertex skin".into());
+                SubjectAlbedo::PerVertex(procedural_skin(&mesh, &mut rng))
+            }
+        };
+        for name in ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen"] {
+            if model.expression_index(name).is_none() {
+                notes.push(format!("the model has no {name} blendshape: that effect is skipped"));
+            }
+        }
+        Ok(Subject { kind: "model".into(), mesh, albedo, face, model: Some(model), notes })
+    }
+
+    /// An external mesh (any units): centred and scaled to metres so that the face
+    /// is ~0.15 m wide (the mesh's x extent is taken as the head width and scaled to
+    /// 0.155 m when it is not already 0.1–0.3 m), oriented as given (+Y up, +Z
+    /// forward). Its own texture is used when given, a procedural skin otherwise.
+    pub fn from_mesh(mut mesh: TriMesh, texture: Option<Image<f32>>, seed: u64) -> Result<Subject> {
+        mesh.validate().map_err(|e| SynthError::Input(format!("subject mesh: {e}")))?;
+        let (lo, hi) = mesh.bounds().ok_or_else(|| SynthError::Input("subject mesh has no vertices".into()))?;
+        let width = (hi[0] - lo[0]) as f64;
+        let mut notes = vec![];
+        let s = if (0.10..=0.30).contains(&width) { 1.0 } else { 0.155 / width.max(1e-12) };
+        if s != 1.0 {
+            notes.push(format!("mesh {width:.4} units wide: scaled by {s:.6} to 0.155 m"));
+        }
+        let c = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5, (lo[2] + hi[2]) * 0.5];
+        mesh.scale_translate(s as f32, [-c[0] * s as f32, -c[1] * s as f32, -c[2] * s as f32]);
+        mesh.compute_normals();
+        let face = crate::crop::external_face_region(&mesh.positions, 0.095);
+        notes.push(format!("face region: {} vertices within 95 mm of the nose tip, in front of the ears", face.len()));
+        notes.push("an external mesh has no landmark embedding or ARKit blendshapes: landmarks are null, blink and mouth-open are skipped".into());
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA1BED0);
+        let albedo = match texture {
+            Some(t) if mesh.has_uvs() => {
+                notes.push(format!("albedo: the mesh's own texture ({}×{})", t.width(), t.height()));
+                SubjectAlbedo::Texture(t)
+            }
+            _ => {
+                notes.push("albedo: procedural per-vertex skin (the mesh has no texture)".into());
+                SubjectAlbedo::PerVertex(procedural_skin(&mesh, &mut rng))
+            }
+        };
+        Ok(Subject { kind: "mesh".into(), mesh, albedo, face, model: None, notes })
+    }
+}
+
+/// A procedural skin tone (linear RGB) with smooth low-frequency variation.
+pub fn procedural_skin(mesh: &TriMesh, rng: &mut ChaCha8Rng) -> Vec<[f32; 3]> {
+    // Two-chromophore-ish tone: melanin darkens all channels (blue most), haemoglobin reddens.
+    let mel: f32 = rng.gen_range(0.15..0.8);
+    let hb: f32 = rng.gen_range(0.2..0.6);
+    let base = [0.75 - 0.45 * mel, 0.55 - 0.40 * mel - 0.10 * hb, 0.45 - 0.38 * mel - 0.12 * hb];
+    let f: [f32; 3] = [rng.gen_range(40.0..80.0), rng.gen_range(40.0..80.0), rng.gen_range(40.0..80.0)];
+    mesh.positions
+        .iter()
+        .map(|p| {
+            let v = 1.0 + 0.06 * ((p[0] * f[0]).sin() * (p[1] * f[1]).cos() + 0.5 * (p[2] * f[2]).sin());
+            [(base[0] * v).clamp(0.02, 1.0), (base[1] * v).clamp(0.02, 1.0), (base[2] * v).clamp(0.02, 1.0)]
+        })
+        .collect()
+}
