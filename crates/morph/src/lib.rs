@@ -31,8 +31,8 @@ pub use error::{Mat5Error, MorphError, Result};
 pub use file::LoadOptions;
 pub use model::{
     Accessories, AccessoryMesh, AlbedoModel, Buffer, ColourEncoding, Expression, Eyeball, LandmarkEmbedding,
-    LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, SampleOptions, ShapeBasis, SurfacePoint, Topology, UvLabelMap,
-    VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
+    LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, SampleOptions, ShapeBasis, SurfacePoint, Topology,
+    UvLabelMap, VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
 };
 
 // Default-model construction (morph-builder).
