@@ -3,7 +3,7 @@
 //!
 //! Skin colour uses a two-chromophore model: linear reflectance
 //! `R_c = base_c · exp(−(m · ε_mel,c + h · ε_hb,c))` with melanin `m` and
-//! haemoglobin `h` drawn per subject (m ~ U(0.05, 1.1), h ~ U(0.15, 0.6)) and
+//! haemoglobin `h` drawn per subject (m ~ U(0.05, 2.2), h ~ U(0.1, 0.4)) and
 //! modulated in space: lips (`mpfb_lips.jpg`) and cheeks/nose redden (more `h`),
 //! eyelids (`mpfb_eyelids.jpg`) darken slightly, eyebrows (support of the
 //! `eyebrows` targets) blend towards a drawn hair colour, plus smooth random
@@ -195,8 +195,8 @@ fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
 /// One procedural albedo sample (linear RGB per texel).
 fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index: u64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xA1BE);
-    let m: f32 = rng.gen_range(0.05..1.1);
-    let h: f32 = rng.gen_range(0.15..0.6);
+    let m: f32 = rng.gen_range(0.05..2.2);
+    let h: f32 = rng.gen_range(0.1..0.4);
     let hair = [rng.gen_range(0.01..0.25f32), 0.0, 0.0];
     let hair = [hair[0], hair[0] * rng.gen_range(0.55..0.8), hair[0] * rng.gen_range(0.3..0.6)];
     let brow_density: f32 = rng.gen_range(0.4..0.9);
@@ -204,8 +204,8 @@ fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index:
     let hb_field = gauss_field(&mut rng, 8, 0.35, (0.01, 0.04));
     let lip_red: f32 = rng.gen_range(0.8..1.8);
     // Extinction per channel (R, G, B), relative units.
-    let e_mel = [0.7f32, 1.3, 2.2];
-    let e_hb = [0.25f32, 1.6, 1.1];
+    let e_mel = [0.5f32, 0.85, 1.4];
+    let e_hb = [0.15f32, 0.9, 0.55];
     let base = [0.92f32, 0.85, 0.78];
     let mut out = Vec::with_capacity(3 * texels.len());
     for (i, t) in texels.iter().enumerate() {

@@ -38,6 +38,7 @@ pub use model::{
 // Default-model construction (morph-builder).
 pub mod albedo;
 pub mod augment;
+pub mod capacity;
 pub mod default_model;
 pub mod embedding;
 pub mod makehuman;

@@ -35,6 +35,12 @@ fn quick_build_is_valid_and_deterministic() {
     let h = ys.iter().copied().fold(f32::NEG_INFINITY, f32::max) - ys.iter().copied().fold(f32::INFINITY, f32::min);
     assert!((0.2..0.45).contains(&h), "head height {h}");
     eprintln!("{}", serde_json::to_string_pretty(&m.metadata).unwrap());
+    // Capacity curves: finite, non-increasing.
+    let r = hifihead_morph::capacity::eval_capacity(&m, &a, 6).unwrap();
+    let aug: Vec<f64> = r.augmented_mm.iter().flatten().copied().collect();
+    assert!(aug.len() >= 4 && aug.windows(2).all(|w| w[1] <= w[0] + 1e-9), "{aug:?}");
+    let img = hifihead_morph::capacity::plot(&r);
+    assert_eq!(img.dims(), (800, 500));
     if let Ok(dir) = std::env::var("MORPH_DUMP") {
         std::fs::create_dir_all(&dir).unwrap();
         m.save(&std::path::Path::new(&dir).join("quick.safetensors")).unwrap();

@@ -79,6 +79,17 @@ pub fn extract_head(
     // Neck band: grow through body faces whose vertices all lie above the cut,
     // starting from the head faces (connected growth, so shoulders stay out).
     let y_cut = head_min_y - neck_band_dm;
+    // The band stays inside a vertical cylinder around the neck: the radius of the
+    // lowest ring of head vertices (+5 %), so that no shoulder faces come along.
+    let ring: Vec<[f64; 3]> = selected
+        .iter()
+        .flat_map(|&f| base.faces[f].v.iter())
+        .map(|&v| base.positions[v as usize])
+        .filter(|p| p[1] < head_min_y + 0.15)
+        .collect();
+    let zc = ring.iter().map(|p| p[2]).sum::<f64>() / ring.len().max(1) as f64;
+    let r_max = ring.iter().map(|p| (p[0] * p[0] + (p[2] - zc).powi(2)).sqrt()).fold(0.0, f64::max) * 1.05;
+    let inside = |p: [f64; 3]| p[1] >= y_cut && (p[0] * p[0] + (p[2] - zc).powi(2)).sqrt() <= r_max;
     let mut v_faces: Vec<Vec<usize>> = vec![Vec::new(); n];
     for (fi, f) in base.faces.iter().enumerate() {
         if face_label[fi].is_some() {
@@ -94,7 +105,7 @@ pub fn extract_head(
                 if selected.contains(&g) {
                     continue;
                 }
-                if base.faces[g].v.iter().all(|&w| base.positions[w as usize][1] >= y_cut) {
+                if base.faces[g].v.iter().all(|&w| inside(base.positions[w as usize])) {
                     selected.insert(g);
                     frontier.push(g);
                 }

@@ -1,0 +1,105 @@
+//! Pictures of a built model, to look at (not a check): set `MORPH_LOOK_MODEL` to a
+//! model file and `MORPH_LOOK_OUT` to a folder; skipped otherwise.
+#![allow(clippy::unwrap_used)]
+
+use hifihead_core::Image;
+use hifihead_morph::MorphableModel;
+use hifihead_render::preview::{
+    contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
+};
+
+fn render(
+    m: &MorphableModel,
+    shape: &[[f32; 3]],
+    tex: Option<&Image<f32>>,
+    yaw: f64,
+    bounds: ([f32; 3], [f32; 3]),
+) -> Image<f32> {
+    let mesh = m.to_trimesh(shape);
+    let (cam, pose) = frame_camera(bounds, 256, yaw, 0.0, 20.0);
+    let mat = PreviewMaterial {
+        base_colour: [0.75, 0.6, 0.5],
+        base_colour_texture: tex,
+        roughness: 0.6,
+        f0: 0.028,
+        ..Default::default()
+    };
+    let opts = PreviewOptions { supersample: 1, ..Default::default() };
+    render_preview(&[PreviewMesh { mesh: &mesh, material: mat }], &cam, &pose, &opts).unwrap()
+}
+
+#[test]
+fn look_at_samples() {
+    let (Ok(path), Ok(out)) = (std::env::var("MORPH_LOOK_MODEL"), std::env::var("MORPH_LOOK_OUT")) else {
+        eprintln!("SKIP: set MORPH_LOOK_MODEL and MORPH_LOOK_OUT to render pictures");
+        return;
+    };
+    let out = std::path::PathBuf::from(out);
+    if let Ok(anny) = std::env::var("HIFIHEAD_ANNY_DATA") {
+        let m = MorphableModel::load(std::path::Path::new(&path)).unwrap();
+        let r = hifihead_morph::capacity::eval_capacity(&m, std::path::Path::new(&anny), 40).unwrap();
+        eprintln!("{}", serde_json::to_string(&r).unwrap());
+        std::fs::create_dir_all(&out).unwrap();
+        hifihead_core::io::write_srgb(out.join("capacity.png"), &hifihead_morph::capacity::plot(&r)).unwrap();
+    }
+    std::fs::create_dir_all(&out).unwrap();
+    let m = MorphableModel::load(std::path::Path::new(&path)).unwrap();
+    let mean = m.mean.to_vec();
+    let b = hifihead_core::TriMesh::new(mean.clone(), m.topology.triangles.clone()).bounds().unwrap();
+    let k = m.shape_components();
+    // Mean (with albedo), ±2σ along the first 3 components, 4 random at 2σ scale... frontal and 60° yaw.
+    let tex = m.albedo.as_ref().map(|a| {
+        let s = a.size as usize;
+        Image::from_vec(s, s, 3, a.image(&[])).unwrap()
+    });
+    let mut views = Vec::new();
+    let mut shapes: Vec<Vec<[f32; 3]>> = vec![mean.clone()];
+    for c in 0..3.min(k) {
+        for s in [-2.0f32, 2.0] {
+            let mut co = vec![0.0; k];
+            co[c] = s;
+            shapes.push(m.shape(&co));
+        }
+    }
+    for seed in 0..5 {
+        let mut co = m.sample_coefficients(seed, 1.0);
+        // Scale to norm ~2σ per direction is too extreme for all; use 1σ random samples, and one at 2σ.
+        if seed == 4 {
+            co.iter_mut().for_each(|c| *c *= 2.0);
+        }
+        shapes.push(m.shape(&co));
+    }
+    for yaw in [0.0, 60.0] {
+        for (i, s) in shapes.iter().enumerate() {
+            views.push(render(&m, s, if i == 0 { tex.as_ref() } else { None }, yaw, b));
+        }
+    }
+    let sheet = contact_sheet(&views, shapes.len(), [0.1, 0.1, 0.1]);
+    hifihead_core::io::write_srgb(out.join("samples.png"), &sheet).unwrap();
+    // Plain basis ±2σ.
+    if let Some(p) = &m.shape_plain {
+        let mut v2 = Vec::new();
+        for c in 0..3.min(p.components()) {
+            for s in [-2.0f32, 2.0] {
+                let mut sh = mean.clone();
+                for (i, q) in sh.iter_mut().enumerate() {
+                    for a in 0..3 {
+                        q[a] += p.basis[(3 * i + a) * p.components() + c] * p.sigma[c] * s;
+                    }
+                }
+                v2.push(render(&m, &sh, None, 30.0, b));
+            }
+        }
+        hifihead_core::io::write_srgb(out.join("plain.png"), &contact_sheet(&v2, 6, [0.1; 3])).unwrap();
+    }
+    if let Some(t) = &tex {
+        hifihead_core::io::write_srgb(out.join("albedo_mean.png"), t).unwrap();
+    }
+    // Expressions.
+    let mut v3 = Vec::new();
+    for e in ["jawOpen", "mouthSmileLeft", "eyeBlinkRight", "browInnerUp"] {
+        let s = m.with_expression(&mean, &[(e, 1.0)]).unwrap();
+        v3.push(render(&m, &s, None, 20.0, b));
+    }
+    hifihead_core::io::write_srgb(out.join("expressions.png"), &contact_sheet(&v3, 4, [0.1; 3])).unwrap();
+}
