@@ -1,6 +1,7 @@
 //! Rough per-stage timings (single thread): `cargo run --release -p hifihead-render --example timing`.
+use hifihead_core::Image;
 use hifihead_core::{sh, Camera, Pose};
-use hifihead_render::{rasterize, render, shapes, Albedo, Cull, RenderOptions, Scene, View};
+use hifihead_render::{backward, rasterize, render, shapes, Albedo, Cull, ImageGrads, RenderOptions, Scene, View};
 use std::time::Instant;
 
 fn main() {
@@ -22,7 +23,7 @@ fn main() {
                 [q[0] as f32, q[1] as f32, q[2] as f32]
             })
             .collect();
-        let n = 200;
+        let n: usize = std::env::var("TIMING_N").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
         let t = Instant::now();
         for _ in 0..n {
             std::hint::black_box(rasterize(&pc, &mesh.triangles, &cam, Cull::Back, 0.01));
@@ -33,5 +34,15 @@ fn main() {
             std::hint::black_box(render(&scene, &view, &RenderOptions::default()).ok());
         }
         println!("render: {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
+        let f = render(&scene, &view, &RenderOptions::default()).expect("render");
+        let g_rgb = Image::new(300, 300, 3, 0.01f32);
+        let g_z = Image::new(300, 300, 1, 0.1f32);
+        let t = Instant::now();
+        for _ in 0..n {
+            std::hint::black_box(
+                backward(&scene, &view, &f, &ImageGrads { rgb: Some(&g_rgb), depth: Some(&g_z) }).ok(),
+            );
+        }
+        println!("backward: {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
     });
 }

@@ -403,4 +403,40 @@ mod tests {
         assert!(centre.iter().all(|&v| v > 0.05 && v <= 1.0), "{centre:?}");
         assert_eq!(img.pixel(0, 0), &PreviewOptions::default().background);
     }
+
+    #[test]
+    fn normal_map_follows_the_gltf_convention() {
+        // A quad facing the camera; u runs to the image's right, v = 0 at the top.
+        let mut m = TriMesh::new(
+            vec![[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]],
+            vec![[0, 1, 2], [0, 2, 3]],
+        );
+        m.uvs = m.positions.iter().map(|p| [(p[0] + 0.1) / 0.2, 1.0 - (p[1] + 0.1) / 0.2]).collect();
+        m.uv_triangles = m.triangles.clone();
+        m.compute_normals();
+        let (cam, pose) = frame_camera(m.bounds().unwrap(), 32, 0.0, 0.0, 40.0);
+        let shade = |map: [f32; 3], light: [f64; 3]| {
+            let tex = Image::from_vec(1, 1, 3, map.to_vec()).unwrap();
+            let mat =
+                PreviewMaterial { normal_texture: Some(&tex), f0: 0.0, base_colour: [1.0; 3], ..Default::default() };
+            let opts = PreviewOptions {
+                supersample: 1,
+                light: PreviewLight {
+                    sh: [0.0; 27],
+                    lights: vec![DirectionalLight { direction: light, irradiance: [1.0; 3] }],
+                },
+                ..Default::default()
+            };
+            render_preview(&[PreviewMesh { mesh: &m, material: mat }], &cam, &pose, &opts).unwrap().get(16, 16, 0)
+        };
+        let flat = [0.5, 0.5, 1.0];
+        let up = [0.5, 0.8, 0.9];
+        let right = [0.8, 0.5, 0.9];
+        // Light from above the camera (camera −y) and facing the quad (−z).
+        let above = [0.0, -1.0, -1.0];
+        assert!(shade(up, above) > shade(flat, above) + 0.02, "+Y of the map must tilt towards the texture top");
+        let from_right = [1.0, 0.0, -1.0];
+        assert!(shade(right, from_right) > shade(flat, from_right) + 0.02, "+X of the map must tilt along +u");
+        assert!(shade(right, above) < shade(up, above));
+    }
 }

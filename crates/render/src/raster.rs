@@ -62,8 +62,8 @@ pub(crate) fn project_vertices<T: Real>(pc: &[[T; 3]], cam: &Camera, near_m: f64
                 return ScreenVertex::default();
             }
             ScreenVertex {
-                x: (u * SUB as f64).round() as i64,
-                y: (v * SUB as f64).round() as i64,
+                x: round_i64(u * SUB as f64),
+                y: round_i64(v * SUB as f64),
                 inv_z: (1.0 / z) as f32,
                 ok: true,
             }
@@ -71,14 +71,28 @@ pub(crate) fn project_vertices<T: Real>(pc: &[[T; 3]], cam: &Camera, near_m: f64
         .collect()
 }
 
+/// Round to nearest (ties away from zero) without a libm call (|v| < 2⁵²).
 #[inline(always)]
-fn ceil_px(v: i64) -> i64 {
-    (v + SUB - 1).div_euclid(SUB)
+pub(crate) fn round_i64(v: f64) -> i64 {
+    let t = v.abs() + 0.5;
+    let i = t as i64; // truncation = floor for t ≥ 0
+    if v < 0.0 {
+        -i
+    } else {
+        i
+    }
 }
 
+/// ⌈v / 256⌉ for sub-pixel coordinates (arithmetic shift = floor division).
+#[inline(always)]
+fn ceil_px(v: i64) -> i64 {
+    (v + SUB - 1) >> SUBPIXEL_BITS
+}
+
+/// ⌊v / 256⌋.
 #[inline(always)]
 fn floor_px(v: i64) -> i64 {
-    v.div_euclid(SUB)
+    v >> SUBPIXEL_BITS
 }
 
 /// Twice the signed area of a snapped triangle (positive = clockwise on screen with
@@ -235,7 +249,18 @@ mod tests {
     use super::*;
 
     fn snap(p: [[f64; 2]; 3]) -> [[i64; 2]; 3] {
-        p.map(|q| q.map(|c| (c * SUB as f64).round() as i64))
+        p.map(|q| q.map(|c| round_i64(c * SUB as f64)))
+    }
+
+    #[test]
+    fn rounding_and_pixel_ranges() {
+        for v in [-3.5, -2.5, -0.4, 0.0, 0.49, 0.5, 1.5, 1e9 + 0.25] {
+            assert_eq!(round_i64(v), v.round() as i64, "{v}");
+        }
+        for v in [-513i64, -512, -511, -1, 0, 1, 255, 256, 257] {
+            assert_eq!(floor_px(v), v.div_euclid(SUB));
+            assert_eq!(ceil_px(v), (v + SUB - 1).div_euclid(SUB));
+        }
     }
 
     fn covered(p: [[f64; 2]; 3], w: i64, h: i64) -> Vec<(i64, i64)> {

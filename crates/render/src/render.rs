@@ -303,8 +303,9 @@ fn sample_texture<T: Real>(tex: &Image<T>, uv: [T; 2]) -> TexSample<T> {
         y = max_y;
         sy = T::zero();
     }
-    let x0 = x.floor().to_usize().unwrap_or(0).min(w - 1);
-    let y0 = y.floor().to_usize().unwrap_or(0).min(h - 1);
+    // x, y ≥ 0 here: truncation is floor.
+    let x0 = x.to_usize().unwrap_or(0).min(w - 1);
+    let y0 = y.to_usize().unwrap_or(0).min(h - 1);
     let x1 = (x0 + 1).min(w - 1);
     let y1 = (y0 + 1).min(h - 1);
     let ax = x - T::c(x0 as f64);

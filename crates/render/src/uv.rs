@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use hifihead_core::{Image, TriMesh};
 
-use crate::raster::{area2, raster_triangle, NO_TRIANGLE, SUBPIXEL_BITS};
+use crate::raster::{area2, raster_triangle, round_i64, NO_TRIANGLE, SUBPIXEL_BITS};
 use crate::RenderError;
 
 /// How a texel got its values.
@@ -99,7 +99,7 @@ pub fn rasterize_uv(mesh: &TriMesh, width: usize, height: usize, opts: &UvOption
         if t.iter().flatten().any(|v| !v.is_finite() || v.abs() > 1e6) {
             continue;
         }
-        let mut p = t.map(|q| [(q[0] * sub).round() as i64, (q[1] * sub).round() as i64]);
+        let mut p = t.map(|q| [round_i64(q[0] * sub), round_i64(q[1] * sub)]);
         let a = area2(&p);
         if a == 0 {
             continue;
