@@ -130,8 +130,11 @@ fn setup_without_pip_fails_with_advice() {
 #[test]
 fn setup_json_shape_when_installed() {
     let store = hifihead_assets::AssetStore::open(None).unwrap();
-    if !store.is_installed() {
-        eprintln!("skipping: assets not installed in {} (run `hifihead setup`)", store.home().display());
+    if !store.is_installed() || !hifihead_morph::default_model::default_model_path(&store).exists() {
+        eprintln!(
+            "skipping: assets or default model not installed in {} (run `hifihead setup`)",
+            store.home().display()
+        );
         return;
     }
     let t = std::time::Instant::now();
@@ -145,5 +148,6 @@ fn setup_json_shape_when_installed() {
         assert!(a["version"].is_string() && a["sha256"].is_string() && a["files"].is_array(), "{name}: {a}");
     }
     assert_eq!(doc["fetched"], serde_json::json!([]));
+    assert_eq!(doc["default_model"]["built"], false);
     assert!(secs < 1.0, "cached setup took {secs} s");
 }

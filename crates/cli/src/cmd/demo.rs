@@ -1,11 +1,8 @@
 //! `hifihead demo`: setup, then synthesise a capture, build the avatar, evaluate it and
 //! write OUT/. Today only the setup part exists: the command installs the assets and
-//! then exits 1 with "not implemented yet: demo".
+//! the default model (as `setup` does) and then exits 1 with "not implemented yet: demo".
 
 use std::path::PathBuf;
-
-use anyhow::Context;
-use hifihead_assets::AssetStore;
 
 use crate::util::{check_output_dir, CliError, CmdResult, Ctx};
 
@@ -21,8 +18,12 @@ pub struct Args {
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     check_output_dir(&args.out, args.force)?;
-    let store = AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
-    let report = store.ensure().context("demo: setup").map_err(CliError::failure)?;
-    tracing::info!("assets ready in {} ({} files)", report.home.display(), report.file_count());
-    Err(CliError::not_implemented("demo (synth → build → eval); setup ran and the assets are installed"))
+    let installed = crate::cmd::setup::ensure_all(ctx, false, "demo: setup")?;
+    tracing::info!(
+        "assets ready in {} ({} files), default model {}",
+        installed.store.home().display(),
+        installed.report.file_count(),
+        installed.model_path.display()
+    );
+    Err(CliError::not_implemented("demo (synth → build → eval); setup ran: assets and default model are installed"))
 }

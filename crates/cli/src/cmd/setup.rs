@@ -1,10 +1,12 @@
 //! `hifihead setup`: fetch and verify the pinned assets (DESIGN §4), then build the
-//! default model. Idempotent: a second run does no network and takes milliseconds.
+//! default model (DESIGN §5, `hifihead_morph::default_model::ensure_default_model`).
+//! Idempotent: a second run does no network, builds nothing and takes milliseconds.
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use hifihead_assets::AssetStore;
+use hifihead_assets::{AssetStore, SetupReport};
 
 use crate::util::{CliError, CmdResult, Ctx, Outcome};
 
@@ -15,16 +17,41 @@ pub struct Args {
     pub force: bool,
 }
 
+/// What setup installed: the asset manifest and the default model.
+pub struct Installed {
+    pub store: AssetStore,
+    pub report: SetupReport,
+    pub model_path: PathBuf,
+    pub model_built: bool,
+    pub model_seconds: f64,
+}
+
+/// Setup's logic, shared with `demo`: assets first, then the default model. `stage`
+/// prefixes error messages (e.g. "setup", "demo: setup").
+pub fn ensure_all(ctx: &Ctx, force_model: bool, stage: &str) -> Result<Installed, CliError> {
+    let store = AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+    let report = store.ensure().with_context(|| format!("{stage}: assets")).map_err(CliError::failure)?;
+    let model_path = hifihead_morph::default_model::default_model_path(&store);
+    if force_model && model_path.exists() {
+        std::fs::remove_file(&model_path)
+            .with_context(|| format!("{stage}: default model: cannot remove {}", model_path.display()))
+            .map_err(CliError::failure)?;
+    }
+    let model_built = !model_path.exists();
+    if model_built {
+        eprintln!("hifihead setup: building the default model (once) into {}", model_path.display());
+    }
+    let t_model = Instant::now();
+    let model_path = hifihead_morph::default_model::ensure_default_model(&store)
+        .with_context(|| format!("{stage}: default model"))
+        .map_err(CliError::failure)?;
+    Ok(Installed { store, report, model_path, model_built, model_seconds: t_model.elapsed().as_secs_f64() })
+}
+
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let t0 = Instant::now();
-    let store = AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
-    let report = store.ensure().context("setup: assets").map_err(CliError::failure)?;
+    let Installed { store, report, model_path, model_built, model_seconds } = ensure_all(ctx, args.force, "setup")?;
     let mut json = serde_json::to_value(&report).context("setup: report").map_err(CliError::failure)?;
-
-    // HOOK (morph): the default model is built here once `hifihead-morph` provides
-    // `ensure_default_model(&AssetStore)`; until then setup installs the assets only.
-    let _ = args.force;
-
     let mut text = format!("assets in {}:", store.home().display());
     for (name, rec) in &report.assets {
         text.push_str(&format!("\n  {name} {} ({} files)", rec.version, rec.files.len()));
@@ -34,10 +61,19 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     } else {
         text.push_str(&format!("\nfetched: {}", report.fetched.join(", ")));
     }
+    text.push_str(&format!(
+        "\ndefault model: {}{}",
+        model_path.display(),
+        if model_built { format!(" (built in {model_seconds:.1} s)") } else { " (cached)".into() }
+    ));
     let seconds = t0.elapsed().as_secs_f64();
     text.push_str(&format!("\ndone in {seconds:.2} s"));
     if let Some(obj) = json.as_object_mut() {
         obj.insert("fetched".into(), serde_json::json!(report.fetched));
+        obj.insert(
+            "default_model".into(),
+            serde_json::json!({"path": model_path, "built": model_built, "seconds": model_seconds}),
+        );
     }
     Ok(Outcome::new(json, text))
 }
