@@ -458,6 +458,40 @@ impl AlbedoModel {
         }
     }
 
+    /// The albedo for coefficients in units of σ as a linear-RGB `size × size`
+    /// image (sRGB models are decoded), clamped to [0, 1]; texels outside the
+    /// model get the average modelled colour so that UV gutters do not bleed black.
+    pub fn linear_image(&self, coeffs: &[f32]) -> hifihead_core::Image<f32> {
+        let mut vals = self.mean.to_vec();
+        self.basis.accumulate(coeffs, true, &mut vals);
+        for v in &mut vals {
+            *v = v.clamp(0.0, 1.0);
+            if self.encoding == ColourEncoding::Srgb {
+                *v = hifihead_core::colour::linear_from_srgb(*v);
+            }
+        }
+        let s = self.size as usize;
+        let p = vals.len() / 3;
+        let data = match &self.texels {
+            None => vals,
+            Some(t) => {
+                let mut avg = [0.0f64; 3];
+                for j in 0..p {
+                    for c in 0..3 {
+                        avg[c] += vals[3 * j + c] as f64 / p.max(1) as f64;
+                    }
+                }
+                let mut img: Vec<f32> = (0..s * s).flat_map(|_| avg.map(|x| x as f32)).collect();
+                for (j, &ti) in t.iter().enumerate() {
+                    let ti = ti as usize;
+                    img[3 * ti..3 * ti + 3].copy_from_slice(&vals[3 * j..3 * j + 3]);
+                }
+                img
+            }
+        };
+        hifihead_core::Image::from_vec(s, s, 3, data).unwrap_or_else(|_| hifihead_core::Image::new(s, s, 3, 0.5))
+    }
+
     fn validate(&self) -> Result<()> {
         let s = self.size as u64;
         if self.size == 0 || self.size > 8192 {
@@ -1096,6 +1130,20 @@ impl MorphableModel {
         Ok((self.to_trimesh(&shape), coeffs))
     }
 
+    /// The albedo to go with [`Self::sample`] (linear RGB), or `None` without an
+    /// albedo model: the mean for `opts.mean`, else coefficients from a seed stream
+    /// separate from the shape's, scaled by `opts.sigma`.
+    pub fn sample_albedo(&self, opts: &SampleOptions) -> Option<hifihead_core::Image<f32>> {
+        let a = self.albedo.as_ref()?;
+        let k = a.basis.components();
+        let coeffs: Vec<f32> = if opts.mean {
+            vec![0.0; k]
+        } else {
+            standard_normals(opts.seed ^ 0xA1BE_D0A1_BED0_0001, k).into_iter().map(|z| z * opts.sigma).collect()
+        };
+        Some(a.linear_image(&coeffs))
+    }
+
     /// The summary that `hifihead model info --json` prints.
     pub fn info_json(&self) -> serde_json::Value {
         let eyes = |e: &Option<Eyeball>| e.map(|e| serde_json::json!({"centre": e.centre, "radius": e.radius}));
@@ -1322,6 +1370,8 @@ mod tests {
         assert_eq!(info["expressions"].as_array().unwrap().len(), 52);
         assert!(info["source"].as_str().unwrap().contains("MakeHuman"));
         assert!(m.info_text().contains("210 vertices"));
+        let img = m.sample_albedo(&SampleOptions { seed: 1, sigma: 1.0, ..Default::default() }).unwrap();
+        assert_eq!((img.width(), img.height(), img.channels()), (16, 16, 3));
     }
 
     #[test]

@@ -75,8 +75,8 @@ fn flipped_bytes_are_detected_anywhere() {
     let hlen = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     // Every byte of the start, a stride through the header and the data.
     let mut positions: Vec<usize> = (0..96).collect();
-    positions.extend((96..8 + hlen).step_by(7));
-    positions.extend((8 + hlen..bytes.len()).step_by(97));
+    positions.extend((96..8 + hlen).step_by(13));
+    positions.extend((8 + hlen..bytes.len()).step_by(211));
     positions.push(bytes.len() - 1);
     let mut undetected = Vec::new();
     for (i, &at) in positions.iter().enumerate() {

@@ -193,7 +193,20 @@ fn sample(a: &SampleArgs, ctx: &Ctx) -> CmdResult {
     let expressions = a.expression.iter().map(|e| parse_expression(e)).collect::<Result<Vec<_>, _>>()?;
     let opts = SampleOptions { seed: a.seed, mean: a.mean, sigma: a.sigma as f32, expressions };
     let (mesh, coeffs) = model.sample(&opts).map_err(CliError::usage)?;
-    hifihead_export::write_mesh(&a.out, &mesh).context("model sample: writing the mesh").map_err(CliError::failure)?;
+    // GLB/glTF get the sampled albedo as the base-colour texture; OBJ/PLY the mesh only.
+    let mut node = hifihead_export::Node::new("head", mesh.clone());
+    let textured = matches!(
+        hifihead_export::MeshFormat::from_path(&a.out),
+        Ok(hifihead_export::MeshFormat::Glb | hifihead_export::MeshFormat::Gltf)
+    );
+    if textured {
+        node.material.base_color_texture = model.sample_albedo(&opts);
+    }
+    let has_texture = node.material.base_color_texture.is_some();
+    let scene = hifihead_export::Scene { nodes: vec![node] };
+    hifihead_export::write_scene(&a.out, &scene)
+        .context("model sample: writing the mesh")
+        .map_err(CliError::failure)?;
     let json = serde_json::json!({
         "model": path.display().to_string(),
         "out": a.out.display().to_string(),
@@ -204,6 +217,7 @@ fn sample(a: &SampleArgs, ctx: &Ctx) -> CmdResult {
         "vertices": mesh.vertex_count(),
         "triangles": mesh.triangle_count(),
         "coefficients": coeffs.len(),
+        "albedo_texture": has_texture,
     });
     let what = if a.mean { "mean face".to_string() } else { format!("seed {} at {}σ", a.seed, a.sigma) };
     Ok(Outcome::new(json, format!("wrote {} ({what}, {} vertices)", a.out.display(), mesh.vertex_count())))
