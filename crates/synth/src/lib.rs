@@ -36,6 +36,7 @@ pub mod gt;
 pub mod preview;
 pub mod sensor;
 pub mod subject;
+pub mod toy;
 pub mod trajectory;
 
 use std::path::{Path, PathBuf};
