@@ -533,6 +533,9 @@ fn conv_forward(inp: &Tensor, c: &FusedConv) -> Tensor {
         return Tensor { k: c.m, h: 0, w: 0, data: Vec::new() };
     }
     debug_assert_eq!(inp.k, c.k);
+    if c.m <= 2 && c.sx == 1 && c.sy == 1 {
+        return conv_direct_s1(inp, c, oh, ow);
+    }
     let kk = c.k * c.kh * c.kw;
     // Rows per tile: about 4096 output pixels, at least one row.
     let rows_per_tile = (4096 / ow.max(1)).clamp(1, oh.max(1));
@@ -589,6 +592,48 @@ fn conv_forward(inp: &Tensor, c: &FusedConv) -> Tensor {
             let dst = m * oh * ow + r0 * ow;
             data[dst..dst + n].copy_from_slice(&out[m * n..(m + 1) * n]);
         }
+    }
+    Tensor { k: c.m, h: oh, w: ow, data }
+}
+
+/// Stride-1 convolution with few output channels (the detector's final 45→1 9×9
+/// layer): row saxpys instead of a huge im2col matrix; rows in parallel.
+fn conv_direct_s1(inp: &Tensor, c: &FusedConv, oh: usize, ow: usize) -> Tensor {
+    let mut data = vec![0f32; c.m * oh * ow];
+    let plane = inp.h * inp.w;
+    for m in 0..c.m {
+        let wm = &c.w[m * c.k * c.kh * c.kw..(m + 1) * c.k * c.kh * c.kw];
+        data[m * oh * ow..(m + 1) * oh * ow].par_chunks_mut(ow).enumerate().for_each(|(y, out)| {
+            out.fill(c.b[m]);
+            for ch in 0..c.k {
+                for i in 0..c.kh {
+                    let iy = (y + i) as isize - c.py as isize;
+                    if iy < 0 || iy >= inp.h as isize {
+                        continue;
+                    }
+                    let row = &inp.data[ch * plane + iy as usize * inp.w..][..inp.w];
+                    for j in 0..c.kw {
+                        let w = wm[(ch * c.kh + i) * c.kw + j];
+                        // out[x] += w * row[x + j - px] where the index is inside.
+                        let off = j as isize - c.px as isize;
+                        let x_lo = (-off).max(0) as usize;
+                        let x_hi = ((inp.w as isize - off).min(ow as isize)).max(0) as usize;
+                        if x_hi <= x_lo {
+                            continue;
+                        }
+                        let src = &row[(x_lo as isize + off) as usize..][..x_hi - x_lo];
+                        for (o, s) in out[x_lo..x_hi].iter_mut().zip(src) {
+                            *o += w * s;
+                        }
+                    }
+                }
+            }
+            if c.relu {
+                for v in out.iter_mut() {
+                    *v = v.max(0.0);
+                }
+            }
+        });
     }
     Tensor { k: c.m, h: oh, w: ow, data }
 }
@@ -656,9 +701,9 @@ mod tests {
     #[test]
     fn conv_matches_direct() {
         let inp = Tensor { k: 2, h: 7, w: 9, data: (0..126).map(|i| ((i * 37) % 11) as f32 - 5.0).collect() };
-        for (s, p) in [(1usize, 2usize), (2, 0), (2, 1)] {
+        for (s, p, m) in [(1usize, 2usize, 3usize), (2, 0, 3), (2, 1, 3), (1, 2, 1), (1, 4, 1)] {
             let c = FusedConv {
-                m: 3,
+                m,
                 k: 2,
                 kh: 5,
                 kw: 5,
@@ -666,12 +711,12 @@ mod tests {
                 sx: s,
                 py: p,
                 px: p,
-                w: (0..150).map(|i| ((i * 13) % 7) as f32 * 0.1 - 0.3).collect(),
+                w: (0..m * 50).map(|i| ((i * 13) % 7) as f32 * 0.1 - 0.3).collect(),
                 b: vec![0.5, -0.25, 0.0],
                 relu: false,
             };
             let o = conv_forward(&inp, &c);
-            for m in 0..3 {
+            for m in 0..m {
                 for y in 0..o.h {
                     for x in 0..o.w {
                         let mut acc = c.b[m];
