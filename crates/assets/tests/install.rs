@@ -206,3 +206,50 @@ fn installed_cache_is_a_fast_no_op() {
     }
     assert!(store.anny_data().unwrap().join("faceunits01").is_dir());
 }
+
+/// Truncated and byte-mutated archives (checksum matching, so the unpackers see them)
+/// fail or succeed cleanly, never panic, and never write outside the home.
+#[test]
+fn mutated_archives_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let tgz = dir.path().join("valid.tar.gz");
+    write_tar_gz(&tgz, &[("fake_models-1.0/models/a.dat", &[7u8; 3000][..]), ("fake_models-1.0/x", b"y")]);
+    let whl = dir.path().join("valid.whl");
+    write_zip(&whl, &[("fw/data/keep/x.txt", &[9u8; 3000][..]), ("fw/code.py", b"")]);
+    let home = dir.path().join("home");
+    let store = AssetStore::open(Some(home.clone())).unwrap();
+    let mut state = 0x1234_5678_9abc_def0u64;
+    let mut rnd = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for (i, (valid, is_zip)) in [(tgz, false), (whl, true)].iter().enumerate() {
+        let bytes = std::fs::read(valid).unwrap();
+        for k in 0..150 {
+            let mut v = bytes.clone();
+            if k % 2 == 0 {
+                v.truncate((rnd() as usize) % (bytes.len() + 1));
+            } else {
+                for _ in 0..1 + rnd() % 6 {
+                    let at = (rnd() as usize) % v.len();
+                    v[at] = rnd() as u8;
+                }
+            }
+            let a = dir.path().join(format!("m{i}-{k}"));
+            std::fs::write(&a, &v).unwrap();
+            let sha = leak(sha256_file(&a).unwrap());
+            let pkg = if *is_zip { zip_pkg(sha) } else { tar_pkg(sha) };
+            let _ = store.install_from_file(&pkg, &a);
+        }
+    }
+    assert!(leftovers(&home).is_empty(), "{:?}", leftovers(&home));
+    let outside: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('m') && !n.starts_with("valid") && n != "home")
+        .collect();
+    assert!(outside.is_empty(), "{outside:?}");
+}
