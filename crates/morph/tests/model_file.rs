@@ -221,3 +221,53 @@ fn random_bytes_never_panic() {
     let m = MorphableModel::from_bytes(bytes, label, Default::default()).unwrap();
     assert_eq!(m, MorphableModel::toy());
 }
+
+/// The bad model-file corpus: regenerate with `cargo test -p hifihead-morph --test model_file -- --ignored`.
+#[test]
+#[ignore = "writes tests/bad/*.safetensors; run by hand and review"]
+fn regenerate_bad_corpus() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad");
+    let tmp = tempfile::tempdir().unwrap();
+    let src = hifihead_morph::ModelSource::Imported { format: "x".into(), files: vec![] };
+    let m = MorphableModel::new("bad", src, vec![[0.0; 3], [0.01, 0.0, 0.0], [0.0, 0.01, 0.0]], vec![[0, 1, 2]]);
+    let p = tmp.path().join("m.safetensors");
+    m.save(&p).unwrap();
+    let good = std::fs::read(&p).unwrap();
+    let hlen = u64::from_le_bytes(good[..8].try_into().unwrap()) as usize;
+    let mut files: Vec<(&str, Vec<u8>)> = vec![
+        ("model_empty.safetensors", vec![]),
+        ("model_header_only.safetensors", good[..8 + hlen].to_vec()),
+        ("model_truncated.safetensors", good[..good.len() - 3].to_vec()),
+        ("model_huge_header_len.safetensors", {
+            let mut b = good.clone();
+            b[..8].copy_from_slice(&u64::MAX.to_le_bytes());
+            b
+        }),
+    ];
+    let mut data_flip = good.clone();
+    let last = data_flip.len() - 1;
+    data_flip[last] ^= 0x40;
+    files.push(("model_data_flipped.safetensors", data_flip));
+    let mut meta_flip = good.clone();
+    let at = good.windows(8).position(|w| w == b"\"name\\\":").unwrap_or(40) + 12;
+    meta_flip[at] ^= 0x01;
+    files.push(("model_metadata_flipped.safetensors", meta_flip));
+    for (name, bytes) in files {
+        std::fs::write(dir.join(name), bytes).unwrap();
+    }
+}
+
+#[test]
+fn bad_corpus_fails_cleanly() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "safetensors") {
+            let r = MorphableModel::load(&p);
+            assert!(matches!(r, Err(MorphError::Corrupt { .. })), "{}: {r:?}", p.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 5, "bad model corpus has only {n} files");
+}
