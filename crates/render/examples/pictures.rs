@@ -74,7 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     write_srgb(out.join("uv_position.png"), &uvmap.position.map(|v| (v * 4.0 + 0.5).clamp(0.0, 1.0)))?;
     let mut views = Vec::new();
     for (yaw, pitch) in [(0.0, 0.0), (45.0, 0.0), (-90.0, 0.0), (180.0, 20.0)] {
-        let (cam, pose) = frame_camera(mesh.bounds().ok_or("empty")?, 320, yaw, pitch, 25.0);
+        let (cam, pose) = frame_camera(&mesh.positions, 320, yaw, pitch, 25.0);
         let plain = PreviewMesh {
             mesh: &mesh,
             material: PreviewMaterial { base_colour_texture: Some(&albedo_tex), ..Default::default() },

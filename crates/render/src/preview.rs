@@ -107,29 +107,51 @@ impl Default for PreviewOptions {
     }
 }
 
-/// A camera and `camera_from_head` pose that frame the bounding box `bounds` (head
-/// frame) in a `size`×`size` image, seen from yaw/pitch degrees as defined by
-/// `Pose::head_from_yaw_pitch_roll_deg` (0, 0 = frontal), with a `fov_deg` field of view.
-pub fn frame_camera(
-    bounds: ([f32; 3], [f32; 3]),
-    size: usize,
-    yaw_deg: f64,
-    pitch_deg: f64,
-    fov_deg: f64,
-) -> (Camera, Pose) {
-    let (lo, hi) = bounds;
-    let c = [0, 1, 2].map(|k| (lo[k] as f64 + hi[k] as f64) / 2.0);
-    let r = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum::<f64>().sqrt() / 2.0;
+/// A camera and `camera_from_head` pose that frame `positions` (head frame) in a
+/// `size`×`size` image, seen from yaw/pitch degrees as defined by
+/// `Pose::head_from_yaw_pitch_roll_deg` (0, 0 = frontal): the camera looks at the
+/// centre of the bounding box from the distance at which its bounding sphere fits a
+/// `fov_deg` field of view, then focal length and principal point are set so that the
+/// projected points fill 90 % of the image, centred.
+pub fn frame_camera(positions: &[[f32; 3]], size: usize, yaw_deg: f64, pitch_deg: f64, fov_deg: f64) -> (Camera, Pose) {
+    let mut lo = [f64::MAX; 3];
+    let mut hi = [f64::MIN; 3];
+    for p in positions.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k] as f64);
+            hi[k] = hi[k].max(p[k] as f64);
+        }
+    }
+    if lo[0] > hi[0] {
+        lo = [-1.0; 3];
+        hi = [1.0; 3];
+    }
+    let c = [0, 1, 2].map(|k| (lo[k] + hi[k]) / 2.0);
+    let r = (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt() / 2.0;
     let r = if r > 0.0 && r.is_finite() { r } else { 1.0 };
     let half = (fov_deg.clamp(1.0, 150.0) / 2.0).to_radians();
-    // The bounding sphere fills ~92 % of the frame.
-    let dist = r / (half.sin() * 0.92);
-    let f = (size as f64 / 2.0) / half.tan();
-    let centre = (size as f64 - 1.0) / 2.0;
-    let cam = Camera::new(f, f, centre, centre, size, size);
+    let dist = r / half.sin();
     let rot = Pose::head_from_yaw_pitch_roll_deg(yaw_deg, pitch_deg, 0.0, [0.0; 3]);
     let rc = rot.transform_vector(c);
     let pose = Pose::new(rot.rotation, [-rc[0], -rc[1], dist - rc[2]]);
+    // Normalised image extent of the points.
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in positions.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+        let q = pose.transform_point(p.map(|v| v as f64));
+        if q[2] > 1e-9 {
+            let (x, y) = (q[0] / q[2], q[1] / q[2]);
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    let extent = (x1 - x0).max(y1 - y0);
+    let f =
+        if extent > 0.0 && extent.is_finite() { 0.9 * size as f64 / extent } else { (size as f64 / 2.0) / half.tan() };
+    let centre = (size as f64 - 1.0) / 2.0;
+    let (mx, my) = if x0 <= x1 { ((x0 + x1) / 2.0, (y0 + y1) / 2.0) } else { (0.0, 0.0) };
+    let cam = Camera::new(f, f, centre - f * mx, centre - f * my, size, size);
     (cam, pose)
 }
 
@@ -381,16 +403,20 @@ mod tests {
     fn framing_centres_the_mesh() {
         let mut m = crate::shapes::head_like(20, 24);
         m.scale_translate(1.0, [0.3, 1.5, -0.2]);
-        let (lo, hi) = m.bounds().unwrap();
-        let (cam, pose) = frame_camera((lo, hi), 64, 30.0, 10.0, 30.0);
-        let c = pose.transform_point([0, 1, 2].map(|k| (lo[k] as f64 + hi[k] as f64) / 2.0));
-        let uv = cam.project(c).unwrap();
-        assert!((uv[0] - 31.5).abs() < 1e-9 && (uv[1] - 31.5).abs() < 1e-9);
-        // Every vertex is in the frame.
+        let (cam, pose) = frame_camera(&m.positions, 64, 30.0, 10.0, 30.0);
+        // Every vertex is in the frame, and the projection fills 90 % of it, centred.
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
         for p in &m.positions {
             let uv = cam.project(pose.transform_point(p.map(|v| v as f64))).unwrap();
             assert!(cam.contains(uv));
+            for k in 0..2 {
+                lo[k] = lo[k].min(uv[k]);
+                hi[k] = hi[k].max(uv[k]);
+            }
         }
+        let ext = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        assert!((ext - 57.6).abs() < 1e-6, "{ext}");
+        assert!(((lo[0] + hi[0]) / 2.0 - 31.5).abs() < 1e-6 && ((lo[1] + hi[1]) / 2.0 - 31.5).abs() < 1e-6);
         let img = render_preview(
             &[PreviewMesh { mesh: &m, material: PreviewMaterial::default() }],
             &cam,
@@ -414,7 +440,7 @@ mod tests {
         m.uvs = m.positions.iter().map(|p| [(p[0] + 0.1) / 0.2, 1.0 - (p[1] + 0.1) / 0.2]).collect();
         m.uv_triangles = m.triangles.clone();
         m.compute_normals();
-        let (cam, pose) = frame_camera(m.bounds().unwrap(), 32, 0.0, 0.0, 40.0);
+        let (cam, pose) = frame_camera(&m.positions, 32, 0.0, 0.0, 40.0);
         let shade = |map: [f32; 3], light: [f64; 3]| {
             let tex = Image::from_vec(1, 1, 3, map.to_vec()).unwrap();
             let mat =

@@ -47,9 +47,9 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let scene = hifihead_export::read_scene(&args.avatar)
         .map_err(|e| CliError::usage(anyhow::anyhow!("reading the avatar: {e}")))?;
     let merged = scene.merged_mesh();
-    let bounds = merged
-        .bounds()
-        .ok_or_else(|| CliError::usage(anyhow::anyhow!("{}: the scene has no vertices", args.avatar.display())))?;
+    if merged.positions.is_empty() {
+        return Err(CliError::usage(anyhow::anyhow!("{}: the scene has no vertices", args.avatar.display())));
+    }
     let meshes: Vec<PreviewMesh> = scene
         .nodes
         .iter()
@@ -74,7 +74,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let pb = ctx.progress(k as u64, "render");
     for i in 0..k {
         let yaw = args.yaw + 360.0 * i as f64 / k as f64;
-        let (cam, pose) = frame_camera(bounds, args.size, yaw, args.pitch, args.fov);
+        let (cam, pose) = frame_camera(&merged.positions, args.size, yaw, args.pitch, args.fov);
         let img = render_preview(&meshes, &cam, &pose, &opts).map_err(|e| CliError::failure(anyhow::anyhow!(e)))?;
         views.push(img);
         view_json.push(json!({"yaw_deg": yaw, "pitch_deg": args.pitch}));
