@@ -21,7 +21,7 @@ pub fn load_ground_truth(capture: &Path) -> Result<GroundTruth> {
 /// The mesh file of a result: the path itself, or `avatar.obj` in a folder.
 pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
     if result.is_dir() {
-        for name in ["avatar.obj", "mesh.obj", "gt/mesh.obj"] {
+        for name in ["avatar.obj", "avatar.glb", "mesh.obj", "gt/mesh.obj"] {
             let p = result.join(name);
             if p.is_file() {
                 return Ok(p);
@@ -35,14 +35,10 @@ pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
     Err(input(format!("{}: no such file or folder", result.display())))
 }
 
-/// Loads a result: its mesh (OBJ) and, beside it, `albedo.png` when present.
+/// Loads a result: its mesh (OBJ, PLY, GLB, glTF) and, beside it, `albedo.png` when present.
 pub fn load_prediction(result: &Path) -> Result<Prediction> {
     let mp = result_mesh_path(result)?;
-    let ext = mp.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    if ext != "obj" {
-        return Err(input(format!("{}: only OBJ results are readable in this build", mp.display())));
-    }
-    let mesh = hifihead_synth::gt::read_obj(&mp).map_err(input)?;
+    let mesh = hifihead_synth::gt::read_mesh(&mp).map_err(input)?;
     let dir = mp.parent().unwrap_or(Path::new("."));
     let ap = dir.join("albedo.png");
     let albedo: Option<Image<f32>> =

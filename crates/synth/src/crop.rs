@@ -1,8 +1,9 @@
 //! The NoW-like face crop of an external head mesh (DESIGN §8): the vertices within
 //! 95 mm of the nose tip and in front of the ears. The nose tip is the most +Z vertex
 //! (head frame: +Z out of the face) among those within ±4 cm of the mesh's x-centre;
-//! the ear plane is the mean z of the 1 % of vertices with the largest |x − x_centre|
-//! (the widest part of a head is at the ears); "in front" means z above it.
+//! the ear plane is the mean z of the 5 % of vertices within ±4 cm of the tip's height
+//! with the largest |x − x_centre| (the widest part of a head at that height is at the
+//! ears; a bust's shoulders are lower); "in front" means z above it.
 
 type V3 = [f64; 3];
 
@@ -41,9 +42,17 @@ pub fn external_face_region(positions: &[[f32; 3]], radius_m: f64) -> Vec<u32> {
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0] as f64), hi.max(p[0] as f64)));
     let xc = 0.5 * (lo + hi);
-    let mut by_width: Vec<(f64, f64)> = positions.iter().map(|p| ((p[0] as f64 - xc).abs(), p[2] as f64)).collect();
+    // The ears: the widest vertices near the nose's height (a bust's shoulders are lower).
+    let mut by_width: Vec<(f64, f64)> = positions
+        .iter()
+        .filter(|p| (p[1] as f64 - tip[1]).abs() < 0.04)
+        .map(|p| ((p[0] as f64 - xc).abs(), p[2] as f64))
+        .collect();
+    if by_width.is_empty() {
+        return vec![];
+    }
     by_width.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let k = (positions.len() / 100).max(1);
+    let k = (by_width.len() / 20).max(1);
     let ear_z = by_width[..k].iter().map(|v| v.1).sum::<f64>() / k as f64;
     positions
         .iter()

@@ -60,84 +60,65 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> SynthError {
     SynthError::Io(format!("{}: {e}", path.display()))
 }
 
-/// Writes a mesh as OBJ (`v`, `vt` with v flipped to OBJ's bottom-up convention, `f v/vt`).
+/// Writes the ground-truth mesh (OBJ through `hifihead-export`, UVs included).
 pub fn write_obj(path: &Path, mesh: &TriMesh) -> Result<()> {
-    let mut s = String::with_capacity(mesh.positions.len() * 40);
-    s.push_str("# hifihead synthetic ground truth, head frame, metres\n");
-    for p in &mesh.positions {
-        s.push_str(&format!("v {:.7} {:.7} {:.7}\n", p[0], p[1], p[2]));
-    }
-    let uv = mesh.has_uvs() && mesh.uv_triangles.len() == mesh.triangles.len();
-    if uv {
-        for t in &mesh.uvs {
-            s.push_str(&format!("vt {:.7} {:.7}\n", t[0], 1.0 - t[1]));
-        }
-    }
-    for (k, t) in mesh.triangles.iter().enumerate() {
-        if uv {
-            let u = mesh.uv_triangles[k];
-            s.push_str(&format!("f {}/{} {}/{} {}/{}\n", t[0] + 1, u[0] + 1, t[1] + 1, u[1] + 1, t[2] + 1, u[2] + 1));
-        } else {
-            s.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
-        }
-    }
-    write_bytes(path, s.as_bytes())
+    hifihead_export::write_mesh(path, mesh).map_err(|e| SynthError::Io(e.to_string()))
 }
 
-/// Reads the OBJ subset [`write_obj`] writes (triangles or polygons fanned, `v`, `vt`, `f`).
-pub fn read_obj(path: &Path) -> Result<TriMesh> {
-    let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
-    let mut m = TriMesh::default();
-    let bad = |ln: usize, what: &str| SynthError::Input(format!("{}: line {}: {what}", path.display(), ln + 1));
-    for (ln, line) in text.lines().enumerate() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let v: Vec<f32> =
-                    it.take(3).map(|t| t.parse().map_err(|_| bad(ln, "bad number"))).collect::<Result<_>>()?;
-                if v.len() != 3 {
-                    return Err(bad(ln, "a vertex needs 3 numbers"));
-                }
-                m.positions.push([v[0], v[1], v[2]]);
-            }
-            Some("vt") => {
-                let v: Vec<f32> =
-                    it.take(2).map(|t| t.parse().map_err(|_| bad(ln, "bad number"))).collect::<Result<_>>()?;
-                if v.len() != 2 {
-                    return Err(bad(ln, "a texture coordinate needs 2 numbers"));
-                }
-                m.uvs.push([v[0], 1.0 - v[1]]);
-            }
-            Some("f") => {
-                let mut vi = vec![];
-                let mut ti = vec![];
-                for tok in it {
-                    let mut parts = tok.split('/');
-                    let v: i64 = parts.next().and_then(|t| t.parse().ok()).ok_or_else(|| bad(ln, "bad face index"))?;
-                    let v = if v < 0 { m.positions.len() as i64 + v } else { v - 1 };
-                    vi.push(u32::try_from(v).map_err(|_| bad(ln, "face index out of range"))?);
-                    if let Some(t) = parts.next().filter(|t| !t.is_empty()).and_then(|t| t.parse::<i64>().ok()) {
-                        let t = if t < 0 { m.uvs.len() as i64 + t } else { t - 1 };
-                        ti.push(u32::try_from(t).map_err(|_| bad(ln, "uv index out of range"))?);
-                    }
-                }
-                for k in 1..vi.len().saturating_sub(1) {
-                    m.triangles.push([vi[0], vi[k], vi[k + 1]]);
-                    if ti.len() == vi.len() {
-                        m.uv_triangles.push([ti[0], ti[k], ti[k + 1]]);
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    if m.uv_triangles.len() != m.triangles.len() {
-        m.uvs.clear();
-        m.uv_triangles.clear();
-    }
+/// Reads a mesh file (OBJ, PLY, GLB, glTF) through `hifihead-export`, with normals.
+pub fn read_mesh(path: &Path) -> Result<TriMesh> {
+    let mut m = hifihead_export::read_mesh(path).map_err(|e| SynthError::Input(e.to_string()))?;
     m.validate().map_err(|e| SynthError::Input(format!("{}: {e}", path.display())))?;
-    m.compute_normals();
+    if m.normals.len() != m.positions.len() {
+        m.compute_normals();
+    }
     Ok(m)
+}
+
+/// Reads a subject mesh with its base-colour texture when it has one (GLB/glTF
+/// materials, OBJ `map_Kd`); the nodes are merged and the first textured node's
+/// texture is used (linear RGB).
+pub fn read_subject(path: &Path) -> Result<(TriMesh, Option<Image<f32>>)> {
+    let scene = hifihead_export::read_scene(path).map_err(|e| SynthError::Input(e.to_string()))?;
+    let mut mesh = scene.merged_mesh();
+    mesh.validate().map_err(|e| SynthError::Input(format!("{}: {e}", path.display())))?;
+    mesh.compute_normals();
+    let tex = scene.nodes.iter().find_map(|n| n.material.base_color_texture.clone()).map(|t| {
+        if t.channels() == 3 {
+            t
+        } else {
+            let (w, h) = t.dims();
+            let c = t.channels();
+            let data: Vec<f32> = (0..w * h).flat_map(|i| [0, 1, 2].map(|k| t.data()[i * c + k.min(c - 1)])).collect();
+            Image::from_vec(w, h, 3, data).unwrap_or_else(|_| Image::new(w, h, 3, 0.5))
+        }
+    });
+    // A texture beside the file (e.g. a GLB whose colour map ships as color.jpg).
+    let tex = tex.or_else(|| {
+        if !mesh.has_uvs() {
+            return None;
+        }
+        let dir = path.parent()?;
+        let stem = path.file_stem()?.to_string_lossy().into_owned();
+        ["color", "albedo", "texture", "diffuse", stem.as_str()]
+            .iter()
+            .flat_map(|n| ["png", "jpg", "jpeg"].map(|e| dir.join(format!("{n}.{e}"))))
+            .find(|p| p.is_file())
+            .and_then(|p| hifihead_core::io::read_rgb_linear(p).ok())
+            .map(|t| {
+                // A loose texture beside a glTF file follows the OpenGL/three.js
+                // convention (v = 0 at the bottom, `flipY`): flip it to ours.
+                let (w, h) = t.dims();
+                let mut f = t.clone();
+                for y in 0..h {
+                    for x in 0..w {
+                        f.pixel_mut(x, y).copy_from_slice(t.pixel(x, h - 1 - y));
+                    }
+                }
+                f
+            })
+    });
+    Ok((mesh, tex))
 }
 
 fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -159,7 +140,7 @@ pub fn read_ground_truth(capture_dir: &Path) -> Result<GroundTruthFiles> {
     if !gt.is_dir() {
         return Err(SynthError::Input(format!("{}: no gt/ folder (not a synthetic capture)", capture_dir.display())));
     }
-    let mesh = read_obj(&gt.join("mesh.obj"))?;
+    let mesh = read_mesh(&gt.join("mesh.obj"))?;
     let read = |name: &str| -> Result<Vec<u8>> { std::fs::read(gt.join(name)).map_err(|e| io_err(&gt.join(name), e)) };
     let mask: FaceMask =
         serde_json::from_slice(&read("face_mask.json")?).map_err(|e| io_err(&gt.join("face_mask.json"), e))?;

@@ -177,7 +177,7 @@ fn plan_events(seed: u64, n: usize, can_blink: bool, can_open: bool) -> Events {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xE7E7_0001);
     let mut ev = Events { blink: vec![0.0; n], mouth: vec![0.0; n], blur: vec![(0.0, 0.0); n] };
     if n >= 10 && can_blink {
-        for _ in 0..rng.gen_range(3..=5) {
+        for _ in 0..rng.gen_range(3..=5usize).min((n / 50).max(1)) {
             let c = rng.gen_range(1..n - 1);
             for (d, w) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
                 let i = (c as i64 + d) as usize;
@@ -186,7 +186,7 @@ fn plan_events(seed: u64, n: usize, can_blink: bool, can_open: bool) -> Events {
         }
     }
     if n >= 20 && can_open {
-        for _ in 0..2 {
+        for _ in 0..if n >= 100 { 2 } else { 1 } {
             let c = rng.gen_range(4..n - 4);
             let peak = rng.gen_range(0.35..0.6);
             for d in -4i64..=4 {
@@ -224,7 +224,7 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
     let (blink_l, blink_r, jaw) = (ex("eyeBlinkLeft"), ex("eyeBlinkRight"), ex("jawOpen"));
     let events = plan_events(opts.seed, opts.frames, blink_l.is_some() && blink_r.is_some(), jaw.is_some());
     let traj = trajectory::Trajectory::new(opts.seed, opts.frames);
-    let pivot = trajectory::pivot_of(&subject.mesh);
+    let pivot = subject.pivot;
     let n = opts.frames;
     let sheet = preview::sheet_frames(n);
     let torso = torso_mesh();
@@ -274,8 +274,10 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
             let body_scene =
                 Scene { positions: &torso.positions, triangles: &torso.triangles, albedo: Albedo::Uniform(look.cloth) };
             let body_view = View { camera: cam, camera_from_head: body_pose, sh };
-            let body = render(&body_scene, &body_view, &ropts).map_err(|e| SynthError::Render(e.to_string()))?;
-            composite(&mut frame, &body);
+            if !subject.has_body {
+                let body = render(&body_scene, &body_view, &ropts).map_err(|e| SynthError::Render(e.to_string()))?;
+                composite(&mut frame, &body);
+            }
             let normal = frame.normal.as_ref().ok_or_else(|| SynthError::Render("no normals".into()))?;
             let (rgb, depth) =
                 sensor::make_frame(&cam, &frame.rgb, &frame.depth, normal, &look, &events, i, n, &mut rng);

@@ -31,6 +31,10 @@ pub struct Subject {
     pub model: Option<Arc<MorphableModel>>,
     /// What was done, and what could not be (written to `gt/subject.json`).
     pub notes: Vec<String>,
+    /// The head's rotation centre (head frame).
+    pub pivot: [f64; 3],
+    /// Whether the mesh already has shoulders (then no shoulder proxy is drawn).
+    pub has_body: bool,
 }
 
 fn normal_sample(rng: &mut ChaCha8Rng) -> f64 {
@@ -138,25 +142,50 @@ impl Subject {
                 notes.push(format!("the model has no {name} blendshape: that effect is skipped"));
             }
         }
-        Ok(Subject { kind: "model".into(), mesh, albedo, face, model: Some(model), notes })
+        let pivot = crate::trajectory::pivot_of(&mesh);
+        Ok(Subject { kind: "model".into(), mesh, albedo, face, model: Some(model), notes, pivot, has_body: false })
     }
 
-    /// An external mesh (any units): centred and scaled to metres so that the face
-    /// is ~0.15 m wide (the mesh's x extent is taken as the head width and scaled to
-    /// 0.155 m when it is not already 0.1–0.3 m), oriented as given (+Y up, +Z
-    /// forward). Its own texture is used when given, a procedural skin otherwise.
+    /// An external mesh (any units, +Y up, +Z forward): scaled to metres so that the
+    /// head is 0.15 m wide at the height of the nose tip (the x extent of the
+    /// vertices within 5 % of the mesh height of the tip, 90th percentile of |x − x_tip|
+    /// doubled), nose tip moved 9 cm in front of the origin, which is the rotation
+    /// pivot. The nose tip is the most +Z vertex of the upper half within the central
+    /// quarter of the width. A bust (more than 0.15 m below the tip) keeps its own
+    /// shoulders. Its own texture is used when given, a procedural skin otherwise.
     pub fn from_mesh(mut mesh: TriMesh, texture: Option<Image<f32>>, seed: u64) -> Result<Subject> {
         mesh.validate().map_err(|e| SynthError::Input(format!("subject mesh: {e}")))?;
         let (lo, hi) = mesh.bounds().ok_or_else(|| SynthError::Input("subject mesh has no vertices".into()))?;
-        let width = (hi[0] - lo[0]) as f64;
-        let mut notes = vec![];
-        let s = if (0.10..=0.30).contains(&width) { 1.0 } else { 0.155 / width.max(1e-12) };
-        if s != 1.0 {
-            notes.push(format!("mesh {width:.4} units wide: scaled by {s:.6} to 0.155 m"));
-        }
-        let c = [(lo[0] + hi[0]) * 0.5, (lo[1] + hi[1]) * 0.5, (lo[2] + hi[2]) * 0.5];
-        mesh.scale_translate(s as f32, [-c[0] * s as f32, -c[1] * s as f32, -c[2] * s as f32]);
+        let (xc, ymid) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
+        let (wx, hy) = (hi[0] - lo[0], hi[1] - lo[1]);
+        let tip = mesh
+            .positions
+            .iter()
+            .filter(|p| (p[0] - xc).abs() < 0.25 * wx && p[1] >= ymid)
+            .max_by(|a, b| a[2].total_cmp(&b[2]))
+            .copied()
+            .ok_or_else(|| SynthError::Input("subject mesh: cannot find the nose tip".into()))?;
+        let mut half: Vec<f32> = mesh
+            .positions
+            .iter()
+            .filter(|p| (p[1] - tip[1]).abs() < 0.05 * hy)
+            .map(|p| (p[0] - tip[0]).abs())
+            .collect();
+        half.sort_by(f32::total_cmp);
+        let width = 2.0 * half.get(half.len() * 9 / 10).copied().unwrap_or(wx / 2.0) as f64;
+        let s = 0.15 / width.max(1e-12);
+        let mut notes = vec![format!(
+            "mesh {wx:.4} units wide, head {width:.4} units wide at the nose: scaled by {s:.6} to 0.15 m"
+        )];
+        // Origin 9 cm behind the nose tip.
+        let t = [-tip[0] as f64 * s, -tip[1] as f64 * s, -tip[2] as f64 * s + 0.09];
+        mesh.scale_translate(s as f32, [t[0] as f32, t[1] as f32, t[2] as f32]);
         mesh.compute_normals();
+        let below = (tip[1] - lo[1]) as f64 * s;
+        let has_body = below > 0.15;
+        if has_body {
+            notes.push(format!("the mesh reaches {below:.2} m below the nose: its own shoulders, no proxy"));
+        }
         let face = crate::crop::external_face_region(&mesh.positions, 0.095);
         notes.push(format!("face region: {} vertices within 95 mm of the nose tip, in front of the ears", face.len()));
         notes.push("an external mesh has no landmark embedding or ARKit blendshapes: landmarks are null, blink and mouth-open are skipped".into());
@@ -171,7 +200,7 @@ impl Subject {
                 SubjectAlbedo::PerVertex(procedural_skin(&mesh, &mut rng))
             }
         };
-        Ok(Subject { kind: "mesh".into(), mesh, albedo, face, model: None, notes })
+        Ok(Subject { kind: "mesh".into(), mesh, albedo, face, model: None, notes, pivot: [0.0, 0.0, 0.0], has_body })
     }
 }
 

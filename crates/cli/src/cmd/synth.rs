@@ -59,16 +59,7 @@ fn model_path(args: &Args, ctx: &Ctx) -> Result<PathBuf, CliError> {
 }
 
 fn load_mesh_subject(path: &Path, seed: u64) -> Result<hifihead_synth::Subject, CliError> {
-    let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    let (mesh, texture) = match ext.as_str() {
-        "obj" => (hifihead_synth::gt::read_obj(path).map_err(CliError::usage)?, None),
-        _ => {
-            return Err(CliError::usage(anyhow::anyhow!(
-                "{}: only OBJ subjects are readable in this build (GLB/PLY need the export reader)",
-                path.display()
-            )))
-        }
-    };
+    let (mesh, texture) = hifihead_synth::gt::read_subject(path).map_err(CliError::usage)?;
     hifihead_synth::Subject::from_mesh(mesh, texture, seed).map_err(CliError::usage)
 }
 
