@@ -777,6 +777,24 @@ impl MorphableModel {
         self.shape.accumulate(coeffs, scaled, flat);
     }
 
+    /// One vertex of the shape for coefficients in units of σ (cheap: 3·K products),
+    /// e.g. for landmarks inside an optimisation loop.
+    pub fn shape_at(&self, vertex: usize, coeffs: &[f32]) -> [f32; 3] {
+        let mut p = self.mean.get(vertex).copied().unwrap_or([0.0; 3]);
+        let k = self.shape_components();
+        if vertex >= self.vertex_count() || k == 0 {
+            return p;
+        }
+        let rows = self.shape.vertex_rows(vertex);
+        for c in 0..coeffs.len().min(k) {
+            let w = coeffs[c] * self.shape.sigma[c];
+            for a in 0..3 {
+                p[a] += rows[a * k + c] * w;
+            }
+        }
+        p
+    }
+
     /// Index of the expression called `name`.
     pub fn expression_index(&self, name: &str) -> Option<usize> {
         self.expressions.iter().position(|e| e.name == name)
@@ -1282,6 +1300,19 @@ mod tests {
         let col = m.shape.column(0);
         assert_eq!(col[2], 1.0);
         assert_eq!(m.shape.vertex_rows(0), &[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn shape_at_matches_shape_and_model_is_shareable() {
+        let m = MorphableModel::toy();
+        let c = [0.5, -1.0, 2.0];
+        let full = m.shape(&c);
+        for v in [0, 17, 209] {
+            let p = m.shape_at(v, &c);
+            assert!((0..3).all(|a| (p[a] - full[v][a]).abs() < 1e-7));
+        }
+        fn shareable<T: Send + Sync>() {}
+        shareable::<MorphableModel>();
     }
 
     #[test]
