@@ -7,10 +7,11 @@
 //! maps to image point `A·(c, r) + b`, a sample whose 2×2 neighbourhood leaves the
 //! image is black (0).
 //!
-//! dlib builds an image pyramid first when the chip is much smaller than its source
-//! rectangle (rectangle area / 4 > chip area, i.e. a face rectangle above ≈ 300 px for
-//! a 150 px chip); that path is not reproduced: [`ChipDetails::needs_pyramid`] says when
-//! dlib would take it, and the chip is then sampled directly (aliased where dlib blurs).
+//! When the chip is much smaller than its source rectangle (rectangle area / 4 > chip
+//! area, i.e. a chip rectangle above ≈ 300 px for a 150 px chip) dlib first takes a
+//! crop of the image down a `pyramid_down<2>` pyramid and samples that; so does
+//! [`ChipMap`] (in float: dlib truncates each level to 8 bits), and the pyramid's
+//! adjoint is part of the backward pass.
 
 use crate::error::{FaceError, Result};
 use hifihead_core::Image;
@@ -234,60 +235,229 @@ impl ChipDetails {
         )
     }
 
-    /// Whether dlib would extract this chip from a down-sampled pyramid level
+    /// Whether dlib extracts this chip from a down-sampled pyramid level
     /// (`pyramid_down<2>::rect_down(rect).area() > rows·cols`).
     pub fn needs_pyramid(&self) -> bool {
-        let [l, t, r, b] = self.rect;
-        // rect_down halves the rectangle (dlib width r − l + 1) per axis.
-        ((r - l + 1.0) / 2.0) * ((b - t + 1.0) / 2.0) > (self.rows * self.cols) as f64
+        rect_area(rect_down(self.rect)) > (self.rows * self.cols) as f64
     }
 }
 
-/// The sampling of one chip: for each chip pixel, the four image pixels and weights
-/// of its bilinear sample (empty when dlib would write black). Linear in the image, so
-/// forward and backward share it.
+/// The sampling of one chip: optionally a crop of the image taken down a dlib
+/// `pyramid_down<2>` image pyramid, then for each chip pixel the four pixels and
+/// weights of its bilinear sample (none when dlib would write black). Linear in the
+/// image, so forward and backward share it.
 #[derive(Clone, Debug)]
 pub struct ChipMap {
     pub details: ChipDetails,
     pub image_width: usize,
     pub image_height: usize,
+    /// Pyramid levels between the image crop and the sampled image (0 = sample the image).
+    pub levels: usize,
+    /// The crop `(x0, y0, w, h)` the pyramid is built on (the whole image without pyramid).
+    crop: (usize, usize, usize, usize),
+    /// Width of the sampled (crop-pyramid) image.
+    sample_width: usize,
     /// Per chip pixel (row-major): `Some((index of the top-left pixel, fx, fy))`.
     taps: Vec<Option<(usize, f64, f64)>>,
 }
 
+/// `pyramid_down<2>`'s point map.
+fn point_down(p: [f64; 2]) -> [f64; 2] {
+    [p[0] / 2.0 - 1.25, p[1] / 2.0 - 0.75]
+}
+
+fn rect_down(r: Rect) -> Rect {
+    let a = point_down([r[0], r[1]]);
+    let b = point_down([r[2], r[3]]);
+    [a[0], a[1], b[0], b[1]]
+}
+
+/// dlib's drectangle area: `(right − left + 1)·(bottom − top + 1)`, 0 when empty.
+fn rect_area(r: Rect) -> f64 {
+    if r[2] < r[0] || r[3] < r[1] {
+        0.0
+    } else {
+        (r[2] - r[0] + 1.0) * (r[3] - r[1] + 1.0)
+    }
+}
+
+/// One `pyramid_down<2>` level on interleaved pixels: a separable [1 4 6 4 1]/16 filter
+/// and every other row/column; output `((h−3)/2) × ((w−3)/2)`, empty when `h` or `w` ≤ 8.
+/// (dlib truncates each level to 8 bits; this float version does not.)
+pub fn pyramid_down2<T: num_traits::Float>(src: &[T], w: usize, h: usize, ch: usize) -> (Vec<T>, usize, usize) {
+    if w <= 8 || h <= 8 {
+        return (Vec::new(), 0, 0);
+    }
+    let (ow, oh) = ((w - 3) / 2, (h - 3) / 2);
+    let k = [1.0, 4.0, 6.0, 4.0, 1.0].map(|v| T::from(v).unwrap_or_else(T::zero));
+    let norm = T::from(1.0 / 256.0).unwrap_or_else(T::zero);
+    let mut tmp = vec![T::zero(); h * ow * ch];
+    for r in 0..h {
+        for c in 0..ow {
+            for q in 0..ch {
+                let mut acc = T::zero();
+                for (j, &kj) in k.iter().enumerate() {
+                    acc = acc + kj * src[(r * w + 2 * c + j) * ch + q];
+                }
+                tmp[(r * ow + c) * ch + q] = acc;
+            }
+        }
+    }
+    let mut out = vec![T::zero(); oh * ow * ch];
+    for r in 0..oh {
+        for c in 0..ow {
+            for q in 0..ch {
+                let mut acc = T::zero();
+                for (i, &ki) in k.iter().enumerate() {
+                    acc = acc + ki * tmp[((2 * r + i) * ow + c) * ch + q];
+                }
+                out[(r * ow + c) * ch + q] = acc * norm;
+            }
+        }
+    }
+    (out, ow, oh)
+}
+
+/// The adjoint of [`pyramid_down2`]: `d_src += Pᵀ d_out`.
+pub fn pyramid_down2_backward<T: num_traits::Float>(d_out: &[T], w: usize, h: usize, ch: usize, d_src: &mut [T]) {
+    if w <= 8 || h <= 8 {
+        return;
+    }
+    let (ow, oh) = ((w - 3) / 2, (h - 3) / 2);
+    let k = [1.0, 4.0, 6.0, 4.0, 1.0].map(|v| T::from(v).unwrap_or_else(T::zero));
+    let norm = T::from(1.0 / 256.0).unwrap_or_else(T::zero);
+    let mut tmp = vec![T::zero(); h * ow * ch];
+    for r in 0..oh {
+        for c in 0..ow {
+            for q in 0..ch {
+                let g = d_out[(r * ow + c) * ch + q] * norm;
+                for (i, &ki) in k.iter().enumerate() {
+                    let t = &mut tmp[((2 * r + i) * ow + c) * ch + q];
+                    *t = *t + ki * g;
+                }
+            }
+        }
+    }
+    for r in 0..h {
+        for c in 0..ow {
+            for q in 0..ch {
+                let g = tmp[(r * ow + c) * ch + q];
+                for (j, &kj) in k.iter().enumerate() {
+                    let d = &mut d_src[(r * w + 2 * c + j) * ch + q];
+                    *d = *d + kj * g;
+                }
+            }
+        }
+    }
+}
+
 impl ChipMap {
+    /// dlib's `extract_image_chips` geometry for one chip: the pyramid depth, the crop it
+    /// builds the pyramid on, and the bilinear taps.
     pub fn new(details: ChipDetails, image_width: usize, image_height: usize) -> Result<Self> {
-        let tform = details.chip_to_image().ok_or_else(|| FaceError::InvalidInput {
-            what: "face chip",
-            detail: format!("degenerate chip {details:?}"),
-        })?;
+        let bad = || FaceError::InvalidInput { what: "face chip", detail: format!("degenerate chip {details:?}") };
+        let size = (details.rows * details.cols) as f64;
+        let mut depth = 0usize;
+        let mut grow = 2.0;
+        let mut r = rect_down(details.rect);
+        while rect_area(r) > size && depth < 30 {
+            r = rect_down(r);
+            depth += 1;
+            grow = grow * 2.0 + 2.0;
+        }
+        let (rect, crop) = if depth == 0 {
+            (details.rect, (0, 0, image_width, image_height))
+        } else {
+            // Bounding box of the rotated chip rectangle, grown, clipped, rounded (dlib).
+            let [l, t, rr, b] = details.rect;
+            let centre = [(l + rr) / 2.0, (t + b) / 2.0];
+            let (sn, cs) = details.angle.sin_cos();
+            let rot = |p: [f64; 2]| {
+                let (dx, dy) = (p[0] - centre[0], p[1] - centre[1]);
+                [cs * dx - sn * dy + centre[0], sn * dx + cs * dy + centre[1]]
+            };
+            let pts = [rot([l, t]), rot([rr, t]), rot([l, b]), rot([rr, b])];
+            let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+            for p in pts {
+                x0 = x0.min(p[0]);
+                y0 = y0.min(p[1]);
+                x1 = x1.max(p[0]);
+                y1 = y1.max(p[1]);
+            }
+            let (x0, y0) = ((x0 - grow).max(0.0), (y0 - grow).max(0.0));
+            let (x1, y1) = ((x1 + grow).min(image_width as f64 - 1.0), (y1 + grow).min(image_height as f64 - 1.0));
+            let round = |v: f64| (v + 0.5).floor();
+            let (bx0, by0, bx1, by1) = (round(x0), round(y0), round(x1), round(y1));
+            if bx1 < bx0 || by1 < by0 {
+                return Err(bad());
+            }
+            let crop = (bx0 as usize, by0 as usize, (bx1 - bx0) as usize + 1, (by1 - by0) as usize + 1);
+            let mut rect = [l - bx0, t - by0, rr - bx0, b - by0];
+            for _ in 0..depth {
+                rect = rect_down(rect);
+            }
+            (rect, crop)
+        };
+        let (mut sw, mut sh) = (crop.2, crop.3);
+        for _ in 0..depth {
+            if sw <= 8 || sh <= 8 {
+                sw = 0;
+                sh = 0;
+                break;
+            }
+            sw = (sw - 3) / 2;
+            sh = (sh - 3) / 2;
+        }
+        // Sample the level with dlib's corner mapping of the down-scaled rectangle.
+        let sampled = ChipDetails { rect, ..details };
+        let tform = sampled.chip_to_image().ok_or_else(bad)?;
         let mut taps = Vec::with_capacity(details.rows * details.cols);
         for r in 0..details.rows {
             for c in 0..details.cols {
                 let p = tform.apply([c as f64, r as f64]);
                 let (fl, ft) = (p[0].floor(), p[1].floor());
-                let inside = fl >= 0.0 && ft >= 0.0 && fl + 1.0 < image_width as f64 && ft + 1.0 < image_height as f64;
-                taps.push(if inside {
-                    Some((ft as usize * image_width + fl as usize, p[0] - fl, p[1] - ft))
-                } else {
-                    None
-                });
+                let inside = fl >= 0.0 && ft >= 0.0 && fl + 1.0 < sw as f64 && ft + 1.0 < sh as f64;
+                taps.push(if inside { Some((ft as usize * sw + fl as usize, p[0] - fl, p[1] - ft)) } else { None });
             }
         }
-        Ok(ChipMap { details, image_width, image_height, taps })
+        Ok(ChipMap { details, image_width, image_height, levels: depth, crop, sample_width: sw, taps })
+    }
+
+    /// The image the taps read: the crop taken down the pyramid.
+    fn pyramid<T: num_traits::Float>(&self, image: &[T], ch: usize) -> Vec<T> {
+        let (x0, y0, w, h) = self.crop;
+        let mut cur = Vec::with_capacity(w * h * ch);
+        for y in y0..y0 + h {
+            cur.extend_from_slice(&image[(y * self.image_width + x0) * ch..(y * self.image_width + x0 + w) * ch]);
+        }
+        let (mut cw, mut chh) = (w, h);
+        for _ in 0..self.levels {
+            let (next, nw, nh) = pyramid_down2(&cur, cw, chh, ch);
+            cur = next;
+            cw = nw;
+            chh = nh;
+        }
+        cur
     }
 
     /// `chip = S · image` on interleaved pixels with `ch` channels, any float type.
     pub fn forward_slice<T: num_traits::Float>(&self, image: &[T], ch: usize) -> Vec<T> {
-        let w = self.image_width;
+        let owned;
+        let src: &[T] = if self.levels == 0 {
+            image
+        } else {
+            owned = self.pyramid(image, ch);
+            &owned
+        };
+        let w = self.sample_width;
         let mut out = vec![T::zero(); self.taps.len() * ch];
         for (o, tap) in self.taps.iter().enumerate() {
             let Some((i, fx, fy)) = *tap else { continue };
             let (fx, fy) = (T::from(fx).unwrap_or_else(T::zero), T::from(fy).unwrap_or_else(T::zero));
             let one = T::one();
             for k in 0..ch {
-                let (tl, tr) = (image[i * ch + k], image[(i + 1) * ch + k]);
-                let (bl, br) = (image[(i + w) * ch + k], image[(i + w + 1) * ch + k]);
+                let (tl, tr) = (src[i * ch + k], src[(i + 1) * ch + k]);
+                let (bl, br) = (src[(i + w) * ch + k], src[(i + w + 1) * ch + k]);
                 out[o * ch + k] = (one - fy) * ((one - fx) * tl + fx * tr) + fy * ((one - fx) * bl + fx * br);
             }
         }
@@ -296,7 +466,16 @@ impl ChipMap {
 
     /// `d_image += Sᵀ · d_chip` (the adjoint of [`ChipMap::forward_slice`]).
     pub fn backward_slice<T: num_traits::Float>(&self, d_chip: &[T], ch: usize, d_image: &mut [T]) {
-        let w = self.image_width;
+        let (x0, y0, cw, chh) = self.crop;
+        // Sizes of every pyramid level.
+        let mut dims = vec![(cw, chh)];
+        for _ in 0..self.levels {
+            let (w, h) = dims[dims.len() - 1];
+            dims.push(if w <= 8 || h <= 8 { (0, 0) } else { ((w - 3) / 2, (h - 3) / 2) });
+        }
+        let (sw, sh) = dims[dims.len() - 1];
+        let mut d = vec![T::zero(); sw * sh * ch];
+        let w = self.sample_width;
         for (o, tap) in self.taps.iter().enumerate() {
             let Some((i, fx, fy)) = *tap else { continue };
             let (fx, fy) = (T::from(fx).unwrap_or_else(T::zero), T::from(fy).unwrap_or_else(T::zero));
@@ -304,10 +483,26 @@ impl ChipMap {
             for k in 0..ch {
                 let g = d_chip[o * ch + k];
                 let add = |d: &mut T, v: T| *d = *d + v;
-                add(&mut d_image[i * ch + k], (one - fy) * (one - fx) * g);
-                add(&mut d_image[(i + 1) * ch + k], (one - fy) * fx * g);
-                add(&mut d_image[(i + w) * ch + k], fy * (one - fx) * g);
-                add(&mut d_image[(i + w + 1) * ch + k], fy * fx * g);
+                add(&mut d[i * ch + k], (one - fy) * (one - fx) * g);
+                add(&mut d[(i + 1) * ch + k], (one - fy) * fx * g);
+                add(&mut d[(i + w) * ch + k], fy * (one - fx) * g);
+                add(&mut d[(i + w + 1) * ch + k], fy * fx * g);
+            }
+        }
+        if self.levels == 0 {
+            d_image.iter_mut().zip(&d).for_each(|(a, &b)| *a = *a + b);
+            return;
+        }
+        for lv in (0..self.levels).rev() {
+            let (w, h) = dims[lv];
+            let mut up = vec![T::zero(); w * h * ch];
+            pyramid_down2_backward(&d, w, h, ch, &mut up);
+            d = up;
+        }
+        for y in 0..chh {
+            for x in 0..cw * ch {
+                let di = &mut d_image[((y0 + y) * self.image_width + x0) * ch + x];
+                *di = *di + d[y * cw * ch + x];
             }
         }
     }
@@ -408,6 +603,19 @@ mod tests {
         let a: f64 = sx.iter().zip(&y).map(|(p, q)| p * q).sum();
         let b: f64 = x.iter().zip(&sty).map(|(p, q)| p * q).sum();
         assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "{a} vs {b}");
+        // Through two pyramid levels (a 700 px rectangle for a 21×23 chip) the backward
+        // pass is still the exact adjoint.
+        let (bw, bh) = (260usize, 240usize);
+        let det = ChipDetails { rect: [20.3, 15.2, 230.8, 225.1], angle: -0.2, rows: 23, cols: 21 };
+        let map = ChipMap::new(det, bw, bh).unwrap();
+        assert!(map.levels >= 2, "levels {}", map.levels);
+        let x: Vec<f64> = (0..bw * bh * 3).map(|_| rnd()).collect();
+        let sx = map.forward_slice(&x, 3);
+        let mut sty = vec![0.0; x.len()];
+        map.backward_slice(&y, 3, &mut sty);
+        let a: f64 = sx.iter().zip(&y).map(|(p, q)| p * q).sum();
+        let b: f64 = x.iter().zip(&sty).map(|(p, q)| p * q).sum();
+        assert!((a - b).abs() < 1e-9 * a.abs().max(1.0), "pyramid: {a} vs {b}");
         // Rotated corners fall outside the image partly: black there, no gradient.
         let det = ChipDetails { rect: [-20.0, -20.0, 30.0, 30.0], angle: 0.0, rows: 10, cols: 10 };
         let map = ChipMap::new(det, w, h).unwrap();

@@ -123,3 +123,50 @@ fn descriptors_match_dlib() {
     }
     eprintln!("{n} faces compared");
 }
+
+/// A face large enough that dlib takes its chip from a pyramid level
+/// (tools/dlib_descriptor_reference.py: astronaut.png with every pixel repeated 3×3).
+#[test]
+fn pyramid_chips_match_dlib() {
+    let jp = dir().join("reference/astronaut_x3.json");
+    let Ok(text) = std::fs::read_to_string(&jp) else {
+        eprintln!("skipping: {} absent (run tools/dlib_descriptor_reference.py)", jp.display());
+        return;
+    };
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let small = read_rgb8(&dir().join("data/astronaut.png")).unwrap();
+    let (w, h) = (small.width() * 3, small.height() * 3);
+    let mut big = Image::new(w, h, 3, 0.0f32);
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                big.set(x, y, c, small.get(x / 3, y / 3, c));
+            }
+        }
+    }
+    let lm = points(&json["landmarks68"]);
+    let det = ChipDetails::from_landmarks(&lm, 150, 0.25).unwrap();
+    let want: Vec<f64> = json["chip_rect"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    for k in 0..4 {
+        assert!((det.rect[k] - want[k]).abs() < 1e-6, "rect {:?} vs {want:?}", det.rect);
+    }
+    assert!(det.needs_pyramid());
+    let map = face_chip_map(&lm, w, h).unwrap();
+    assert_eq!(map.levels, 1);
+    let ours = map.extract(&big).unwrap();
+    let theirs = read_rgb8(&dir().join("reference/astronaut_x3_chip.png")).unwrap();
+    let diffs: Vec<f32> = ours.data().iter().zip(theirs.data()).map(|(a, b)| (a - b).abs()).collect();
+    let worst = diffs.iter().fold(0.0f32, |a, &b| a.max(b));
+    let mean = diffs.iter().sum::<f32>() / diffs.len() as f32;
+    eprintln!("pyramid chip vs dlib: max {worst}, mean {mean}");
+    // dlib truncates the pyramid level and the bilinear sample to 8 bits (each loses
+    // up to 1, 0.5 on average): max 2, mean ≤ 1.2.
+    assert!(worst <= 2.0 && mean <= 1.2, "max {worst} mean {mean}");
+    let Some(path) = dlib_model_or_skip(DlibModel::FaceRecognition) else { return };
+    let fd = FaceDescriptor::load(path).unwrap();
+    let c = cosine(&fd.compute(&theirs).unwrap(), &floats(&json["descriptor_of_chip"]));
+    assert!(c >= 0.9999, "chip descriptor cosine {c}");
+    let c = cosine(&fd.compute_from_image(&big, &lm).unwrap(), &floats(&json["descriptor68"]));
+    eprintln!("pyramid: cosine(image+landmarks descriptor) = {c:.8}");
+    assert!(c >= 0.9999, "image descriptor cosine {c}");
+}
