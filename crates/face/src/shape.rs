@@ -68,6 +68,7 @@ impl ShapePredictor {
         let (w, h) = (img.width() as i64, img.height() as i64);
         let data = img.data();
         let mut feats: Vec<f32> = Vec::new();
+        let mut leaves: Vec<&[f32]> = Vec::new();
         for level in &m.cascades {
             let a = similarity_2x2(&m.initial_shape, &shape);
             feats.clear();
@@ -89,6 +90,9 @@ impl ShapePredictor {
                 };
                 feats.push(v);
             }
+            // All trees of a level read the same features: find every leaf first, then
+            // add them (independent loads overlap better than a traversal + add chain).
+            leaves.clear();
             for tree in &level.trees {
                 let ns = tree.splits.len();
                 let mut i = 0usize;
@@ -96,8 +100,10 @@ impl ShapePredictor {
                     let s = tree.splits[i];
                     i = if feats[s.idx1 as usize] - feats[s.idx2 as usize] > s.thresh { 2 * i + 1 } else { 2 * i + 2 };
                 }
-                let leaf = &tree.leaves[(i - ns) * 2 * n..(i - ns + 1) * 2 * n];
-                for (s, v) in shape.iter_mut().zip(leaf) {
+                leaves.push(&tree.leaves[(i - ns) * 2 * n..(i - ns + 1) * 2 * n]);
+            }
+            for leaf in &leaves {
+                for (s, v) in shape.iter_mut().zip(leaf.iter()) {
                     *s += *v;
                 }
             }

@@ -59,9 +59,10 @@ pub struct DnnNet {
     pub input: InputLayer,
     /// Layers in forward order (`layers[0]` reads the input tensor).
     pub layers: Vec<Layer>,
-    /// Raw wrapper structure in forward order: for each [`Layer`] index `i`, how many
-    /// tag/skip wrappers (version-1 objects) sat directly below it... kept only for
-    /// diagnostics; `layers` already holds the resolved [`Layer::Tag`]/[`Layer::Skip`].
+    /// Raw wrapper structure, for diagnostics: for each layer that has parameters or a
+    /// version string (each `add_layer`, in forward order), how many tag/skip wrappers
+    /// (version-1 objects) sat directly below it. `layers` already holds them resolved
+    /// as [`Layer::Tag`]/[`Layer::Skip`].
     pub wrapper_runs: Vec<usize>,
 }
 
