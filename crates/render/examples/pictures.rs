@@ -93,5 +93,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         views.push(render_preview(&[bumpy], &cam, &pose, &PreviewOptions::default())?);
     }
     write_srgb(out.join("preview_sheet.png"), &contact_sheet(&views, 4, [0.0; 3]))?;
+    // The same head as a GLB (through hifihead-export) for `hifihead render`.
+    let mut node = hifihead_export::Node::new("head", mesh.clone());
+    node.material.base_color_texture = Some(albedo_tex.clone());
+    node.material.normal_texture = Some(normal_tex.clone());
+    hifihead_export::glb::write_glb(out.join("head_like.glb"), &hifihead_export::Scene { nodes: vec![node] })?;
     Ok(())
 }
