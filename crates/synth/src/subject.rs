@@ -90,6 +90,49 @@ pub fn add_out_of_span_detail(
 }
 
 impl Subject {
+    /// A new identity from the default model's own source generator (MakeHuman macro
+    /// and face targets, `hifihead_morph::default_model::HeadTemplate`), drawn from
+    /// population seed `2^32 + seed` — a different population from the one the model
+    /// was built from — subdivided to the model's mesh, plus 8 out-of-span bumps and
+    /// a random albedo as in [`Subject::random_from_model`].
+    pub fn source_identity(
+        model: Arc<MorphableModel>,
+        template: &hifihead_morph::default_model::HeadTemplate,
+        seed: u64,
+    ) -> Result<Subject> {
+        let (coarse, _) = template.identity((1u64 << 32) + seed, 0);
+        let fine = template.subdivide_flat(&coarse);
+        if fine.len() != 3 * model.vertex_count() {
+            return Err(SynthError::Input(format!(
+                "source generator gives {} vertices, the model has {}",
+                fine.len() / 3,
+                model.vertex_count()
+            )));
+        }
+        let shape: Vec<[f32; 3]> = fine.chunks_exact(3).map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
+        let mut s = Self::random_from_model(model, seed)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0B0B_5EED);
+        let face_w: Vec<f32> = s
+            .model
+            .as_ref()
+            .and_then(|m| m.regions.get(hifihead_morph::model::region::FACE).map(|m| m.weights.clone()))
+            .unwrap_or_else(|| vec![1.0; shape.len()]);
+        let mut shape = shape;
+        let tris = s.mesh.triangles.clone();
+        let normals = hifihead_core::mesh::vertex_normals(&shape, &tris);
+        let bumps = add_out_of_span_detail(&mut shape, &normals, &face_w, 8, &mut rng);
+        s.mesh.positions = shape;
+        s.mesh.compute_normals();
+        s.pivot = crate::trajectory::pivot_of(&s.mesh);
+        s.notes.retain(|n| !n.starts_with("random identity") && !n.starts_with("out-of-span"));
+        s.notes.insert(
+            0,
+            format!("source identity {} of the default model's generator (population seed 2^32 + {seed})", 0),
+        );
+        s.notes.insert(1, format!("out-of-span detail: {}", bumps.join("; ")));
+        Ok(s)
+    }
+
     /// A random identity of `model`: shape coefficients ~ N(0, 0.8²) σ-units (clipped
     /// to ±2.5), 8 out-of-span bumps ([`add_out_of_span_detail`]) and a random albedo
     /// from the model's albedo basis (N(0, 0.8²), mean when it has none: procedural skin).
