@@ -155,6 +155,13 @@ fn pyramid_chips_match_dlib() {
     assert_eq!(map.levels, 1);
     let ours = map.extract(&big).unwrap();
     let theirs = read_rgb8(&dir().join("reference/astronaut_x3_chip.png")).unwrap();
+    // For a look: HIFIHEAD_WRITE_CHIPS=DIR writes ours beside dlib's.
+    if let Ok(out) = std::env::var("HIFIHEAD_WRITE_CHIPS") {
+        let bytes: Vec<u8> = ours.data().iter().chain(theirs.data()).map(|&v| v.clamp(0.0, 255.0) as u8).collect();
+        // ours on top, dlib's below
+        let img = image::RgbImage::from_raw(150, 300, bytes).unwrap();
+        img.save(Path::new(&out).join("pyramid_chip_ours_over_dlib.png")).unwrap();
+    }
     let diffs: Vec<f32> = ours.data().iter().zip(theirs.data()).map(|(a, b)| (a - b).abs()).collect();
     let worst = diffs.iter().fold(0.0f32, |a, &b| a.max(b));
     let mean = diffs.iter().sum::<f32>() / diffs.len() as f32;
