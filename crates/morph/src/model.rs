@@ -582,6 +582,38 @@ impl Default for LandmarkEmbedding {
     }
 }
 
+impl LandmarkEmbedding {
+    /// Candidate lines for the jaw contour when a model has none (imported models):
+    /// for each jaw landmark 0–16 except the chin (8), the vertices of `shape` in a
+    /// horizontal slab `|y − y_l| ≤ slab_m` around its frontal point, on its side
+    /// of the midline, from the face's front down to at most `depth_m` behind the
+    /// point (keeping ears and the back of the head out), ordered by |x| and thinned
+    /// to at most `max_len`. The silhouette point slides along these lines with the
+    /// pose ([`MorphableModel::landmark_points`]): inwards on the side turning away
+    /// from the camera, back towards the ear (by up to `depth_m`) on the other.
+    pub fn horizontal_jaw_lines(&self, shape: &[[f32; 3]], slab_m: f32, depth_m: f32, max_len: usize) -> Vec<Vec<u32>> {
+        (0..JAW_CONTOUR.end)
+            .map(|l| {
+                let Some(pt) = self.points.get(l) else { return Vec::new() };
+                if l == 8 || pt.vertices.iter().any(|&v| v as usize >= shape.len()) {
+                    return Vec::new();
+                }
+                let p = pt.eval(shape);
+                let side = p[0].signum();
+                let mut line: Vec<(f32, u32)> = shape
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, q)| (q[1] - p[1]).abs() <= slab_m && q[0] * side > 0.0 && q[2] >= p[2] - depth_m)
+                    .map(|(i, q)| (q[0].abs(), i as u32))
+                    .collect();
+                line.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let step = line.len().div_ceil(max_len.max(1)).max(1);
+                line.into_iter().step_by(step).map(|(_, v)| v).collect()
+            })
+            .collect()
+    }
+}
+
 /// A per-vertex mask with weights in [0, 1] (1 = inside; soft edges allowed).
 #[derive(Clone, Debug, PartialEq)]
 pub struct VertexMask {

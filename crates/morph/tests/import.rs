@@ -376,6 +376,27 @@ fn hifi3d_real_topology() {
         let mesh = m.to_trimesh(&m.mean);
         let nose_v = m.landmarks.points[30].vertices[0] as usize;
         assert!(mesh.normals[nose_v][2] > 0.7, "{:?}", mesh.normals[nose_v]);
+        // Jaw lines: every contour point but the chin slides; turning the head to the
+        // subject's left (+yaw) moves the right-side contour (0) towards the ear.
+        let lines = &m.landmarks.jaw_candidates;
+        assert_eq!(lines.len(), 17);
+        assert!(
+            (0..17).filter(|&j| j != 8).all(|j| lines[j].len() >= 3),
+            "{:?}",
+            lines.iter().map(|l| l.len()).collect::<Vec<_>>()
+        );
+        let frontal = hifihead_core::Pose::head_from_yaw_pitch_roll_deg(0.0, 0.0, 0.0, [0.0, 0.0, 0.5]);
+        let turned = hifihead_core::Pose::head_from_yaw_pitch_roll_deg(40.0, 0.0, 0.0, [0.0, 0.0, 0.5]);
+        let f = m.landmarks_3d(&m.mean, Some(&frontal));
+        let t = m.landmarks_3d(&m.mean, Some(&turned));
+        eprintln!("contour 0: {:?} → {:?}; 16: {:?} → {:?}", f[0], t[0], f[16], t[16]);
+        assert!(
+            (0..3).map(|a| (f[0][a] - l[0][a]).abs()).sum::<f32>() < 0.02,
+            "frontal contour stays near the keypoint"
+        );
+        assert!(t[16][2] > f[16][2] + 0.005 && t[16][0] < f[16][0], "contour 16 should slide inwards");
+        assert!(t[0][2] <= f[0][2] + 1e-6, "contour 0 must not slide forwards");
+        assert!((f[8][0] - t[8][0]).abs() < 1e-6, "the chin does not slide");
         // UVs in [0, 1] after the v flip.
         assert!(m.topology.uvs.iter().flatten().all(|&x| (-1e-6..=1.0 + 1e-6).contains(&x)));
     }

@@ -17,6 +17,8 @@
 //! * `keypoints` — 1 × 86 vertex indices (0-based, same base as `tri`); the first
 //!   68 are the iBUG points.
 //! * `mask_face` (optional) — per-vertex face mask → region `face`.
+//! * The files have no sliding jaw contour; we derive horizontal candidate lines
+//!   ([`LandmarkEmbedding::horizontal_jaw_lines`]).
 //! * Albedo file (`AI-NExT-Albedo-Global.mat`): `mu` 1 × 3P (0–255, RGB per texel),
 //!   `basis` 3P × K or K × 3P, `sigma` K (the basis times σ is the scaled basis),
 //!   `indices` P × 2 0-based (row y, column x) texel positions in a 512² map.
@@ -146,6 +148,11 @@ pub fn import(shape_path: &Path, albedo_path: Option<&Path>, opts: &Hifi3dOption
         }
         model.landmarks.points = pts;
         model.landmarks.provenance = LandmarkProvenance::Imported;
+    }
+    if model.landmarks.provenance == LandmarkProvenance::Imported {
+        // HiFi3D has no sliding contour: horizontal lines (4 mm slab, from the front to
+        // 1.5 cm behind the point, ≤ 40 vertices) stand in.
+        model.landmarks.jaw_candidates = model.landmarks.horizontal_jaw_lines(&model.mean, 0.004, 0.015, 40);
     }
     if let Some(mask) = mat.get("mask_face") {
         let w = real_f64(mask, p)?;
