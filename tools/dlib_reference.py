@@ -30,8 +30,14 @@ OUT = ROOT / "crates/face/tests/reference"
 HOME = Path(os.environ.get("HIFIHEAD_HOME", Path.home() / ".cache/hifihead"))
 MODELS = HOME / "dlib"
 
+DATA = ROOT / "crates/face/tests/data"
+
 IMAGES = [
-    ("astronaut", ROOT / "crates/face/tests/data/astronaut.png", [120.0, 40.0, 300.0, 220.0]),
+    ("astronaut", DATA / "astronaut.png", [120.0, 40.0, 300.0, 220.0]),
+    # Derived from the public-domain astronaut.png by make_derived_images():
+    ("astronaut_small", DATA / "astronaut_small.png", [60.0, 20.0, 110.0, 70.0]),
+    ("astronaut_pair", DATA / "astronaut_pair.png", [100.0, 40.0, 180.0, 120.0]),
+    ("no_face", DATA / "no_face.png", [20.0, 20.0, 120.0, 120.0]),
     ("iphone_frame", ROOT.parent / "shared/data/iphone-truedepth-frame/image_0.jpg", [30.0, 80.0, 140.0, 190.0]),
 ]
 
@@ -44,7 +50,22 @@ def shape_list(s):
     return [[float(s.part(i).x), float(s.part(i).y)] for i in range(s.num_parts)]
 
 
+def make_derived_images():
+    """Small (face ~35 px: needs upsampling), two faces (original + mirror), no face."""
+    src = Image.open(DATA / "astronaut.png").convert("RGB")
+    if not (DATA / "astronaut_small.png").exists():
+        src.resize((192, 192), Image.BILINEAR).save(DATA / "astronaut_small.png")
+    if not (DATA / "astronaut_pair.png").exists():
+        pair = Image.new("RGB", (1024, 512))
+        pair.paste(src, (0, 0))
+        pair.paste(src.transpose(Image.FLIP_LEFT_RIGHT), (512, 0))
+        pair.resize((640, 320), Image.BILINEAR).save(DATA / "astronaut_pair.png")
+    if not (DATA / "no_face.png").exists():
+        src.crop((262, 262, 512, 512)).save(DATA / "no_face.png")
+
+
 def main():
+    make_derived_images()
     det = dlib.cnn_face_detection_model_v1(str(MODELS / "mmod_human_face_detector.dat"))
     sp68 = dlib.shape_predictor(str(MODELS / "shape_predictor_68_face_landmarks.dat"))
     sp5 = dlib.shape_predictor(str(MODELS / "shape_predictor_5_face_landmarks.dat"))

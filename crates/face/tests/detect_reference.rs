@@ -52,3 +52,18 @@ fn astronaut_upsample_0() {
 fn astronaut_upsample_1() {
     check("astronaut", &[1]);
 }
+
+#[test]
+fn small_face_needs_upsampling() {
+    check("astronaut_small", &[0, 1]);
+}
+
+#[test]
+fn no_face_gives_no_detection() {
+    check("no_face", &[0, 1]);
+}
+
+#[test]
+fn two_faces_upsample_0_and_1() {
+    check("astronaut_pair", &[0, 1]);
+}

@@ -14,7 +14,7 @@ fn check(model_name: &str, key: &str) {
     let sp = ShapePredictor::open(&model).unwrap();
     eprintln!("{model_name}: loaded in {:?}", t.elapsed());
     let mut failures = Vec::new();
-    for name in ["astronaut", "iphone_frame"] {
+    for name in ["astronaut", "iphone_frame", "astronaut_small", "astronaut_pair", "no_face"] {
         let Some(reference) = common::reference(name) else {
             continue;
         };
