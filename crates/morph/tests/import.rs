@@ -401,3 +401,55 @@ fn hifi3d_real_topology() {
         assert!(m.topology.uvs.iter().flatten().all(|&x| (-1e-6..=1.0 + 1e-6).contains(&x)));
     }
 }
+
+/// Real-size HiFi3D shape file (20,481 vertices × 500 components, 246 MB of doubles):
+/// prints write/import/save/load times. Run by hand: `-- --ignored --nocapture`.
+#[test]
+#[ignore = "slow: writes and imports a 246 MB MAT file"]
+fn real_size_import_timing() {
+    let (n, k) = (20_481usize, 500usize);
+    let toy_tri: Vec<i64> = (0..n as i64 - 2).flat_map(|i| [i, i + 1, i + 2]).collect();
+    let mu: Vec<f64> = (0..3 * n)
+        .map(|i| ((i * 7919) % 1000) as f64 / 100.0 - 5.0 + if i % 3 == 0 { (i % 31) as f64 } else { 0.0 })
+        .collect();
+    let mut basis = vec![0.0f64; k * 3 * n];
+    for (i, b) in basis.iter_mut().enumerate() {
+        *b = (((i as u64).wrapping_mul(2_654_435_761) % 2001) as f64 - 1000.0) * 1e-5;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let shape = tmp.path().join("AI-NExT-Shape.mat");
+    let t0 = std::time::Instant::now();
+    write(
+        &shape,
+        &[
+            MatArray::f64_matrix("mu_shape", 1, 3 * n, mu),
+            MatArray::f64_matrix("basis_shape", k, 3 * n, basis),
+            i32m("tri", toy_tri.len() / 3, 3, &toy_tri),
+        ],
+        false,
+    )
+    .unwrap();
+    let t1 = std::time::Instant::now();
+    let opts = hifi3d::Hifi3dOptions { units: Units::Centimetres, ..Default::default() };
+    let m = hifi3d::import(&shape, None, &opts).unwrap();
+    let t2 = std::time::Instant::now();
+    let out = tmp.path().join("m.safetensors");
+    m.save(&out).unwrap();
+    let t3 = std::time::Instant::now();
+    let back = MorphableModel::load(&out).unwrap();
+    let t4 = std::time::Instant::now();
+    let _ = MorphableModel::load_with(&out, hifihead_morph::LoadOptions { verify_checksums: false }).unwrap();
+    let t5 = std::time::Instant::now();
+    let c = vec![1.0f32; k];
+    let _ = back.shape(&c);
+    let t6 = std::time::Instant::now();
+    eprintln!(
+        "write {:.2} s, import {:.2} s, save {:.2} s, load {:.3} s (unverified {:.3} s), shape(500 comps) {:.3} s",
+        (t1 - t0).as_secs_f64(),
+        (t2 - t1).as_secs_f64(),
+        (t3 - t2).as_secs_f64(),
+        (t4 - t3).as_secs_f64(),
+        (t5 - t4).as_secs_f64(),
+        (t6 - t5).as_secs_f64()
+    );
+}
