@@ -170,3 +170,34 @@ fn image_gradient_through_chip_matches_central_difference() {
     let an: f64 = g_img.iter().zip(&v).map(|(a, b)| a * b).sum();
     assert!((fd - an).abs() <= 1e-5 * an.abs().max(1e-6), "fd {fd} vs analytic {an}");
 }
+
+/// The linear-image entry point: same distance as encoding by hand, gradient = the
+/// sRGB-unit gradient times the encoding's slope (chain rule), and the slope itself
+/// against central differences.
+#[test]
+fn linear_image_path_chains_the_srgb_encoding() {
+    use hifihead_core::Image;
+    use hifihead_face::descriptor::{dlib_unit_from_linear, FaceDescriptor};
+    for &v in &[0.001f32, 0.002, 0.01, 0.2, 0.5, 0.9] {
+        let h = 1e-4 * v.max(0.01);
+        let fd = (dlib_unit_from_linear(v + h).0 - dlib_unit_from_linear(v - h).0) / (2.0 * h);
+        let s = dlib_unit_from_linear(v).1;
+        // f32 central difference: relative 1e-2 covers rounding of ~255·1e-7/h.
+        assert!((fd - s).abs() <= 1e-2 * s, "slope at {v}: fd {fd} vs {s}");
+    }
+    let fd = FaceDescriptor::random(4);
+    let (w, h) = (120usize, 110usize);
+    let mut r = RandomParams::new(2);
+    let lin: Vec<f32> = (0..w * h * 3).map(|_| (0.5 + 0.45 * r.uniform()) as f32).collect();
+    let lin = Image::from_vec(w, h, 3, lin).unwrap();
+    let enc = lin.map(|v| dlib_unit_from_linear(v).0);
+    let lm = [[82.0, 42.0], [62.0, 43.0], [24.0, 40.0], [44.0, 42.0], [53.0, 72.0]];
+    let target = vec![0.05f32; DESCRIPTOR_LEN];
+    let (d1, g1) = fd.linear_image_distance_gradient(&lin, &lm, &target).unwrap();
+    let (d2, g2) = fd.image_distance_gradient(&enc, &lm, &target).unwrap();
+    assert_eq!(d1, d2);
+    for i in (0..w * h * 3).step_by(97) {
+        let want = g2.data()[i] * dlib_unit_from_linear(lin.data()[i]).1;
+        assert!((g1.data()[i] - want).abs() <= 1e-6 * want.abs().max(1e-12));
+    }
+}

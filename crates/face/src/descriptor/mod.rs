@@ -228,6 +228,39 @@ impl FaceDescriptor {
     }
 }
 
+/// dlib's pixel unit (sRGB-encoded, 0..255) of a linear value in [0, 1], and its
+/// derivative (0 outside [0, 1], where the encoding clamps).
+pub fn dlib_unit_from_linear(v: f32) -> (f32, f32) {
+    if !(0.0..=1.0).contains(&v) {
+        return (255.0 * hifihead_core::colour::srgb_from_linear(v), 0.0);
+    }
+    if v <= 0.003_130_8 {
+        (255.0 * 12.92 * v, 255.0 * 12.92)
+    } else {
+        let p = v.powf(1.0 / 2.4);
+        (255.0 * (1.055 * p - 0.055), 255.0 * 1.055 / 2.4 * p / v)
+    }
+}
+
+impl FaceDescriptor {
+    /// [`FaceDescriptor::image_distance_gradient`] for a linear-RGB image in [0, 1] (the
+    /// renderer's and the losses' space, DESIGN §3): the image is sRGB-encoded to dlib's
+    /// units first, as dlib sees a photo, and the gradient is returned on the linear image.
+    pub fn linear_image_distance_gradient(
+        &self,
+        linear: &Image<f32>,
+        landmarks: &[[f64; 2]],
+        target: &[f32],
+    ) -> Result<(f32, Image<f32>)> {
+        let (enc, slope): (Vec<f32>, Vec<f32>) = linear.data().iter().map(|&v| dlib_unit_from_linear(v)).unzip();
+        let img = Image::from_vec(linear.width(), linear.height(), linear.channels(), enc)
+            .map_err(|e| FaceError::InvalidInput { what: "image", detail: e.to_string() })?;
+        let (d, mut g) = self.image_distance_gradient(&img, landmarks, target)?;
+        g.data_mut().iter_mut().zip(&slope).for_each(|(a, &s)| *a *= s);
+        Ok((d, g))
+    }
+}
+
 /// Euclidean distance of two descriptors (dlib: same person below ≈ 0.6).
 pub fn distance(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f32>().sqrt()
