@@ -1,7 +1,7 @@
 //! The contact sheet of `synth --preview`: for 12 evenly spaced frames, the colour
 //! thumbnail, a flag strip above it (blue: blink, green: mouth open, red: motion
 //! blur; grey otherwise) and the depth colour-mapped below it (0.3 m blue → 0.7 m red,
-//! farther dark grey, holes black).
+//! farther dark grey, holes black); the ground-truth landmarks are yellow dots.
 
 use std::path::Path;
 
@@ -68,6 +68,15 @@ pub fn contact_sheet(path: &Path, thumbs: &[(usize, (Image<u8>, DepthMap))], tru
                 sheet.pixel_mut(ox + x, oy + strip + y).copy_from_slice(col.pixel(sx, sy));
                 let dc = depth_colour(dep.get(sx, sy, 0));
                 sheet.pixel_mut(ox + x, oy + strip + th + 2 + y).copy_from_slice(&dc);
+            }
+        }
+        // Ground-truth landmarks as yellow dots on the colour thumbnail.
+        if let Some(lms) = t.and_then(|t| t.landmarks.as_ref()) {
+            for l in lms {
+                let (x, y) = (l[0] / s as f64, l[1] / s as f64);
+                if x >= 0.0 && y >= 0.0 && (x as usize) < tw && (y as usize) < th {
+                    sheet.pixel_mut(ox + x as usize, oy + strip + y as usize).copy_from_slice(&[255, 230, 0]);
+                }
             }
         }
     }

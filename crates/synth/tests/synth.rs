@@ -60,3 +60,28 @@ fn same_seed_same_bytes_and_readable() {
     synthesize(&s1, &SynthOptions { seed: 6, ..opts }, &c).unwrap();
     assert_ne!(files(&c)[3].1, fa[3].1);
 }
+
+#[test]
+fn broken_ground_truth_fails_cleanly() {
+    let model = Arc::new(hifihead_synth::toy::toy_model());
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Subject::random_from_model(model, 1).unwrap();
+    let dir = tmp.path().join("cap");
+    synthesize(&s, &SynthOptions { frames: 2, width: 32, height: 24, ..Default::default() }, &dir).unwrap();
+    assert!(hifihead_synth::read_ground_truth(&dir).is_ok());
+    for (file, bytes) in [
+        ("face_mask.json", &b"{\"vertices\": [1, 2"[..]),
+        ("frames.json", &b"[{\"frame\": \"x\"}]"[..]),
+        ("landmarks3d.json", &b"[[1, 2]]"[..]),
+        ("mesh.obj", &b"v 0 0 0\nf 1 2 3\n"[..]),
+    ] {
+        let p = dir.join("gt").join(file);
+        let good = std::fs::read(&p).unwrap();
+        std::fs::write(&p, bytes).unwrap();
+        let e = hifihead_synth::read_ground_truth(&dir).unwrap_err().to_string();
+        assert!(e.contains(file), "{file}: {e}");
+        std::fs::write(&p, good).unwrap();
+    }
+    let e = hifihead_synth::read_ground_truth(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("gt/"), "{e}");
+}
