@@ -50,5 +50,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     write_srgb(&args[2], &contact_sheet(&views, 4, [0.0; 3]))?;
+    // UV_OUT=path.png: the UV raster's normals (inside) with gutters in grey and empty texels black.
+    if let (Ok(path), true) = (std::env::var("UV_OUT"), mesh.has_uvs()) {
+        let uv =
+            hifihead_render::uv::rasterize_uv(&mesh, 1024, 1024, &hifihead_render::uv::UvOptions { dilate_px: 4 })?;
+        let mut img = Image::new(1024, 1024, 3, 0.0f32);
+        for y in 0..1024 {
+            for x in 0..1024 {
+                let n = uv.normal.pixel(x, y);
+                let c = match uv.coverage.get(x, y, 0) {
+                    1 => [n[0] * 0.5 + 0.5, n[1] * 0.5 + 0.5, n[2] * 0.5 + 0.5],
+                    2 => [0.3, 0.3, 0.3],
+                    _ => [0.0; 3],
+                };
+                img.pixel_mut(x, y).copy_from_slice(&c);
+            }
+        }
+        write_srgb(path, &img)?;
+    }
     Ok(())
 }
