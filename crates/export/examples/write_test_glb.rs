@@ -2,10 +2,10 @@
 //! seams, normals, tangents, UVs, embedded base-colour and normal PNGs, morph targets
 //! with names) for the Khronos glTF-Validator run by `.ci/run`.
 //!
-//! `cargo run -p hifihead-export --example write_test_glb -- OUT.glb`
+//! `cargo run -p hifihead-export --example write_test_glb -- OUT.glb` (or `OUT.gltf`)
 
 use hifihead_core::{Image, TriMesh};
-use hifihead_export::{glb, Material, MorphTarget, Node, Scene};
+use hifihead_export::{Material, MorphTarget, Node, Scene};
 
 /// A UV sphere (latitude/longitude grid) with a seam at u = 0/1 and poles.
 fn sphere(radius: f32, rings: usize, segments: usize) -> TriMesh {
@@ -97,7 +97,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     left.material = eye_mat.clone();
     let mut right = Node::new("eye_right", eye_r);
     right.material = eye_mat;
-    glb::write_glb(&out, &Scene { nodes: vec![head_node, left, right] })?;
+    // `.glb` or `.gltf` (embedded buffer) by the extension.
+    hifihead_export::write_scene(&out, &Scene { nodes: vec![head_node, left, right] })?;
     eprintln!("wrote {out}");
     Ok(())
 }
