@@ -298,3 +298,26 @@ pub fn plot(report: &CapacityReport) -> hifihead_core::Image<f32> {
     line(&mut img, (x1 - 120.0, 70.0), (x1 - 90.0, 70.0), [0.1, 0.3, 0.9], 5);
     img
 }
+
+/// `model eval-capacity`: runs the experiment (40 held-out faces) and writes the
+/// plot to `plot` when given.
+pub fn run(model: &MorphableModel, anny_root: &Path, plot_path: Option<&Path>) -> Result<CapacityReport> {
+    let r = eval_capacity(model, anny_root, 40)?;
+    if let Some(p) = plot_path {
+        hifihead_core::io::write_srgb(p, &plot(&r))
+            .map_err(|e| MorphError::Invalid(format!("{}: {e}", p.display())))?;
+    }
+    Ok(r)
+}
+
+impl CapacityReport {
+    /// A text table of the curves.
+    pub fn table(&self) -> String {
+        let f = |v: &Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+        let mut s = String::from("bases  augmented_mm  plain_mm\n");
+        for (i, d) in self.dims.iter().enumerate() {
+            s += &format!("{d:>5}  {:>12}  {:>8}\n", f(&self.augmented_mm[i]), f(&self.plain_mm[i]));
+        }
+        s
+    }
+}

@@ -530,7 +530,7 @@ pub fn build_default_model(anny_root: &Path, opts: &BuildOptions) -> Result<Morp
         "fine_vertices": nf,
         "neck_band_dm": NECK_BAND_DM,
         "identities": opts.identities,
-        "population": "see hifihead_morph::population docs: gender, age 25-65 y, muscle, weight, ethnicity Dirichlet(1,1,1); face modifiers N(0,0.3)",
+        "population": "see hifihead_morph::population docs: gender, age 25-65 y, muscle, weight, ethnicity Dirichlet(1,1,1); face modifiers N(0,0.2)",
         "modifiers": tpl.generator.modifier_count(),
         "targets": tpl.generator.target_count(),
         "shape_components": model.shape.components(),
@@ -769,4 +769,39 @@ pub fn build_from_meshes(dir: &Path, augment: bool, seed: u64) -> Result<Morphab
     });
     model.validate()?;
     Ok(model)
+}
+
+/// Cache path of a default model for `seed` (quick builds get their own name).
+pub fn default_model_path_for(store: &hifihead_assets::AssetStore, seed: u64, quick: bool) -> PathBuf {
+    if seed == 0 && !quick {
+        return default_model_path(store);
+    }
+    store
+        .home()
+        .join("models")
+        .join(format!("default-v{DEFAULT_MODEL_VERSION}-seed{seed}{}.safetensors", if quick { "-quick" } else { "" }))
+}
+
+/// `model build-default`: builds the default model for `seed` into `out`, or into the
+/// cache when `out` is `None` (reusing a cached file: the build is deterministic per
+/// seed). Returns the path, the model and whether it came from the cache.
+pub fn build_default_cached(
+    store: &hifihead_assets::AssetStore,
+    out: Option<&Path>,
+    seed: u64,
+    quick: bool,
+) -> Result<(PathBuf, MorphableModel, bool)> {
+    let path = out.map_or_else(|| default_model_path_for(store, seed, quick), Path::to_path_buf);
+    if out.is_none() && path.exists() {
+        let m = MorphableModel::load(&path)?;
+        return Ok((path, m, true));
+    }
+    let anny = store.anny_data().map_err(|e| MorphError::Invalid(format!("anny assets unavailable: {e}")))?;
+    let opts = if quick { BuildOptions::quick(seed) } else { BuildOptions::full(seed) };
+    let model = build_default_model(&anny, &opts)?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| MorphError::io(dir, e))?;
+    }
+    model.save(&path)?;
+    Ok((path, model, false))
 }

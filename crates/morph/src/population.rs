@@ -13,8 +13,8 @@
 //! * ethnicity: African/Asian/Caucasian proportions from a flat Dirichlet(1,1,1);
 //! * face modifiers of the families `nose, mouth, eyes, eyebrows, cheek, chin,
 //!   forehead, head, ears, neck`: each slider ~ N(0, σ_f) clipped to [−1, 1]
-//!   (σ_f = 0.3, `neck` 0.15); sided sliders share one draw plus a per-side
-//!   N(0, 0.06) asymmetry; one-sided "shape" sliders take |N(0, σ_f)|. The `asym`
+//!   (σ_f = 0.2, `neck` 0.1); sided sliders share one draw plus a per-side
+//!   N(0, 0.04) asymmetry; one-sided "shape" sliders take |N(0, σ_f)|. The `asym`
 //!   and `expression` families are not used (asymmetry comes from the per-side
 //!   draws, expressions are blendshapes).
 //!
@@ -255,10 +255,10 @@ impl SourceGenerator {
             .modifiers
             .iter()
             .map(|m| {
-                let s = if m.family == "neck" { 0.15 } else { 0.3 };
+                let s = if m.family == "neck" { 0.1 } else { 0.2 };
                 let c = normal(&mut rng) * s;
                 let (mut l, mut r) =
-                    if m.sided { (c + 0.06 * normal(&mut rng), c + 0.06 * normal(&mut rng)) } else { (c, 0.0) };
+                    if m.sided { (c + 0.04 * normal(&mut rng), c + 0.04 * normal(&mut rng)) } else { (c, 0.0) };
                 if m.one_sided {
                     l = l.abs();
                     r = r.abs();

@@ -13,10 +13,10 @@ fn render(
     shape: &[[f32; 3]],
     tex: Option<&Image<f32>>,
     yaw: f64,
-    bounds: ([f32; 3], [f32; 3]),
+    frame: &[[f32; 3]],
 ) -> Image<f32> {
     let mesh = m.to_trimesh(shape);
-    let (cam, pose) = frame_camera(bounds, 256, yaw, 0.0, 20.0);
+    let (cam, pose) = frame_camera(frame, 256, yaw, 0.0, 20.0);
     let mat = PreviewMaterial {
         base_colour: [0.75, 0.6, 0.5],
         base_colour_texture: tex,
@@ -45,7 +45,6 @@ fn look_at_samples() {
     std::fs::create_dir_all(&out).unwrap();
     let m = MorphableModel::load(std::path::Path::new(&path)).unwrap();
     let mean = m.mean.to_vec();
-    let b = hifihead_core::TriMesh::new(mean.clone(), m.topology.triangles.clone()).bounds().unwrap();
     let k = m.shape_components();
     // Mean (with albedo), ±2σ along the first 3 components, 4 random at 2σ scale... frontal and 60° yaw.
     let tex = m.albedo.as_ref().map(|a| {
@@ -71,7 +70,7 @@ fn look_at_samples() {
     }
     for yaw in [0.0, 60.0] {
         for (i, s) in shapes.iter().enumerate() {
-            views.push(render(&m, s, if i == 0 { tex.as_ref() } else { None }, yaw, b));
+            views.push(render(&m, s, if i == 0 { tex.as_ref() } else { None }, yaw, &mean));
         }
     }
     let sheet = contact_sheet(&views, shapes.len(), [0.1, 0.1, 0.1]);
@@ -87,7 +86,7 @@ fn look_at_samples() {
                         q[a] += p.basis[(3 * i + a) * p.components() + c] * p.sigma[c] * s;
                     }
                 }
-                v2.push(render(&m, &sh, None, 30.0, b));
+                v2.push(render(&m, &sh, None, 30.0, &mean));
             }
         }
         hifihead_core::io::write_srgb(out.join("plain.png"), &contact_sheet(&v2, 6, [0.1; 3])).unwrap();
@@ -95,11 +94,50 @@ fn look_at_samples() {
     if let Some(t) = &tex {
         hifihead_core::io::write_srgb(out.join("albedo_mean.png"), t).unwrap();
     }
+    // Random identities at 1σ, and ±2σ along components 0–3, in larger sheets.
+    let rnd: Vec<Image<f32>> =
+        (10..18).map(|seed| render(&m, &m.shape(&m.sample_coefficients(seed, 1.0)), None, 15.0, &mean)).collect();
+    hifihead_core::io::write_srgb(out.join("random.png"), &contact_sheet(&rnd, 4, [0.1; 3])).unwrap();
+    let mut pm = Vec::new();
+    for c in 0..4.min(k) {
+        for s in [-2.0f32, 2.0] {
+            let mut co = vec![0.0; k];
+            co[c] = s;
+            pm.push(render(&m, &m.shape(&co), None, 15.0, &mean));
+        }
+    }
+    hifihead_core::io::write_srgb(out.join("pm2sigma.png"), &contact_sheet(&pm, 4, [0.1; 3])).unwrap();
+    // Landmarks on the mean (frontal and 40° yaw, with the pose-dependent jaw points).
+    let mut v4 = Vec::new();
+    for yaw in [0.0, 40.0] {
+        let mesh = m.to_trimesh(&mean);
+        let (cam, pose) = frame_camera(&mean, 512, yaw, 0.0, 20.0);
+        let mat = PreviewMaterial { base_colour: [0.75, 0.6, 0.5], roughness: 0.6, f0: 0.028, ..Default::default() };
+        let opts = PreviewOptions { supersample: 1, ..Default::default() };
+        let mut img = render_preview(&[PreviewMesh { mesh: &mesh, material: mat }], &cam, &pose, &opts).unwrap();
+        let pts = m.landmarks_3d(&mean, Some(&pose));
+        for (i, p) in pts.iter().enumerate() {
+            let pc = pose.transform_point([p[0] as f64, p[1] as f64, p[2] as f64]);
+            if let Some(uv) = cam.project(pc) {
+                let col = if i < 17 { [1.0, 0.9, 0.0] } else { [0.0, 1.0, 0.2] };
+                for dy in -2i64..=2 {
+                    for dx in -2i64..=2 {
+                        let (x, y) = (uv[0].round() as i64 + dx, uv[1].round() as i64 + dy);
+                        if x >= 0 && y >= 0 && (x as usize) < 512 && (y as usize) < 512 {
+                            img.pixel_mut(x as usize, y as usize).copy_from_slice(&col);
+                        }
+                    }
+                }
+            }
+        }
+        v4.push(img);
+    }
+    hifihead_core::io::write_srgb(out.join("landmarks.png"), &contact_sheet(&v4, 2, [0.1; 3])).unwrap();
     // Expressions.
     let mut v3 = Vec::new();
     for e in ["jawOpen", "mouthSmileLeft", "eyeBlinkRight", "browInnerUp"] {
         let s = m.with_expression(&mean, &[(e, 1.0)]).unwrap();
-        v3.push(render(&m, &s, None, 20.0, b));
+        v3.push(render(&m, &s, None, 20.0, &mean));
     }
     hifihead_core::io::write_srgb(out.join("expressions.png"), &contact_sheet(&v3, 4, [0.1; 3])).unwrap();
 }

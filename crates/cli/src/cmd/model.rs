@@ -256,14 +256,34 @@ fn import_bfm(a: &ImportBfmArgs, _ctx: &Ctx) -> CmdResult {
 // The arms below belong to the default-model builder (morph-builder): each calls
 // one library function of hifihead-morph.
 
-fn build_default(_a: &BuildDefaultArgs, _ctx: &Ctx) -> CmdResult {
-    Err(CliError::not_implemented("model build-default"))
+fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
+    let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+    let (path, model, cached) =
+        hifihead_morph::default_model::build_default_cached(&store, a.out.as_deref(), a.seed, a.quick)
+            .context("model build-default")
+            .map_err(CliError::failure)?;
+    let mut json = model.info_json();
+    json["out"] = path.display().to_string().into();
+    json["cached"] = cached.into();
+    let how = if cached { "already built" } else { "built" };
+    Ok(Outcome::new(json, format!("{}\n  {how}: {}", model.info_text().trim_end(), path.display())))
 }
 
-fn build(_a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
-    Err(CliError::not_implemented("model build"))
+fn build(a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
+    let model = hifihead_morph::default_model::build_from_meshes(&a.meshes, a.augment, 0)
+        .context("model build")
+        .map_err(CliError::usage)?;
+    saved(&model, &a.out, "model build")
 }
 
-fn eval_capacity(_a: &EvalCapacityArgs, _ctx: &Ctx) -> CmdResult {
-    Err(CliError::not_implemented("model eval-capacity"))
+fn eval_capacity(a: &EvalCapacityArgs, ctx: &Ctx) -> CmdResult {
+    let (path, model) = load(a.model.as_ref(), ctx)?;
+    let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+    let anny = store.anny_data().context("model eval-capacity: anny assets").map_err(CliError::failure)?;
+    let r = hifihead_morph::capacity::run(&model, &anny, a.plot.as_deref())
+        .context("model eval-capacity")
+        .map_err(CliError::failure)?;
+    let mut json = serde_json::to_value(&r).context("model eval-capacity: JSON").map_err(CliError::failure)?;
+    json["model"] = path.display().to_string().into();
+    Ok(Outcome::new(json, r.table()))
 }
