@@ -30,7 +30,10 @@ pub struct R3dMetadata {
     pub h: usize,
     #[serde(rename = "K")]
     pub k: Vec<f64>,
+    /// Depth size; when absent it is inferred from the first depth entry (same aspect as colour).
+    #[serde(default)]
     pub dw: usize,
+    #[serde(default)]
     pub dh: usize,
     #[serde(default)]
     pub fps: Option<f64>,
@@ -130,6 +133,29 @@ pub fn read_r3d(path: &Path, options: &OpenOptions) -> Result<Capture> {
         return Err(CaptureError::invalid(&mpath, format!("K must be 9 finite numbers, has {}", meta.k.len())));
     }
     check_side(&mpath, meta.w, meta.h)?;
+    let mut meta = meta;
+    if meta.dw == 0 || meta.dh == 0 {
+        // Older files: infer the depth size from the first depth entry and the colour aspect.
+        let name = depths.values().next().cloned().unwrap_or_default();
+        let bytes = read_zip_entry(&mut zip, &name, path)?;
+        let mut out = Vec::new();
+        let mut dec = lzfse_rust::LzfseRingDecoder::default();
+        dec.reader_bytes(&bytes)
+            .take(4 * 8192 * 8192 + 1)
+            .read_to_end(&mut out)
+            .map_err(|e| CaptureError::decode(path.join(&name), format!("LZFSE: {e}")))?;
+        let n = out.len() / 4;
+        let dw = ((n as f64 * meta.w as f64 / meta.h as f64).sqrt()).round() as usize;
+        let dh = if dw > 0 { n / dw } else { 0 };
+        if dw == 0 || dw * dh != n {
+            return Err(CaptureError::invalid(
+                &mpath,
+                format!("no dw/dh and {n} depth samples do not fit the colour aspect"),
+            ));
+        }
+        meta.dw = dw;
+        meta.dh = dh;
+    }
     check_side(&mpath, meta.dw, meta.dh)?;
     // Column-major: K = [fx, 0, 0, s, fy, 0, cx, cy, 1].
     let (fx, fy, cx, cy) = (meta.k[0], meta.k[4], meta.k[6], meta.k[7]);
@@ -268,5 +294,46 @@ mod tests {
         assert!(e.contains("x.depth"), "{e}");
         assert!(decode_depth(&enc, 2, 2, Path::new("x.depth")).is_err());
         assert!(decode_depth(&enc[..enc.len() / 2], 4, 2, Path::new("x.depth")).is_err());
+    }
+}
+
+#[cfg(test)]
+mod infer_tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn depth_size_inferred_without_dw_dh() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("old.r3d");
+        let cam = Camera::new(50.0, 50.0, 31.5, 23.5, 64, 48);
+        let c = Image::new(64, 48, 3, 90u8);
+        let d = DepthMap::new(16, 12, 1, 0.42);
+        write_r3d(&p, &cam, &[(c, d)], 30.0).unwrap();
+        // Rewrite the metadata without dw/dh.
+        let bytes = std::fs::read(&p).unwrap();
+        let mut zin = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+        let p2 = dir.path().join("old2.r3d");
+        let mut zw = zip::ZipWriter::new(File::create(&p2).unwrap());
+        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        for i in 0..zin.len() {
+            let mut e = zin.by_index(i).unwrap();
+            let name = e.name().to_string();
+            let mut buf = vec![];
+            e.read_to_end(&mut buf).unwrap();
+            if name == "metadata" {
+                let mut v: serde_json::Value = serde_json::from_slice(&buf).unwrap();
+                v.as_object_mut().unwrap().remove("dw");
+                v.as_object_mut().unwrap().remove("dh");
+                buf = serde_json::to_vec(&v).unwrap();
+            }
+            zw.start_file(name, opts).unwrap();
+            zw.write_all(&buf).unwrap();
+        }
+        zw.finish().unwrap();
+        let cap = crate::open_capture(&p2, &OpenOptions::default()).unwrap();
+        let f = cap.load_frame(0).unwrap();
+        assert_eq!(f.depth.dims(), (64, 48));
+        assert!((f.depth.get(10, 10, 0) - 0.42).abs() < 1e-6);
     }
 }
