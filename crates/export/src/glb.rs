@@ -544,7 +544,17 @@ impl Loaded<'_> {
             }
         };
         let elem = dims * csize;
-        let mut out = vec![0.0f32; count * dims];
+        // Without a view the values are zeros (plus sparse ones): nothing bounds the
+        // count but this limit, so keep it well below memory.
+        const MAX_VALUES_WITHOUT_VIEW: u64 = 1 << 26;
+        if acc.view().is_none() && (count * dims) as u64 > MAX_VALUES_WITHOUT_VIEW {
+            return Err(ExportError::limit(
+                self.path,
+                "values of an accessor without a buffer view",
+                (count * dims) as u64,
+                MAX_VALUES_WITHOUT_VIEW,
+            ));
+        }
         if let Some(view) = acc.view() {
             let bytes = self.view_bytes(&view)?;
             let stride = view.stride().unwrap_or(elem);
@@ -561,6 +571,12 @@ impl Loaded<'_> {
                     )));
                 }
             }
+        }
+        // Allocated only once the data is known to be there.
+        let mut out = vec![0.0f32; count * dims];
+        if let Some(view) = acc.view() {
+            let bytes = self.view_bytes(&view)?;
+            let stride = view.stride().unwrap_or(elem);
             for i in 0..count {
                 let base = acc.offset() + i * stride;
                 for d in 0..dims {
