@@ -146,7 +146,7 @@ pub fn read_r3d(path: &Path, options: &OpenOptions) -> Result<Capture> {
             .map_err(|e| CaptureError::decode(path.join(&name), format!("LZFSE: {e}")))?;
         let n = out.len() / 4;
         let dw = ((n as f64 * meta.w as f64 / meta.h as f64).sqrt()).round() as usize;
-        let dh = if dw > 0 { n / dw } else { 0 };
+        let dh = n.checked_div(dw).unwrap_or(0);
         if dw == 0 || dw * dh != n {
             return Err(CaptureError::invalid(
                 &mpath,
