@@ -232,6 +232,13 @@ impl FaceDetector {
         if upsample > 4 {
             return Err(FaceError::InvalidInput { what: "upsample", detail: format!("{upsample} > 4") });
         }
+        let scale = 4f64.powi(upsample as i32);
+        if img.width() as f64 * img.height() as f64 * scale > 64e6 {
+            return Err(FaceError::InvalidInput {
+                what: "detector image",
+                detail: format!("{}x{} upsampled {upsample} times exceeds 64 Mpixel", img.width(), img.height()),
+            });
+        }
         let mut owned;
         let mut cur = img;
         for _ in 0..upsample {
@@ -487,6 +494,10 @@ fn resize_bilinear_in_place(p: &mut [f32], stride: usize, s: Tile, d: Tile) {
 
 /// `pyramid_up(img, pyramid_down<2>)`: bilinear resize to `(2H+1) × (2W+2)`.
 fn pyramid_up2(img: &Image<u8>) -> Image<u8> {
+    if img.width() == 0 || img.height() == 0 {
+        // dlib: an empty image stays empty.
+        return Image::new(0, 0, 3, 0);
+    }
     let (w, h) = (img.width() as i64, img.height() as i64);
     // rect_up of (0,0,w-1,h-1): point_up(p) = (p + (1.25, 0.75))·2, rounded.
     let right = round((w as f64 - 1.0 + 1.25) * 2.0);

@@ -56,7 +56,7 @@ impl ShapePredictor {
                 detail: format!("{ch} channels, need 1 or 3"),
             });
         }
-        if rect[2] < rect[0] || rect[3] < rect[1] {
+        if rect.iter().any(|v| v.unsigned_abs() > 1 << 30) || rect[2] < rect[0] || rect[3] < rect[1] {
             return Err(FaceError::InvalidInput { what: "face box", detail: format!("{rect:?} is empty") });
         }
         let m = &self.model;

@@ -67,3 +67,21 @@ fn no_face_gives_no_detection() {
 fn two_faces_upsample_0_and_1() {
     check("astronaut_pair", &[0, 1]);
 }
+
+#[test]
+fn tiny_and_degenerate_images_give_no_faces() {
+    let Some(model) = common::dlib_model("mmod_human_face_detector") else {
+        return;
+    };
+    let det = FaceDetector::open(&model).unwrap();
+    for (w, h) in [(0usize, 0usize), (1, 1), (3, 3), (7, 5), (40, 2), (90, 90)] {
+        let img = hifihead_core::Image::new(w, h, 3, 200u8);
+        for up in [0, 1] {
+            assert!(det.detect(&img, up).unwrap().is_empty(), "{w}x{h} upsample {up}");
+        }
+    }
+    let big = hifihead_core::Image::new(4000, 3000, 3, 0u8);
+    assert!(det.detect(&big, 3).is_err());
+    let grey = hifihead_core::Image::new(50, 50, 1, 0u8);
+    assert!(det.detect(&grey, 0).is_err());
+}

@@ -66,3 +66,23 @@ fn landmarks68_match_dlib() {
 fn landmarks5_match_dlib() {
     check("shape_predictor_5_face_landmarks", "landmarks5");
 }
+
+#[test]
+fn degenerate_boxes_and_images() {
+    let Some(model) = common::dlib_model("shape_predictor_5_face_landmarks") else {
+        return;
+    };
+    let sp = ShapePredictor::open(&model).unwrap();
+    let img = hifihead_core::Image::new(20, 10, 3, 90u8);
+    assert!(sp.predict(&img, [5, 5, 4, 9]).is_err());
+    assert!(sp.predict(&img, [i64::MIN, 0, i64::MAX, 5]).is_err());
+    // Boxes partly or fully outside the image still give finite points.
+    for b in [[-50, -50, 200, 200], [1000, 1000, 1100, 1100], [3, 3, 3, 3]] {
+        let p = sp.predict(&img, b).unwrap();
+        assert!(p.iter().flatten().all(|v| v.is_finite()));
+    }
+    let empty = hifihead_core::Image::new(0, 0, 1, 0u8);
+    assert_eq!(sp.predict(&empty, [0, 0, 10, 10]).unwrap().len(), 5);
+    let rgba = hifihead_core::Image::new(4, 4, 4, 0u8);
+    assert!(sp.predict(&rgba, [0, 0, 3, 3]).is_err());
+}
