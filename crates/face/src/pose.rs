@@ -298,8 +298,9 @@ fn refine(mut pose: Pose, img: &[[f64; 2]], obj: &[[f64; 3]], cam: &Camera, opt:
 /// at the depth of the nose tip).
 ///
 /// **Stand-in**: hand-made from dlib's 2-D mean face (`get_face_chip_details`, points
-/// 17–67) scaled to a 95 mm outer-eye-corner distance, with a hand-drawn jaw line and
-/// hand-set depths (nose tip 0, eye corners −35…−45 mm, jaw ends −90 mm). Replace by
+/// 17–67) scaled to a 95 mm outer-eye-corner distance, a jaw line averaged from dlib's
+/// landmarks of the two reference faces (made symmetric), and hand-set depths (nose tip
+/// 0, eye corners −35…−45 mm, jaw ends −90 mm). Replace by
 /// the default morphable model's landmark embedding once it exists; every function
 /// here accepts any template.
 pub const MEAN_FACE_68: [[f64; 3]; 68] = mean_face_68();
@@ -307,24 +308,25 @@ pub const MEAN_FACE_68: [[f64; 3]; 68] = mean_face_68();
 const fn mean_face_68() -> [[f64; 3]; 68] {
     // Unit-square coordinates (x right in the image, y down) and depth in metres.
     const U: [[f64; 3]; 68] = [
-        // jaw 0–16 (hand-drawn)
-        [0.000, 0.240, -0.090],
-        [0.010, 0.360, -0.088],
-        [0.030, 0.480, -0.083],
-        [0.060, 0.600, -0.075],
-        [0.110, 0.710, -0.063],
-        [0.180, 0.810, -0.050],
-        [0.270, 0.890, -0.037],
-        [0.370, 0.950, -0.028],
-        [0.490127, 0.975, -0.022],
-        [0.610, 0.950, -0.028],
-        [0.710, 0.890, -0.037],
-        [0.800, 0.810, -0.050],
-        [0.870, 0.710, -0.063],
-        [0.920, 0.600, -0.075],
-        [0.950, 0.480, -0.083],
-        [0.970, 0.360, -0.088],
-        [0.980, 0.240, -0.090],
+        // jaw 0–16: dlib's landmarks of two faces (tests/reference) in these unit
+        // coordinates, averaged and made symmetric about x = 0.490127
+        [-0.12850, 0.26950, -0.090],
+        [-0.11375, 0.43080, -0.088],
+        [-0.10000, 0.58125, -0.083],
+        [-0.07125, 0.73925, -0.075],
+        [-0.02425, 0.88625, -0.063],
+        [0.07100, 1.01325, -0.050],
+        [0.18775, 1.12050, -0.037],
+        [0.32775, 1.20025, -0.028],
+        [0.490127, 1.22700, -0.022],
+        [0.65250, 1.20025, -0.028],
+        [0.79250, 1.12050, -0.037],
+        [0.90925, 1.01325, -0.050],
+        [1.00450, 0.88625, -0.063],
+        [1.05150, 0.73925, -0.075],
+        [1.08025, 0.58125, -0.083],
+        [1.09400, 0.43080, -0.088],
+        [1.10875, 0.26950, -0.090],
         // brows 17–26
         [0.000213256, 0.106454, -0.050],
         [0.0752622, 0.038915, -0.040],
