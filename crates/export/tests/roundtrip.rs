@@ -283,3 +283,28 @@ fn reads_lee_perry_smith() {
     assert!(hi[0] - lo[0] > 8.0 && hi[0] - lo[0] < 9.0, "{lo:?} {hi:?}");
     assert!(n.material.base_color_texture.is_none(), "its textures are separate JPEGs");
 }
+
+#[test]
+fn obj_scene_loads_its_textures_and_converts_to_glb() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene();
+    let albedo = s.nodes[0].material.base_color_texture.clone().unwrap();
+    hifihead_core::io::write_srgb(dir.path().join("albedo.png"), &albedo).unwrap();
+    let mat = obj::ObjMaterial { name: "skin".into(), diffuse_map: Some("albedo.png".into()), ..Default::default() };
+    let path = dir.path().join("head.obj");
+    obj::write_obj(&path, &s.nodes[0].mesh, Some(&mat)).unwrap();
+    let back = hifihead_export::read_scene(&path).unwrap();
+    assert_eq!(back.nodes.len(), 1);
+    assert_eq!(back.nodes[0].name, "head");
+    let tex = back.nodes[0].material.base_color_texture.as_ref().unwrap();
+    assert_eq!((tex.width(), tex.height()), (4, 4));
+    // OBJ → GLB keeps the texture.
+    let glb_path = dir.path().join("head.glb");
+    hifihead_export::write_scene(&glb_path, &back).unwrap();
+    let g = glb::read_gltf(&glb_path).unwrap();
+    assert!(g.nodes[0].material.base_color_texture.is_some());
+    // A missing texture file is an error naming it.
+    std::fs::remove_file(dir.path().join("albedo.png")).unwrap();
+    let err = hifihead_export::read_scene(&path).unwrap_err();
+    assert!(err.to_string().contains("albedo.png"), "{err}");
+}
