@@ -128,6 +128,16 @@ fn f32_matches_f64() {
     let a: Vec<f32> = o64.iter().map(|&v| v as f32).collect();
     let cos = hifihead_face::descriptor::cosine(&a, &o32);
     assert!(cos > 0.999999, "cosine f32 vs f64 {cos}");
+    // The f32 backward (the production path) against the f64 one.
+    let w = rnd_vec(&mut r, DESCRIPTOR_LEN, 1.0);
+    let tr64 = net64.forward(net64.input_tensor(&rgb, CHIP_SIZE, CHIP_SIZE)).unwrap();
+    let g64 = net64.backward(&tr64, &Tensor { c: DESCRIPTOR_LEN, h: 1, w: 1, data: w.clone() });
+    let tr32 = net32.forward(net32.input_tensor(&rgb32, CHIP_SIZE, CHIP_SIZE)).unwrap();
+    let w32: Vec<f32> = w.iter().map(|&v| v as f32).collect();
+    let g32 = net32.backward(&tr32, &Tensor { c: DESCRIPTOR_LEN, h: 1, w: 1, data: w32 });
+    let g64f: Vec<f32> = g64.data.iter().map(|&v| v as f32).collect();
+    let cos = hifihead_face::descriptor::cosine(&g64f, &g32.data);
+    assert!(cos > 0.99999, "gradient cosine f32 vs f64 {cos}");
 }
 
 /// End to end in f64: image → bilinear chip (dlib's 5-point alignment) → network →
