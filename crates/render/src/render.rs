@@ -230,7 +230,7 @@ fn vertex_setup<T: Real>(scene: &Scene<T>, pose: &Pose) -> (Vec<[T; 3]>, Vec<[T;
     let mut inv = vec![T::zero(); pc.len()];
     for (m, il) in acc.iter_mut().zip(inv.iter_mut()) {
         let l = dot(*m, *m).sqrt();
-        if l > T::zero() {
+        if l > T::zero() && l.is_finite() {
             *il = T::one() / l;
             *m = scale(*m, *il);
         } else {
@@ -266,6 +266,16 @@ struct Px<T> {
     albedo: [T; 3],
     uv: [T; 2],
     rgb: [T; 3],
+}
+
+impl<T: Real> Px<T> {
+    /// Depth finite and in front of the camera, barycentrics near [0, 1] (snapping moves
+    /// coverage by at most 1/512 pixel, so anything far outside is a degenerate sliver).
+    fn is_sane(&self) -> bool {
+        let lo = T::c(-0.5);
+        let hi = T::c(1.5);
+        self.z > T::zero() && self.z.is_finite() && self.b.iter().all(|&v| v >= lo && v <= hi)
+    }
 }
 
 /// Bilinear texture sample with the texel-centre convention, clamped at the border:
@@ -410,7 +420,7 @@ pub fn render<T: Real>(scene: &Scene<T>, view: &View<T>, opts: &RenderOptions) -
     let (pc, vn, inv) = vertex_setup(scene, &view.camera_from_head);
     let cam = &view.camera;
     let (w, h) = (cam.width, cam.height);
-    let triangle = rasterize(&pc, scene.triangles, cam, opts.cull, opts.near_m);
+    let mut triangle = rasterize(&pc, scene.triangles, cam, opts.cull, opts.near_m);
     let bg = cast3::<T>(opts.background);
     let mut rgb = Image::new(w, h, 3, T::zero());
     for px in rgb.data_mut().chunks_mut(3) {
@@ -442,15 +452,22 @@ pub fn render<T: Real>(scene: &Scene<T>, view: &View<T>, opts: &RenderOptions) -
             .zip(rows(&mut normal, h))
             .zip(rows(&mut albedo, h))
             .zip(rows(&mut uv, h))
-            .zip(triangle.rows())
+            .zip(triangle.data_mut().chunks_mut(w))
             .enumerate()
             .collect();
         work.par_iter_mut().with_min_len(4).for_each(|(y, ((((((rgb, dep), ba), no), al), uvr), ids))| {
-            for (x, &t) in ids.iter().enumerate() {
+            for (x, id) in ids.iter_mut().enumerate() {
+                let t = *id;
                 if t == NO_TRIANGLE {
                     continue;
                 }
                 let (px, _) = ctx.eval(x, *y, t);
+                if !px.is_sane() {
+                    // An edge-on sliver whose snapped footprint covers the sample while the
+                    // exact ray misses its plane: background, so no NaN reaches a loss.
+                    *id = NO_TRIANGLE;
+                    continue;
+                }
                 rgb[x * 3..x * 3 + 3].copy_from_slice(&px.rgb);
                 dep[x] = px.z;
                 if let Some(r) = ba {

@@ -128,6 +128,12 @@ fn hostile_input_never_panics() {
             };
             let opts = RenderOptions { cull: if it % 2 == 0 { Cull::Back } else { Cull::None }, ..Default::default() };
             if let Ok(f) = render(&scene, &view, &opts) {
+                for (k, &t) in f.triangle.data().iter().enumerate() {
+                    let covered = t != NO_TRIANGLE;
+                    assert_eq!(f.depth.data()[k].is_finite(), covered);
+                    // Finite albedo and light: finite colour wherever covered.
+                    assert!(!covered || f.rgb.data()[3 * k..3 * k + 3].iter().all(|v| v.is_finite()));
+                }
                 let g = Image::new(f.width(), f.height(), 3, 1.0f32);
                 let _ = hifihead_render::backward(
                     &scene,
