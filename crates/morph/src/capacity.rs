@@ -34,6 +34,11 @@ pub struct CapacityReport {
     pub plain_identity_mm: Vec<Option<f64>>,
     pub augmented_detail_mm: Vec<Option<f64>>,
     pub plain_detail_mm: Vec<Option<f64>>,
+    /// The held-out identities re-registered differently (rigid alignment on the
+    /// nose, mouth and eye regions only, as a user's registration might do): the
+    /// alignment ambiguity the augmentation is meant to absorb (paper §5.3).
+    pub augmented_realigned_mm: Vec<Option<f64>>,
+    pub plain_realigned_mm: Vec<Option<f64>>,
     pub held_out: usize,
     pub face_vertices: usize,
     pub augmented_components: usize,
@@ -78,7 +83,7 @@ fn cholesky_solve(g: &[f64], n: usize, stride: usize, b: &[f64]) -> Option<Vec<f
 }
 
 /// Errors (mm) of `faces` (residuals from the mean, face rows only) for each dim.
-fn curve(basis: &ShapeBasis, rows: &[usize], residuals: &[Vec<f64>], nv: usize) -> Vec<Option<f64>> {
+fn curve(basis: &ShapeBasis, rows: &[usize], residuals: &[Vec<f64>], nv: usize, dims: &[usize]) -> Vec<Option<f64>> {
     let k = basis.components();
     let mut g = vec![0.0; k * k];
     for &r in rows {
@@ -111,7 +116,7 @@ fn curve(basis: &ShapeBasis, rows: &[usize], residuals: &[Vec<f64>], nv: usize) 
             b
         })
         .collect();
-    DIMS.iter()
+    dims.iter()
         .map(|&d| {
             if d > k {
                 return None;
@@ -146,6 +151,22 @@ pub fn eval_capacity(model: &MorphableModel, anny_root: &Path, held_out: usize) 
     let normals = hifihead_core::mesh::vertex_normals(&mean, &model.topology.triangles);
     let mut ident = Vec::new();
     let mut detail = Vec::new();
+    let mut realigned = Vec::new();
+    let mean64: Vec<[f64; 3]> = mean.iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+    let inner: Vec<usize> = {
+        let w = |name: &str| model.regions.get(name).map(|m| m.weights.clone()).unwrap_or_default();
+        let (a, b, c) = (w(region::NOSE), w(region::MOUTH), w(region::EYES));
+        (0..mean.len())
+            .filter(|&i| {
+                a.get(i)
+                    .copied()
+                    .unwrap_or(0.0)
+                    .max(b.get(i).copied().unwrap_or(0.0))
+                    .max(c.get(i).copied().unwrap_or(0.0))
+                    > 0.5
+            })
+            .collect()
+    };
     for i in 0..held_out.max(2) {
         let (coarse, _) = tpl.identity(seed, i as u64);
         let mut fine = tpl.subdivide_flat(&coarse);
@@ -166,6 +187,17 @@ pub fn eval_capacity(model: &MorphableModel, anny_root: &Path, held_out: usize) 
             }
         }
         let res: Vec<f64> = rows.iter().map(|&r| fine[r] - mean[r / 3][r % 3] as f64).collect();
+        if !with_detail && !inner.is_empty() {
+            // Re-register on the inner face regions only.
+            let mut x: Vec<[f64; 3]> = inner.iter().map(|&v| [fine[3 * v], fine[3 * v + 1], fine[3 * v + 2]]).collect();
+            let r: Vec<[f64; 3]> = inner.iter().map(|&v| mean64[v]).collect();
+            let mut all: Vec<[f64; 3]> = fine.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+            let n_in = x.len();
+            x.extend(all.iter().copied());
+            crate::population::align_rigid(&mut x, &r, n_in);
+            all.copy_from_slice(&x[n_in..]);
+            realigned.push(rows.iter().map(|&r| all[r / 3][r % 3] - mean[r / 3][r % 3] as f64).collect::<Vec<f64>>());
+        }
         if with_detail {
             detail.push(res);
         } else {
@@ -173,17 +205,26 @@ pub fn eval_capacity(model: &MorphableModel, anny_root: &Path, held_out: usize) 
         }
     }
     let nv = face.len();
+    let mut dims = DIMS.to_vec();
+    dims.push(model.shape.components());
+    dims.push(plain.components());
+    dims.sort_unstable();
+    dims.dedup();
     let all: Vec<Vec<f64>> = ident.iter().chain(detail.iter()).cloned().collect();
     let avg = |a: &[Option<f64>], b: &[Option<f64>]| -> Vec<Option<f64>> {
         a.iter().zip(b).map(|(x, y)| Some((x.as_ref()? + y.as_ref()?) / 2.0)).collect()
     };
-    let ai = curve(&model.shape, &rows, &ident, nv);
-    let ad = curve(&model.shape, &rows, &detail, nv);
-    let pi = curve(plain, &rows, &ident, nv);
-    let pd = curve(plain, &rows, &detail, nv);
+    let ai = curve(&model.shape, &rows, &ident, nv, &dims);
+    let ad = curve(&model.shape, &rows, &detail, nv, &dims);
+    let pi = curve(plain, &rows, &ident, nv, &dims);
+    let pd = curve(plain, &rows, &detail, nv, &dims);
     let _ = all;
+    let ar = curve(&model.shape, &rows, &realigned, nv, &dims);
+    let pr = curve(plain, &rows, &realigned, nv, &dims);
     Ok(CapacityReport {
-        dims: DIMS.to_vec(),
+        augmented_realigned_mm: ar,
+        plain_realigned_mm: pr,
+        dims,
         augmented_mm: avg(&ai, &ad),
         plain_mm: avg(&pi, &pd),
         augmented_identity_mm: ai,

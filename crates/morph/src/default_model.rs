@@ -30,7 +30,7 @@ use crate::{
 };
 
 /// Version of the default-model construction; part of the cache file name.
-pub const DEFAULT_MODEL_VERSION: u32 = 1;
+pub const DEFAULT_MODEL_VERSION: u32 = 2;
 /// The pinned asset package.
 pub const ANNY_PACKAGE: &str = "anny==0.6.2";
 /// How far the neck band reaches below the `head` label (decimetres).
@@ -70,7 +70,7 @@ impl BuildOptions {
             variants: 512,
             algorithm1: Algorithm1Params { seed, ..Default::default() },
             albedo_size: 512,
-            albedo_samples: 80,
+            albedo_samples: 64,
         }
     }
     /// A small build for tests (seconds): 30 identities, 1,200 models, 64² albedo.
