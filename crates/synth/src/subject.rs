@@ -141,6 +141,26 @@ impl Subject {
     /// coarse mesh) is not used here: its identities live on the coarse hm08 head,
     /// and mapping them needs the build's subdivision operator. The random-coefficient
     /// identity plus bumps is out of the basis' span through the bumps.
+    /// The default "random" subject of `hifihead synth`: the model's own source
+    /// generator when it is a MakeHuman-built model and the anny data (`anny_data`,
+    /// e.g. `$HIFIHEAD_HOME/anny/data`) is installed; otherwise random coefficients of
+    /// the model, with a note saying so. Never fetches anything.
+    pub fn default_random(
+        model: Arc<MorphableModel>,
+        anny_data: Option<&std::path::Path>,
+        seed: u64,
+    ) -> Result<Subject> {
+        let template = anny_data
+            .filter(|d| d.join("mpfb2/3dobjs/base.obj").is_file() && model.source.kind() == "makehuman_synthetic")
+            .and_then(|d| hifihead_morph::default_model::HeadTemplate::load(d).ok());
+        if let Some(s) = template.as_ref().and_then(|t| Subject::source_identity(model.clone(), t, seed).ok()) {
+            return Ok(s);
+        }
+        let mut s = Subject::random_from_model(model, seed)?;
+        s.notes.push("the model's source generator is unavailable: random coefficients instead".into());
+        Ok(s)
+    }
+
     pub fn random_from_model(model: Arc<MorphableModel>, seed: u64) -> Result<Subject> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005E_ED5B_1EC7_u64);
         let k = model.shape_components();

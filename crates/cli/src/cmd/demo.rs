@@ -1,10 +1,9 @@
-//! `hifihead demo`: setup, then synthesise a capture, build the avatar, evaluate it and
-//! write OUT/. Today only the setup part exists: the command installs the assets and
-//! the default model (as `setup` does) and then exits 1 with "not implemented yet: demo".
+//! `hifihead demo`: setup (assets + default model), then the built stages end to end
+//! on a synthetic capture (see `hifihead_pipeline::demo`), written to OUT/.
 
 use std::path::PathBuf;
 
-use crate::util::{check_output_dir, CliError, CmdResult, Ctx};
+use crate::util::{check_output_dir, CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -14,16 +13,23 @@ pub struct Args {
     /// Replace an existing output folder.
     #[arg(long)]
     pub force: bool,
+    /// Seed of the synthetic subject and capture.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Frames of the synthetic capture.
+    #[arg(long, default_value_t = 250)]
+    pub frames: usize,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     check_output_dir(&args.out, args.force)?;
+    if args.frames == 0 || args.frames > 10_000 {
+        return Err(CliError::usage(anyhow::anyhow!("--frames must be 1..=10000, got {}", args.frames)));
+    }
     let installed = crate::cmd::setup::ensure_all(ctx, false, "demo: setup")?;
-    tracing::info!(
-        "assets ready in {} ({} files), default model {}",
-        installed.store.home().display(),
-        installed.report.file_count(),
-        installed.model_path.display()
-    );
-    Err(CliError::not_implemented("demo (synth → build → eval); setup ran: assets and default model are installed"))
+    let mut inputs = hifihead_pipeline::demo::DemoInputs::new(&installed.store, &installed.model_path, &args.out);
+    inputs.seed = args.seed;
+    inputs.frames = args.frames;
+    let report = hifihead_pipeline::demo::run_demo(&inputs).map_err(CliError::failure)?;
+    Ok(Outcome::new(report.json, report.text))
 }

@@ -75,23 +75,8 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let subject = if args.subject == "random" {
         let mp = model_path(args, ctx)?;
         let model = Arc::new(hifihead_morph::MorphableModel::load(&mp).map_err(CliError::usage)?);
-        // The default model's own source generator when its assets are installed
-        // (never fetched from here); otherwise random coefficients of the model.
-        let template = hifihead_assets::AssetStore::open(ctx.home.clone())
-            .ok()
-            .map(|s| s.home().join("anny").join("data"))
-            .filter(|d| d.join("mpfb2/3dobjs/base.obj").is_file() && model.source.kind() == "makehuman_synthetic")
-            .and_then(|d| hifihead_morph::default_model::HeadTemplate::load(&d).ok());
-        let from_generator =
-            template.as_ref().and_then(|t| hifihead_synth::Subject::source_identity(model.clone(), t, args.seed).ok());
-        match from_generator {
-            Some(s) => s,
-            None => {
-                let mut s = hifihead_synth::Subject::random_from_model(model, args.seed).map_err(CliError::failure)?;
-                s.notes.push("the model's source generator is unavailable: random coefficients instead".into());
-                s
-            }
-        }
+        let anny = hifihead_assets::AssetStore::open(ctx.home.clone()).ok().map(|s| s.home().join("anny").join("data"));
+        hifihead_synth::Subject::default_random(model, anny.as_deref(), args.seed).map_err(CliError::failure)?
     } else {
         load_mesh_subject(Path::new(&args.subject), args.seed)?
     };

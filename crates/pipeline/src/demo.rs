@@ -1,0 +1,292 @@
+//! `hifihead demo`: what the built stages do today, end to end on a synthetic capture.
+//!
+//! 1. **synth** — a 250-frame 640×480 RGB-D selfie of a subject from the default
+//!    model's source generator (DESIGN §8), with ground truth, into `OUT/capture/`
+//!    (contact sheet `OUT/capture/preview.png`).
+//! 2. **landmarks** — the tracker (CNN detection on the first frame and when the fit
+//!    degrades, 68-point ERT landmarks seeded from the previous frame) over every
+//!    frame, head pose by EPnP against the 3D template; compared with the projected
+//!    ground-truth landmarks and poses.
+//! 3. **baseline avatar** — the model's mean head with the mean albedo, exported as
+//!    `OUT/avatar.glb` / `OUT/avatar.obj` and rendered to `OUT/preview.png`.
+//! 4. **eval** — NoW-style error of that baseline against the ground truth
+//!    (`OUT/eval_heatmap.png`).
+//!
+//! Everything goes to `OUT/report.json`. The stages not built yet (selection,
+//! fitting, reflectance, rig) are listed under `"not_implemented"`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use hifihead_assets::{AssetStore, DlibModel};
+use hifihead_core::{io, Image};
+use hifihead_export::{Material, Node, Scene};
+use hifihead_face::detect::FaceDetector;
+use hifihead_face::shape::ShapePredictor;
+use hifihead_face::track::{DetectorWithUpsample, Tracker, TrackerOptions};
+use hifihead_morph::MorphableModel;
+use serde::Serialize;
+use serde_json::json;
+
+use crate::{PipelineError, Result};
+
+/// What the demo needs.
+#[derive(Clone, Debug)]
+pub struct DemoInputs<'a> {
+    pub store: &'a AssetStore,
+    pub model_path: &'a Path,
+    /// The output folder; written under a temporary name and renamed when complete.
+    pub out: &'a Path,
+    pub seed: u64,
+    pub frames: usize,
+}
+
+impl<'a> DemoInputs<'a> {
+    pub fn new(store: &'a AssetStore, model_path: &'a Path, out: &'a Path) -> Self {
+        DemoInputs { store, model_path, out, seed: 7, frames: 250 }
+    }
+}
+
+/// Face-analysis accuracy over the synthetic frames.
+#[derive(Clone, Debug, Serialize)]
+pub struct LandmarkSummary {
+    pub frames: usize,
+    pub frames_with_face: usize,
+    pub detector_runs: usize,
+    /// Mean over frames of the mean 68-point distance to the ground truth (pixels).
+    pub mean_error_px: f64,
+    /// The same for the inner points 17–67 (brows, eyes, nose, mouth).
+    pub inner_mean_error_px: f64,
+    /// Mean absolute yaw / pitch error of the PnP pose against the ground truth (degrees).
+    pub yaw_error_deg: f64,
+    pub pitch_error_deg: f64,
+    pub seconds_per_frame: f64,
+}
+
+/// The demo's outcome: the JSON of `report.json` and a summary for people.
+#[derive(Clone, Debug)]
+pub struct DemoReport {
+    pub json: serde_json::Value,
+    pub text: String,
+}
+
+/// Runs the demo into `inputs.out` (which must not exist: the caller decides on `--force`).
+pub fn run_demo(inputs: &DemoInputs) -> Result<DemoReport> {
+    let t_all = Instant::now();
+    let tmp = io::temp_sibling(inputs.out);
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| PipelineError::new("demo", format!("{}: {e}", tmp.display())))?;
+    let result = run_into(inputs, &tmp, t_all);
+    match result {
+        Ok(mut report) => {
+            if inputs.out.exists() {
+                std::fs::remove_dir_all(inputs.out)
+                    .map_err(|e| PipelineError::new("demo", format!("{}: {e}", inputs.out.display())))?;
+            }
+            std::fs::rename(&tmp, inputs.out)
+                .map_err(|e| PipelineError::new("demo", format!("{}: {e}", inputs.out.display())))?;
+            report.text = report.text.replace(&tmp.display().to_string(), &inputs.out.display().to_string());
+            Ok(report)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            Err(e)
+        }
+    }
+}
+
+fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoReport> {
+    let mut timings = serde_json::Map::new();
+    let mut tick = |name: &str, t: Instant| {
+        timings.insert(name.to_string(), json!((t.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
+    };
+
+    // 1. synth
+    let t = Instant::now();
+    tracing::info!("demo: loading the model {}", inputs.model_path.display());
+    let model = Arc::new(MorphableModel::load(inputs.model_path).map_err(|e| PipelineError::new("load model", e))?);
+    let anny = inputs.store.home().join("anny").join("data");
+    let subject = hifihead_synth::Subject::default_random(model.clone(), Some(&anny), inputs.seed)
+        .map_err(|e| PipelineError::new("synth", e))?;
+    let capture_dir = dir.join("capture");
+    tracing::info!("demo: synthesising {} frames into {}", inputs.frames, capture_dir.display());
+    let opts =
+        hifihead_synth::SynthOptions { seed: inputs.seed, frames: inputs.frames, preview: true, ..Default::default() };
+    let synth =
+        hifihead_synth::synthesize(&subject, &opts, &capture_dir).map_err(|e| PipelineError::new("synth", e))?;
+    tick("synth", t);
+
+    // 2. landmarks over every frame, against the ground truth
+    let t = Instant::now();
+    let truth = hifihead_synth::read_ground_truth(&capture_dir).map_err(|e| PipelineError::new("landmarks", e))?;
+    let landmarks = track_capture(inputs.store, &capture_dir, &truth.frames)?;
+    tick("landmarks", t);
+
+    // 3. baseline avatar: the mean head
+    let t = Instant::now();
+    let mean: Vec<[f32; 3]> = model.mean.to_vec();
+    let mut mesh = model.to_trimesh(&mean);
+    if mesh.normals.is_empty() {
+        mesh.compute_normals();
+    }
+    let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
+    let obj_path = dir.join("avatar.obj");
+    hifihead_export::write_mesh(&obj_path, &mesh).map_err(|e| PipelineError::new("export", e))?;
+    let mut node = Node::new("head", mesh.clone());
+    node.material = Material { name: "skin".into(), base_color_texture: albedo.clone(), ..Default::default() };
+    let scene = Scene { nodes: vec![node] };
+    let glb_path = dir.join("avatar.glb");
+    hifihead_export::write_scene(&glb_path, &scene).map_err(|e| PipelineError::new("export", e))?;
+    let preview_path = dir.join("preview.png");
+    write_preview(&mesh, albedo.as_ref(), &preview_path)?;
+    tick("export", t);
+
+    // 4. eval of the baseline
+    let t = Instant::now();
+    let gt = hifihead_eval::io::load_ground_truth(&capture_dir).map_err(|e| PipelineError::new("eval", e))?;
+    let pred = hifihead_eval::io::load_prediction(&obj_path).map_err(|e| PipelineError::new("eval", e))?;
+    let geo = hifihead_eval::evaluate_geometry(&gt, &pred, &hifihead_eval::EvalOptions::default())
+        .map_err(|e| PipelineError::new("eval", e))?;
+    let heat_path = dir.join("eval_heatmap.png");
+    let heat = hifihead_eval::heatmap::render_heatmap(&gt.mesh, &geo.errors_mm, 3.0, 512);
+    io::write_srgb(&heat_path, &heat).map_err(|e| PipelineError::new("eval", e))?;
+    let eval_json = hifihead_eval::io::report_json(&geo, None, Some(Path::new("eval_heatmap.png")));
+    tick("eval", t);
+    timings.insert("total".into(), json!((t_all.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
+
+    let not_implemented = ["select", "initial_fit", "optimize", "texture", "rig"];
+    let report = json!({
+        "demo": "hifihead foundations on a synthetic capture",
+        "timings_s": timings,
+        "synth": {
+            "capture": "capture",
+            "frames": synth.frames,
+            "subject": synth.subject,
+            "blink_frames": synth.blink_frames,
+            "mouth_open_frames": synth.mouth_open_frames,
+            "blur_frames": synth.blur_frames,
+            "notes": synth.notes,
+        },
+        "landmarks": landmarks,
+        "baseline": {
+            "what": "the default model's mean head with the mean albedo (no fitting yet)",
+            "avatar": ["avatar.glb", "avatar.obj"],
+            "preview": "preview.png",
+            "eval": eval_json,
+        },
+        "not_implemented": not_implemented,
+        "warnings": [format!("the avatar is the model's mean head: the stages {} are not implemented yet", not_implemented.join(", "))],
+    });
+    let report_path = dir.join("report.json");
+    let text_json = serde_json::to_string_pretty(&report).map_err(|e| PipelineError::new("report", e))?;
+    io::write_atomic(&report_path, |p| {
+        std::fs::write(p, text_json.as_bytes()).map_err(|e| hifihead_core::CoreError::io(p, e))
+    })
+    .map_err(|e| PipelineError::new("report", e))?;
+
+    let r = &geo.report;
+    let text = format!(
+        "demo written to {dir}\n\
+         synth:     {} frames of a synthetic subject ({} blink, {} mouth-open, {} blurred) -> capture/ (contact sheet capture/preview.png)\n\
+         landmarks: face in {}/{} frames, {} detector runs, mean error {:.2} px (inner points {:.2} px), pose error yaw {:.1}° pitch {:.1}°, {:.1} ms/frame\n\
+         baseline:  mean head -> avatar.glb, avatar.obj, preview.png; vs ground truth: mean {:.2} mm, median {:.2} mm (eval_heatmap.png)\n\
+         not implemented yet: {} (the avatar is the model's mean head until they exist)\n\
+         total {:.1} s; details in report.json",
+        synth.frames,
+        synth.blink_frames,
+        synth.mouth_open_frames,
+        synth.blur_frames,
+        landmarks.frames_with_face,
+        landmarks.frames,
+        landmarks.detector_runs,
+        landmarks.mean_error_px,
+        landmarks.inner_mean_error_px,
+        landmarks.yaw_error_deg,
+        landmarks.pitch_error_deg,
+        landmarks.seconds_per_frame * 1000.0,
+        r.mean_mm,
+        r.median_mm,
+        not_implemented.join(", "),
+        t_all.elapsed().as_secs_f64(),
+        dir = dir.display(),
+    );
+    Ok(DemoReport { json: report, text })
+}
+
+/// Tracks the face through every frame of a synthetic capture and compares with `truth`.
+pub fn track_capture(
+    store: &AssetStore,
+    capture_dir: &Path,
+    truth: &[hifihead_synth::FrameTruth],
+) -> Result<LandmarkSummary> {
+    let model_path = |m| store.dlib_model(m).map_err(|e| PipelineError::new("landmarks", e));
+    let detector =
+        FaceDetector::open(model_path(DlibModel::FaceDetector)?).map_err(|e| PipelineError::new("landmarks", e))?;
+    let predictor =
+        ShapePredictor::open(model_path(DlibModel::Landmarks68)?).map_err(|e| PipelineError::new("landmarks", e))?;
+    let capture = hifihead_capture::open_capture(capture_dir, &Default::default())
+        .map_err(|e| PipelineError::new("landmarks", e))?;
+    let camera = capture.intrinsics;
+    let mut tracker =
+        Tracker::new(DetectorWithUpsample { detector, upsample: 0 }, predictor, TrackerOptions::default());
+    let t = Instant::now();
+    let (mut with_face, mut n_err, mut sum_err, mut sum_inner, mut n_pose, mut yaw_err, mut pitch_err) =
+        (0usize, 0usize, 0.0, 0.0, 0usize, 0.0, 0.0);
+    for i in 0..capture.frames.len() {
+        let colour = capture.load_color(i).map_err(|e| PipelineError::new("landmarks", e))?;
+        let rgb8: Image<u8> = io::rgb8_from_linear(&colour);
+        let Some(face) = tracker.track(&rgb8).map_err(|e| PipelineError::new("landmarks", e))? else { continue };
+        with_face += 1;
+        let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+        let Some(ft) = truth.iter().find(|f| f.frame == i) else { continue };
+        if let Some(gt) = &ft.landmarks {
+            if gt.len() == 68 && lm.len() == 68 {
+                let d = |k: usize| ((lm[k][0] - gt[k][0]).powi(2) + (lm[k][1] - gt[k][1]).powi(2)).sqrt();
+                sum_err += (0..68).map(d).sum::<f64>() / 68.0;
+                sum_inner += (17..68).map(d).sum::<f64>() / 51.0;
+                n_err += 1;
+            }
+        }
+        if let Ok(pose) = hifihead_face::pose::estimate_pose_68(&lm, &camera) {
+            yaw_err += (pose.yaw_deg - ft.yaw_deg).abs();
+            pitch_err += (pose.pitch_deg - ft.pitch_deg).abs();
+            n_pose += 1;
+        }
+    }
+    let frames = capture.frames.len();
+    let mean = |s: f64, n: usize| if n > 0 { s / n as f64 } else { f64::NAN };
+    Ok(LandmarkSummary {
+        frames,
+        frames_with_face: with_face,
+        detector_runs: tracker.detections(),
+        mean_error_px: mean(sum_err, n_err),
+        inner_mean_error_px: mean(sum_inner, n_err),
+        yaw_error_deg: mean(yaw_err, n_pose),
+        pitch_error_deg: mean(pitch_err, n_pose),
+        seconds_per_frame: t.elapsed().as_secs_f64() / frames.max(1) as f64,
+    })
+}
+
+/// Three views (−35°, 0°, +35° yaw) of the head side by side.
+fn write_preview(mesh: &hifihead_core::TriMesh, albedo: Option<&Image<f32>>, path: &Path) -> Result<()> {
+    use hifihead_render::preview::{
+        contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
+    };
+    let material = PreviewMaterial { base_colour_texture: albedo, roughness: 0.55, ..Default::default() };
+    let opts = PreviewOptions::default();
+    let mut views = Vec::new();
+    for yaw in [-35.0, 0.0, 35.0] {
+        let (cam, pose) = frame_camera(&mesh.positions, 384, yaw, 0.0, 30.0);
+        let img = render_preview(&[PreviewMesh { mesh, material }], &cam, &pose, &opts)
+            .map_err(|e| PipelineError::new("preview", e))?;
+        views.push(img);
+    }
+    let sheet = contact_sheet(&views, 3, opts.background);
+    io::write_srgb(path, &sheet).map_err(|e| PipelineError::new("preview", e))
+}
+
+/// Where the demo puts the capture inside OUT.
+pub fn capture_dir(out: &Path) -> PathBuf {
+    out.join("capture")
+}

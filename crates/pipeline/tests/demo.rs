@@ -1,0 +1,38 @@
+//! The demo end to end on a short capture, when the assets and the default model are
+//! installed (`hifihead setup`); skipped with a message otherwise.
+
+use hifihead_assets::AssetStore;
+
+#[test]
+fn demo_runs_end_to_end_and_reports_measurements() {
+    let Ok(store) = AssetStore::open(None) else {
+        eprintln!("skipping: no asset home");
+        return;
+    };
+    let model = hifihead_morph::default_model::default_model_path(&store);
+    if !store.is_installed() || !model.is_file() {
+        eprintln!("skipping: assets or default model not installed (run `hifihead setup`)");
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("demo");
+    let mut inputs = hifihead_pipeline::demo::DemoInputs::new(&store, &model, &out);
+    inputs.frames = 6;
+    let report = hifihead_pipeline::demo::run_demo(&inputs).expect("demo");
+    for f in ["report.json", "avatar.glb", "avatar.obj", "preview.png", "eval_heatmap.png", "capture/capture.json"] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let j = &report.json;
+    assert_eq!(j["synth"]["frames"], 6);
+    // The synthetic face is found in most frames and the landmarks land near the truth.
+    let lm = &j["landmarks"];
+    assert!(lm["frames_with_face"].as_u64().unwrap_or(0) >= 4, "{lm}");
+    assert!(lm["inner_mean_error_px"].as_f64().unwrap_or(f64::MAX) < 30.0, "{lm}");
+    // The mean head is a few millimetres from a random subject: neither 0 nor absurd.
+    let mean_mm = j["baseline"]["eval"]["geometry"]["mean_mm"].as_f64().unwrap_or(f64::NAN);
+    assert!(mean_mm > 0.3 && mean_mm < 10.0, "baseline error {mean_mm} mm");
+    assert!(j["not_implemented"].as_array().is_some_and(|a| !a.is_empty()));
+    // Nothing is left under a temporary name.
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).expect("read_dir").flatten().collect();
+    assert_eq!(leftovers.len(), 1, "only OUT remains");
+}
