@@ -1,7 +1,7 @@
 //! Rasteriser benchmarks: a 35,100-triangle closed head-like mesh.
 //! `cargo bench -p hifihead-render --bench raster -- --warm-up-time 1 --measurement-time 3`
 //! Groups: `forward_300` / `forward_backward_300` (fitting resolution, head filling the
-//! 300×300 crop), `forward_640x480` (capture resolution, head at 0.5 m), each on all
+//! 300×300 crop; `_tex512` with a 512² albedo texture as in the paper's fit), `forward_640x480` (capture resolution, head at 0.5 m), each on all
 //! threads and on one thread (`_1t`).
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -31,6 +31,9 @@ fn bench(c: &mut Criterion) {
     let g_rgb = Image::new(300, 300, 3, 0.01f32);
     let g_z = Image::new(300, 300, 1, 0.1f32);
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("thread pool");
+    let tex = Image::new(512, 512, 3, 0.6f32);
+    let tscene =
+        Scene { albedo: Albedo::Texture { uvs: &mesh.uvs, uv_triangles: &mesh.uv_triangles, texture: &tex }, ..scene };
     let f = render(&scene, &v300, &opts).expect("render");
     eprintln!("300×300: {} pixels covered; threads {}", f.covered(), rayon::current_num_threads());
     for (suffix, single) in [("", false), ("_1t", true)] {
@@ -41,8 +44,22 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("forward_backward_300{suffix}"), |b| {
             b.iter(|| {
                 run(&mut || {
+                    let tex = Image::new(512, 512, 3, 0.6f32);
+                    let tscene = Scene {
+                        albedo: Albedo::Texture { uvs: &mesh.uvs, uv_triangles: &mesh.uv_triangles, texture: &tex },
+                        ..scene
+                    };
                     let f = render(&scene, &v300, &opts).expect("render");
                     let g = backward(&scene, &v300, &f, &ImageGrads { rgb: Some(&g_rgb), depth: Some(&g_z) });
+                    drop(std::hint::black_box(g));
+                })
+            })
+        });
+        c.bench_function(&format!("forward_backward_300_tex512{suffix}"), |b| {
+            b.iter(|| {
+                run(&mut || {
+                    let f = render(&tscene, &v300, &opts).expect("render");
+                    let g = backward(&tscene, &v300, &f, &ImageGrads { rgb: Some(&g_rgb), depth: Some(&g_z) });
                     drop(std::hint::black_box(g));
                 })
             })

@@ -12,8 +12,13 @@ fn main() {
         let sh = sh::ambient(1.0).map(|v| v as f32);
         let pose = Pose::head_from_yaw_pitch_roll_deg(20.0, 5.0, 0.0, [0.0, 0.0, 0.5]);
         let cam = Camera::new(700.0, 700.0, 149.5, 149.5, 300, 300);
-        let scene =
-            Scene { positions: &mesh.positions, triangles: &mesh.triangles, albedo: Albedo::PerVertex(&albedo) };
+        let tex = Image::new(512, 512, 3, 0.6f32);
+        let albedo = if std::env::var("TIMING_TEX").is_ok() {
+            Albedo::Texture { uvs: &mesh.uvs, uv_triangles: &mesh.uv_triangles, texture: &tex }
+        } else {
+            Albedo::PerVertex(&albedo)
+        };
+        let scene = Scene { positions: &mesh.positions, triangles: &mesh.triangles, albedo };
         let view = View { camera: cam, camera_from_head: pose, sh };
         let pc: Vec<[f32; 3]> = mesh
             .positions

@@ -288,7 +288,8 @@ struct TexSample<T> {
     wt: [T; 4],
 }
 
-fn sample_texture<T: Real>(tex: &Image<T>, uv: [T; 2]) -> TexSample<T> {
+#[inline(always)]
+fn sample_texture<T: Real>(tex: &Image<T>, uv: [T; 2], grad: bool) -> TexSample<T> {
     let (w, h) = (tex.width(), tex.height());
     let fw = T::c(w as f64);
     let fh = T::c(h as f64);
@@ -314,8 +315,8 @@ fn sample_texture<T: Real>(tex: &Image<T>, uv: [T; 2]) -> TexSample<T> {
         sy = T::zero();
     }
     // x, y ≥ 0 here: truncation is floor.
-    let x0 = x.to_usize().unwrap_or(0).min(w - 1);
-    let y0 = y.to_usize().unwrap_or(0).min(h - 1);
+    let x0 = (x.f64() as usize).min(w - 1);
+    let y0 = (y.f64() as usize).min(h - 1);
     let x1 = (x0 + 1).min(w - 1);
     let y1 = (y0 + 1).min(h - 1);
     let ax = x - T::c(x0 as f64);
@@ -330,8 +331,10 @@ fn sample_texture<T: Real>(tex: &Image<T>, uv: [T; 2]) -> TexSample<T> {
     for c in 0..3 {
         let v = [d[idx[0] + c], d[idx[1] + c], d[idx[2] + c], d[idx[3] + c]];
         value[c] = wt[0] * v[0] + wt[1] * v[1] + wt[2] * v[2] + wt[3] * v[3];
-        d_du[c] = ((one - ay) * (v[1] - v[0]) + ay * (v[3] - v[2])) * sx;
-        d_dv[c] = ((one - ax) * (v[2] - v[0]) + ax * (v[3] - v[1])) * sy;
+        if grad {
+            d_du[c] = ((one - ay) * (v[1] - v[0]) + ay * (v[3] - v[2])) * sx;
+            d_dv[c] = ((one - ax) * (v[2] - v[0]) + ax * (v[3] - v[1])) * sy;
+        }
     }
     TexSample { value, d_du, d_dv, idx, wt }
 }
@@ -353,7 +356,7 @@ impl<'a, T: Real> Ctx<'a, T> {
     }
 
     #[inline(always)]
-    fn eval(&self, x: usize, y: usize, t: u32) -> (Px<T>, Option<TexSample<T>>) {
+    fn eval(&self, x: usize, y: usize, t: u32, grad: bool) -> (Px<T>, Option<TexSample<T>>) {
         let tri = self.triangles[t as usize];
         let p = tri.map(|i| self.pc[i as usize]);
         let d = [(T::c(x as f64) - self.cx) * self.ifx, (T::c(y as f64) - self.cy) * self.ify, T::one()];
@@ -392,7 +395,7 @@ impl<'a, T: Real> Ctx<'a, T> {
                     uv[0] += b[k] * T::c(q[0] as f64);
                     uv[1] += b[k] * T::c(q[1] as f64);
                 }
-                let s = sample_texture(texture, uv);
+                let s = sample_texture(texture, uv, grad);
                 let v = s.value;
                 tex = Some(s);
                 v
@@ -461,7 +464,7 @@ pub fn render<T: Real>(scene: &Scene<T>, view: &View<T>, opts: &RenderOptions) -
                 if t == NO_TRIANGLE {
                     continue;
                 }
-                let (px, _) = ctx.eval(x, *y, t);
+                let (px, _) = ctx.eval(x, *y, t, false);
                 if !px.is_sane() {
                     // An edge-on sliver whose snapped footprint covers the sample while the
                     // exact ray misses its plane: background, so no NaN reaches a loss.
@@ -526,7 +529,7 @@ pub fn reshade<T: Real>(
                 rgb.pixel_mut(x, y).copy_from_slice(&bg);
                 continue;
             }
-            let (px, _) = ctx.eval(x, y, t);
+            let (px, _) = ctx.eval(x, y, t, false);
             rgb.pixel_mut(x, y).copy_from_slice(&px.rgb);
             depth.set(x, y, 0, px.z);
         }
@@ -584,7 +587,7 @@ pub fn backward<T: Real>(
                 ga: if per_vertex { vec![zero3; nv] } else { Vec::new() },
                 gsh: [T::zero(); 27],
                 guni: zero3,
-                splats: Vec::new(),
+                splats: if textured { Vec::with_capacity(rows_per * w) } else { Vec::new() },
             };
             for y in c * rows_per..((c + 1) * rows_per).min(h) {
                 for x in 0..w {
@@ -702,7 +705,7 @@ pub fn backward<T: Real>(
 
 #[inline(always)]
 fn pixel_backward<T: Real>(ctx: &Ctx<T>, x: usize, y: usize, t: u32, g_rgb: [T; 3], g_z: T, acc: &mut Acc<T>) {
-    let (px, tex) = ctx.eval(x, y, t);
+    let (px, tex) = ctx.eval(x, y, t, true);
     let tri = ctx.triangles[t as usize];
     let p = tri.map(|i| ctx.pc[i as usize]);
     let b = px.b;
