@@ -44,11 +44,6 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("forward_backward_300{suffix}"), |b| {
             b.iter(|| {
                 run(&mut || {
-                    let tex = Image::new(512, 512, 3, 0.6f32);
-                    let tscene = Scene {
-                        albedo: Albedo::Texture { uvs: &mesh.uvs, uv_triangles: &mesh.uv_triangles, texture: &tex },
-                        ..scene
-                    };
                     let f = render(&scene, &v300, &opts).expect("render");
                     let g = backward(&scene, &v300, &f, &ImageGrads { rgb: Some(&g_rgb), depth: Some(&g_z) });
                     drop(std::hint::black_box(g));
