@@ -41,6 +41,7 @@ pub mod augment;
 pub mod capacity;
 pub mod default_model;
 pub mod embedding;
+pub mod embedding_auto;
 pub mod makehuman;
 pub mod pca;
 pub mod population;
