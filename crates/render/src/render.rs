@@ -576,7 +576,7 @@ pub fn backward<T: Real>(
     let per_vertex = matches!(scene.albedo, Albedo::PerVertex(_));
     let textured = matches!(scene.albedo, Albedo::Texture { .. });
     let zero3 = [T::zero(); 3];
-    let chunks = (rayon::current_num_threads() * 2).clamp(1, h);
+    let chunks = rayon::current_num_threads().clamp(1, h);
     let rows_per = h.div_ceil(chunks);
     let accs: Vec<Acc<T>> = (0..chunks)
         .into_par_iter()
