@@ -353,7 +353,6 @@ pub fn population_bases(
         "variants_per_identity": variants,
         "algorithm1": params,
         "run": res.stats,
-        "seconds": t0.elapsed().as_secs_f64(),
     });
     Ok(PopulationBases {
         mean: res.mean,
@@ -390,8 +389,20 @@ fn to_f32_positions(flat: &[f64]) -> Vec<[f32; 3]> {
     flat.chunks_exact(3).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect()
 }
 
-/// Builds the default model from the anny data folder.
+/// Threads of the build's own pool: fixed, so that the parallel reductions split
+/// the same way on every machine and the file is byte-identical for a seed
+/// (on CPUs with the same SIMD level).
+pub const BUILD_THREADS: usize = 2;
+
+/// Builds the default model from the anny data folder (deterministic per seed).
 pub fn build_default_model(anny_root: &Path, opts: &BuildOptions) -> Result<MorphableModel> {
+    match rayon::ThreadPoolBuilder::new().num_threads(BUILD_THREADS).build() {
+        Ok(pool) => pool.install(|| build_default_model_inner(anny_root, opts)),
+        Err(_) => build_default_model_inner(anny_root, opts),
+    }
+}
+
+fn build_default_model_inner(anny_root: &Path, opts: &BuildOptions) -> Result<MorphableModel> {
     let t0 = Instant::now();
     tracing::info!("default model: loading MakeHuman assets from {}", anny_root.display());
     let tpl = HeadTemplate::load(anny_root)?;
@@ -537,7 +548,6 @@ pub fn build_default_model(anny_root: &Path, opts: &BuildOptions) -> Result<Morp
         "plain_components": model.shape_plain.as_ref().map_or(0, |b| b.components()),
         "construction": bases.stats,
         "albedo": "synthetic: procedural two-chromophore skin population, PCA",
-        "build_seconds": t0.elapsed().as_secs_f64(),
     });
     model.validate()?;
     tracing::info!("default model built in {:.1} s", t0.elapsed().as_secs_f64());

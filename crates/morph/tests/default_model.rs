@@ -41,6 +41,14 @@ fn quick_build_is_valid_and_deterministic() {
     assert!(aug.len() >= 4 && aug.windows(2).all(|w| w[1] <= w[0] + 1e-9), "{aug:?}");
     let img = hifihead_morph::capacity::plot(&r);
     assert_eq!(img.dims(), (800, 500));
+    // Deterministic per seed: a second build writes the same bytes.
+    let tmp = tempfile::tempdir().unwrap();
+    m.save(&tmp.path().join("a.safetensors")).unwrap();
+    build_default_model(&a, &BuildOptions::quick(7)).unwrap().save(&tmp.path().join("b.safetensors")).unwrap();
+    assert_eq!(
+        std::fs::read(tmp.path().join("a.safetensors")).unwrap(),
+        std::fs::read(tmp.path().join("b.safetensors")).unwrap()
+    );
     if let Ok(dir) = std::env::var("MORPH_DUMP") {
         std::fs::create_dir_all(&dir).unwrap();
         m.save(&std::path::Path::new(&dir).join("quick.safetensors")).unwrap();
