@@ -16,6 +16,20 @@
 //! * [`preview`] — Lambert + GGX + normal maps, supersampled.
 //! * [`shapes`] — procedural test meshes (a head-like closed ellipsoid with UVs).
 //!
+//! ## Fitting with it
+//!
+//! Per view: `let f = render(&scene, &view, &opts)?`, compute dL/d rgb and dL/d depth
+//! images from `f.rgb` / `f.depth` (background pixels are ignored), then
+//! `let g = backward(&scene, &view, &f, &ImageGrads { rgb, depth })?`. Sum
+//! `g.positions` and the albedo gradients over views (they are shared); `g.sh` and
+//! `g.pose` belong to the view. Hard visibility: the triangle ids are constants of the
+//! backward pass ([`reshade`] evaluates exactly the function that is differentiated).
+//! Use `f32` for speed; `f64` gives the same code at full precision (the gradient
+//! tests use it).
+//!
+//! Benchmarks: `cargo bench -p hifihead-render --bench raster -- --warm-up-time 1
+//! --measurement-time 3` (35,100-triangle head, 300×300 and 640×480, all threads and one).
+//!
 //! ```
 //! use hifihead_core::{sh, Camera, Pose};
 //! use hifihead_render::{render, shapes, Albedo, RenderOptions, Scene, View};
