@@ -36,6 +36,7 @@ fn draw_embedding(
     model: &MorphableModel,
     yaw: f64,
     emb: &[(&LandmarkEmbedding, [f32; 3], [f32; 3], f64)],
+    lines: bool,
 ) -> Image<f32> {
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
     let cam = Camera::new(1300.0, 1300.0, 319.5, 319.5, 640, 640);
@@ -47,7 +48,7 @@ fn draw_embedding(
         let src = hifihead_morph::ModelSource::Imported { format: "view".into(), files: vec![] };
         let mut m = MorphableModel::new("view", src, Vec::new(), Vec::new());
         m.landmarks = (*e).clone();
-        for line in &e.jaw_candidates {
+        for line in e.jaw_candidates.iter().filter(|_| lines) {
             for &v in line {
                 let q = cam.project(pose.transform_point(mean[v as usize].map(|x| x as f64)));
                 if let Some(q) = q {
@@ -87,13 +88,15 @@ fn main() {
     eprintln!("loaded in {:.1} s", t_load.elapsed().as_secs_f64());
     let (emb, rep) = detect_embedding(&model, &det, &sp, &opts).unwrap();
     println!(
-        "views {} detected {} | spread 17-67 mean {:.2} mm | dist to previous mean {:.2} mm | reprojection detected {:.2} px previous {:.2} px | {:.1} s",
+        "views {} detected {} | spread 17-67 mean {:.2} mm | dist to previous mean {:.2} mm | reprojection detected {:.2} px previous {:.2} px (jaw {:.2} / {:.2}) | {:.1} s",
         rep.views.len(),
         rep.detected_views,
         rep.mean_spread_mm,
         rep.mean_distance_to_previous_mm,
         rep.reprojection_px_detected,
         rep.reprojection_px_previous,
+        rep.reprojection_jaw_px_detected,
+        rep.reprojection_jaw_px_previous,
         rep.seconds
     );
     for l in 0..68 {
@@ -104,13 +107,22 @@ fn main() {
             emb.jaw_candidates.get(l).map_or(0, |v| v.len())
         );
     }
-    let layers = [
-        (&model.landmarks, [1.0f32, 0.0, 0.0], [1.0f32, 0.5, 0.0], 4.0),
-        (&emb, [0.0f32, 1.0, 0.0], [0.0f32, 0.9, 1.0], 2.5),
+    let both = [
+        (&model.landmarks, [1.0f32, 0.0, 0.0], [1.0f32, 0.5, 0.0], 4.5),
+        (&emb, [0.0f32, 1.0, 0.0], [0.0f32, 0.9, 1.0], 3.0),
     ];
+    let det_only = [(&emb, [0.0f32, 1.0, 0.0], [0.0f32, 0.9, 1.0], 3.0)];
+    let prev_only = [(&model.landmarks, [1.0f32, 0.0, 0.0], [1.0f32, 0.5, 0.0], 3.0)];
     let sheet = hifihead_render::preview::contact_sheet(
-        &[draw_embedding(&model, 0.0, &layers), draw_embedding(&model, 30.0, &layers)],
-        2,
+        &[
+            draw_embedding(&model, 0.0, &both, false),
+            draw_embedding(&model, 0.0, &det_only, true),
+            draw_embedding(&model, 30.0, &det_only, true),
+            draw_embedding(&model, 0.0, &prev_only, true),
+            draw_embedding(&model, 30.0, &prev_only, true),
+            draw_embedding(&model, -30.0, &det_only, true),
+        ],
+        3,
         [0.0; 3],
     );
     hifihead_core::io::write_srgb(out.join("embedding.png"), &sheet).unwrap();

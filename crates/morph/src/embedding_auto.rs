@@ -125,6 +125,10 @@ pub struct AutoEmbeddingReport {
     pub reprojection_px_detected: f32,
     /// The same for the model's previous embedding.
     pub reprojection_px_previous: f32,
+    /// As `reprojection_px_detected`, jaw contour 0–16 only (tests the sliding lines).
+    pub reprojection_jaw_px_detected: f32,
+    /// The same for the previous embedding.
+    pub reprojection_jaw_px_previous: f32,
     /// Wall time, seconds.
     pub seconds: f64,
 }
@@ -343,6 +347,54 @@ fn medoid(votes: &[SurfacePoint], mean: &[[f32; 3]]) -> Option<(SurfacePoint, f3
     Some((votes[i], s / p.len() as f32))
 }
 
+/// The candidate line of jaw landmark `l`: per yaw of the least-pitched views, the
+/// medoid of the identities' votes; consecutive yaws joined by vertices snapped from
+/// the straight segment between them (same side of the midline); ordered front (+Z)
+/// to back, thinned to `max_len`.
+fn jaw_line(views: &[ViewResult], l: usize, mean: &[[f32; 3]], frontal: u32, max_len: usize) -> Vec<u32> {
+    let min_pitch = views.iter().map(|v| v.pitch_deg.abs()).fold(f64::INFINITY, f64::min);
+    let mut yaws: Vec<f64> = views.iter().map(|v| v.yaw_deg).collect();
+    yaws.sort_by(f64::total_cmp);
+    yaws.dedup();
+    let mut knots: Vec<u32> = Vec::new();
+    for y in yaws {
+        let votes: Vec<SurfacePoint> = views
+            .iter()
+            .filter(|v| v.yaw_deg == y && (v.pitch_deg.abs() - min_pitch).abs() < 1e-9)
+            .filter_map(|v| v.hits[l])
+            .collect();
+        if let Some((m, _)) = medoid(&votes, mean) {
+            knots.push(main_vertex(&m));
+        }
+    }
+    knots.push(frontal);
+    let side = mean[frontal as usize][0].signum();
+    knots.retain(|&v| mean[v as usize][0] * side > 0.0);
+    knots.sort_by(|&a, &b| mean[b as usize][2].total_cmp(&mean[a as usize][2]));
+    knots.dedup();
+    // Densify: snap points along each segment to the nearest same-side vertex.
+    let mut line = Vec::new();
+    for w in knots.windows(2) {
+        let (a, b) = (mean[w[0] as usize], mean[w[1] as usize]);
+        let steps = ((dist(a, b) / 0.003).ceil() as usize).max(1);
+        for k in 0..steps {
+            let t = k as f32 / steps as f32;
+            let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])];
+            let near = (0..mean.len())
+                .filter(|&i| mean[i][0] * side > 0.0 && (mean[i][1] - q[1]).abs() < 0.01)
+                .min_by(|&i, &j| dist(mean[i], q).total_cmp(&dist(mean[j], q)));
+            if let Some(i) = near {
+                line.push(i as u32);
+            }
+        }
+    }
+    line.extend(knots.last().copied());
+    let mut seen = std::collections::HashSet::new();
+    line.retain(|v| seen.insert(*v));
+    let step = line.len().div_ceil(max_len.max(1)).max(1);
+    line.into_iter().step_by(step).collect()
+}
+
 fn main_vertex(s: &SurfacePoint) -> u32 {
     let mut k = 0;
     for j in 1..3 {
@@ -452,18 +504,13 @@ pub fn detect_embedding(
         points[l] = p;
         spread[l] = sp * 1000.0;
         if jaw && l != 8 {
-            let mut line: Vec<u32> = views.iter().filter_map(|v| v.hits[l].as_ref().map(main_vertex)).collect();
-            line.push(main_vertex(&p));
-            line.sort_unstable();
-            line.dedup();
-            line.sort_by(|&a, &b| mean[b as usize][2].total_cmp(&mean[a as usize][2]));
-            let step = line.len().div_ceil(opts.max_candidates.max(1)).max(1);
-            jaw_candidates[l] = line.into_iter().step_by(step).collect();
+            jaw_candidates[l] = jaw_line(&views, l, &mean, main_vertex(&p), opts.max_candidates);
         }
     }
     let emb = LandmarkEmbedding { points, jaw_candidates, provenance: LandmarkProvenance::DetectorVoted };
 
     let prev = &model.landmarks;
+    let has_prev = prev.provenance != LandmarkProvenance::None;
     let distance: Vec<f32> = (0..LANDMARK_COUNT)
         .map(|l| match prev.points.get(l) {
             Some(q) if prev.provenance != LandmarkProvenance::None => {
@@ -472,7 +519,7 @@ pub fn detect_embedding(
             _ => f32::NAN,
         })
         .collect();
-    let reproj = |e: &LandmarkEmbedding| -> f32 {
+    let reproj = |e: &LandmarkEmbedding, range: std::ops::Range<usize>| -> f32 {
         // A light model that only carries the embedding (landmark_points needs no more).
         let src = crate::ModelSource::Imported { format: "landmarks only".into(), files: vec![] };
         let mut m = MorphableModel::new("landmarks", src, Vec::new(), Vec::new());
@@ -481,6 +528,9 @@ pub fn detect_embedding(
         for v in &views {
             let shape = &people[v.identity].0;
             for (l, p) in m.landmarks_3d(shape, Some(&v.camera_from_head)).iter().enumerate() {
+                if !range.contains(&l) {
+                    continue;
+                }
                 if let Some(q) = project(&cam, &v.camera_from_head, *p) {
                     let d = v.points_2d[l];
                     sum += ((q[0] - d[0] as f64).powi(2) + (q[1] - d[1] as f64).powi(2)).sqrt();
@@ -496,8 +546,10 @@ pub fn detect_embedding(
         spread_mm: spread,
         mean_distance_to_previous_mm: distance.iter().sum::<f32>() / LANDMARK_COUNT as f32,
         distance_to_previous_mm: distance,
-        reprojection_px_detected: reproj(&emb),
-        reprojection_px_previous: if prev.provenance != LandmarkProvenance::None { reproj(prev) } else { f32::NAN },
+        reprojection_px_detected: reproj(&emb, 0..LANDMARK_COUNT),
+        reprojection_px_previous: if has_prev { reproj(prev, 0..LANDMARK_COUNT) } else { f32::NAN },
+        reprojection_jaw_px_detected: reproj(&emb, JAW_CONTOUR),
+        reprojection_jaw_px_previous: if has_prev { reproj(prev, JAW_CONTOUR) } else { f32::NAN },
         seconds: 0.0,
         views,
     };
