@@ -690,6 +690,18 @@ pub fn geometric_masks(mean: &[[f64; 3]]) -> ReplacementMasks {
 /// the same bases code as the default model (`augment` = the §5.3 augmentation
 /// with geometric region masks and a reflection mirror map).
 pub fn build_from_meshes(dir: &Path, augment: bool, seed: u64) -> Result<MorphableModel> {
+    build_from_meshes_with(dir, augment, &Algorithm1Params { seed, ..Default::default() }, None)
+}
+
+/// [`build_from_meshes`] with explicit Algorithm 1 parameters and variants per mesh
+/// (default: enough for over 100,000 augmented models).
+pub fn build_from_meshes_with(
+    dir: &Path,
+    augment: bool,
+    params: &Algorithm1Params,
+    variants: Option<usize>,
+) -> Result<MorphableModel> {
+    let seed = params.seed;
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| MorphError::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -750,9 +762,9 @@ pub fn build_from_meshes(dir: &Path, augment: bool, seed: u64) -> Result<Morphab
         .collect();
     let mirror = mirror_by_reflection(&mean_pos);
     let masks = geometric_masks(&mean_pos);
-    let variants = (102_400usize.div_ceil(identities.len()).div_ceil(2) * 2).clamp(2, 4096);
-    let params = Algorithm1Params { seed, ..Default::default() };
-    let bases = population_bases(&identities, &mirror, augment.then_some(&masks), variants, &params)?;
+    let variants =
+        variants.unwrap_or_else(|| 102_400usize.div_ceil(identities.len()).div_ceil(2) * 2).clamp(2, 1 << 20);
+    let bases = population_bases(&identities, &mirror, augment.then_some(&masks), variants, params)?;
     let id = |c: &[f64]| c.to_vec();
     let shape = map_basis(&bases.basis, &bases.sigma, 3 * n, &id)?;
     let plain = map_basis(&bases.plain_basis, &bases.plain_sigma, 3 * n, &id)?;

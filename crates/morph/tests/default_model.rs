@@ -41,6 +41,24 @@ fn quick_build_is_valid_and_deterministic() {
     assert!(aug.len() >= 4 && aug.windows(2).all(|w| w[1] <= w[0] + 1e-9), "{aug:?}");
     let img = hifihead_morph::capacity::plot(&r);
     assert_eq!(img.dims(), (800, 500));
+    // `model build --meshes`: the same code path on registered meshes.
+    let dir = tempfile::tempdir().unwrap();
+    for seed in 0..4u64 {
+        let mesh = m.to_trimesh(&m.shape(&m.sample_coefficients(seed, 1.0)));
+        hifihead_export::write_mesh(dir.path().join(format!("s{seed}.ply")), &mesh).unwrap();
+    }
+    let params = hifihead_morph::pca::Algorithm1Params {
+        n: 20,
+        m: 3,
+        max_working: 20,
+        working_samples: 20,
+        max_outer: Some(2),
+        ..Default::default()
+    };
+    let scans = hifihead_morph::default_model::build_from_meshes_with(dir.path(), true, &params, Some(10)).unwrap();
+    assert_eq!(scans.vertex_count(), m.vertex_count());
+    assert!(scans.shape_components() >= 3 && scans.shape_plain.as_ref().unwrap().components() == 3);
+    assert!(scans.source.describe().contains("4 registered meshes"));
     // Deterministic per seed: a second build writes the same bytes.
     let tmp = tempfile::tempdir().unwrap();
     m.save(&tmp.path().join("a.safetensors")).unwrap();
