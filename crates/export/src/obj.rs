@@ -109,6 +109,10 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<ObjFile> {
     let mut uv_tris: Vec<[Option<u32>; 3]> = Vec::new();
     let mut corner_normals: Vec<(u32, u32)> = Vec::new();
     let mut mtllib = None;
+    // Some exporters (e.g. the HiFi3D topology file) write `f v/vt/vn` corners but no
+    // `vn` lines at all: such dangling normal indices are ignored (normals are then
+    // computed from the geometry). With any `vn` line present they must resolve.
+    let has_normals = text.lines().any(|l| l.trim_start().starts_with("vn"));
     for (ln, raw) in text.lines().enumerate() {
         let line = ln + 1;
         let l = raw.split('#').next().unwrap_or("").trim();
@@ -145,7 +149,7 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<ObjFile> {
                         _ => None,
                     };
                     let n = match parts.next() {
-                        Some(s) if !s.is_empty() => Some(resolve(path, line, s, vn.len(), "normal")?),
+                        Some(s) if !s.is_empty() && has_normals => Some(resolve(path, line, s, vn.len(), "normal")?),
                         _ => None,
                     };
                     corners.push((v, t, n));

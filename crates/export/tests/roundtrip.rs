@@ -308,3 +308,29 @@ fn obj_scene_loads_its_textures_and_converts_to_glb() {
     let err = hifihead_export::read_scene(&path).unwrap_err();
     assert!(err.to_string().contains("albedo.png"), "{err}");
 }
+
+#[test]
+fn obj_normal_indices_without_vn_lines_are_ignored() {
+    // `f v/vt/vn` with no `vn` line at all (as in the HiFi3D topology file).
+    let text = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1/1 2/2/2 3/3/3 4/4/4\n";
+    let f = obj::parse_obj(text, std::path::Path::new("dangling.obj")).unwrap();
+    assert_eq!(f.mesh.triangles.len(), 2);
+    assert_eq!(f.mesh.uvs.len(), 4);
+    // With normals present, a bad index is still an error naming the file.
+    let bad = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nvn 0 0 1\nf 1//1 2//1 3//9\n";
+    let e = obj::parse_obj(bad, std::path::Path::new("bad.obj")).unwrap_err().to_string();
+    assert!(e.contains("bad.obj"), "{e}");
+}
+
+#[test]
+fn reads_the_hifi3d_topology() {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/hifi3d-topology/HIFI3D.obj");
+    if !p.exists() {
+        eprintln!("skipping: {} not present", p.display());
+        return;
+    }
+    let m = read_mesh(&p).unwrap();
+    assert_eq!(m.positions.len(), 20481);
+    assert!(m.has_uvs());
+    m.validate().unwrap();
+}
