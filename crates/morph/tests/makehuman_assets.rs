@@ -33,6 +33,11 @@ fn head_extraction_counts() {
         *counts.entry(l.clone()).or_insert(0) += 1;
     }
     eprintln!("band 0: {} verts, {} quads, {counts:?}", head.vertices.len(), head.quads.len());
+    assert_eq!(counts["head"], 3194);
+    assert_eq!(counts["mouth_cavity"], 398);
+    assert_eq!(counts["eye_cavity.L"], 293);
+    // Mirror-closed: every head vertex's mirror is a head vertex.
+    assert_eq!(head.mirror.len(), head.vertices.len());
     let pos = head.gather(&base.positions);
     let miny = pos.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
     let maxy = pos.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
