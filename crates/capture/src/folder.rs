@@ -18,17 +18,6 @@ use crate::{
     check_frames, check_side, safe_relative, Capture, CaptureFormat, ColorSrc, DepthSrc, FrameRef, OpenOptions,
 };
 
-/// The `intrinsics` object of `capture.json`.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
-pub struct IntrinsicsJson {
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub width: usize,
-    pub height: usize,
-}
-
 /// One entry of `frames`.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct FrameEntry {
@@ -43,7 +32,8 @@ pub struct FrameEntry {
 pub struct Manifest {
     pub format: String,
     pub version: u32,
-    pub intrinsics: IntrinsicsJson,
+    /// `{fx, fy, cx, cy, width, height}`: `Camera`'s own serde form.
+    pub intrinsics: Camera,
     pub depth_unit_m: f64,
     pub frames: Vec<FrameEntry>,
 }
@@ -88,7 +78,7 @@ pub fn read_folder(dir: &Path, options: &OpenOptions) -> Result<Capture> {
     let bytes = std::fs::read(&mpath).map_err(|e| CaptureError::io(&mpath, e))?;
     let m = parse_manifest(&bytes, &mpath)?;
     let k = m.intrinsics;
-    let mut cam = Camera::new(k.fx, k.fy, k.cx, k.cy, k.width, k.height);
+    let mut cam = k;
     if let Some([fx, fy, cx, cy]) = options.intrinsics {
         cam = Camera::new(fx, fy, cx, cy, k.width, k.height);
     }
@@ -164,7 +154,7 @@ impl CaptureWriter {
         let m = Manifest {
             format: FORMAT_NAME.into(),
             version: 1,
-            intrinsics: IntrinsicsJson { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height },
+            intrinsics: *c,
             depth_unit_m: self.depth_unit_m,
             frames,
         };
