@@ -37,9 +37,10 @@ fn draw_embedding(
     yaw: f64,
     emb: &[(&LandmarkEmbedding, [f32; 3], [f32; 3], f64)],
     lines: bool,
+    zoom: f64,
 ) -> Image<f32> {
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
-    let cam = Camera::new(1300.0, 1300.0, 319.5, 319.5, 640, 640);
+    let cam = Camera::new(1300.0 * zoom, 1300.0 * zoom, 319.5, 319.5, 640, 640);
     let pose = face_pose(model, &mean, yaw, 0.0, 0.5);
     let albedo = model.sample_albedo(&hifihead_morph::SampleOptions { mean: true, ..Default::default() });
     let r = render_face(model, &mean, albedo.as_ref(), &cam, pose).unwrap();
@@ -65,6 +66,11 @@ fn draw_embedding(
     img
 }
 
+/// A comma-separated list of numbers from an environment variable.
+fn list(var: &str) -> Option<Vec<f64>> {
+    std::env::var(var).ok().map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let out = std::path::PathBuf::from(args.get(1).cloned().unwrap_or_else(|| ".".into()));
@@ -82,6 +88,8 @@ fn main() {
     let opts = AutoEmbeddingOptions {
         projected_box: std::env::var("AUTO_PROJECTED_BOX").is_ok(),
         refine_box: std::env::var("AUTO_REFINE").ok().and_then(|v| v.parse().ok()).unwrap_or(0),
+        yaws_deg: list("AUTO_YAWS").unwrap_or(d.yaws_deg.clone()),
+        pitches_deg: list("AUTO_PITCHES").unwrap_or(d.pitches_deg.clone()),
         identities: std::env::var("AUTO_IDS").ok().and_then(|v| v.parse().ok()).unwrap_or(d.identities),
         ..d
     };
@@ -115,17 +123,23 @@ fn main() {
     let prev_only = [(&model.landmarks, [1.0f32, 0.0, 0.0], [1.0f32, 0.5, 0.0], 3.0)];
     let sheet = hifihead_render::preview::contact_sheet(
         &[
-            draw_embedding(&model, 0.0, &both, false),
-            draw_embedding(&model, 0.0, &det_only, true),
-            draw_embedding(&model, 30.0, &det_only, true),
-            draw_embedding(&model, 0.0, &prev_only, true),
-            draw_embedding(&model, 30.0, &prev_only, true),
-            draw_embedding(&model, -30.0, &det_only, true),
+            draw_embedding(&model, 0.0, &both, false, 1.0),
+            draw_embedding(&model, 0.0, &det_only, true, 1.0),
+            draw_embedding(&model, 30.0, &det_only, true, 1.0),
+            draw_embedding(&model, 0.0, &prev_only, true, 1.0),
+            draw_embedding(&model, 30.0, &prev_only, true, 1.0),
+            draw_embedding(&model, -30.0, &det_only, true, 1.0),
         ],
         3,
         [0.0; 3],
     );
     hifihead_core::io::write_srgb(out.join("embedding.png"), &sheet).unwrap();
+    let zoom = hifihead_render::preview::contact_sheet(
+        &[draw_embedding(&model, 0.0, &both, false, 1.8), draw_embedding(&model, 0.0, &det_only, true, 1.8)],
+        2,
+        [0.0; 3],
+    );
+    hifihead_core::io::write_srgb(out.join("embedding_zoom.png"), &zoom).unwrap();
     // Detections on one frame: identity 1 at yaw 15°, pitch 0 (or the first view).
     let v =
         rep.views.iter().find(|v| v.identity == 1 && v.yaw_deg == 15.0 && v.pitch_deg == 0.0).unwrap_or(&rep.views[0]);

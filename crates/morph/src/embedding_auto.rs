@@ -137,7 +137,8 @@ pub struct AutoEmbeddingReport {
 pub struct RenderedFace {
     /// 8-bit sRGB image for the detector.
     pub image: Image<u8>,
-    /// Triangle id per pixel.
+    /// Head triangle id per pixel ([`NO_TRIANGLE`] on the background and where an
+    /// eyeball hides the head).
     pub triangle: Image<u32>,
     /// Barycentrics per pixel (3 channels).
     pub barycentrics: Image<f32>,
@@ -224,6 +225,8 @@ pub fn render_face(
                     for c in 0..3 {
                         frame.rgb.set(x, y, c, eyes.rgb.get(x, y, c));
                     }
+                    // Landmarks on the eyeball belong to the nearest visible lid pixel.
+                    frame.triangle.set(x, y, 0, NO_TRIANGLE);
                 }
             }
         }
@@ -284,13 +287,13 @@ fn project(cam: &Camera, pose: &Pose, p: [f32; 3]) -> Option<[f64; 2]> {
     cam.project(pose.transform_point([p[0] as f64, p[1] as f64, p[2] as f64]))
 }
 
-/// The surface point seen at pixel `(x, y)` (nearest covered pixel within 2 px).
+/// The surface point seen at pixel `(x, y)` (nearest covered head pixel within 4 px).
 fn hit(r: &RenderedFace, tris: &[[u32; 3]], x: f32, y: f32) -> Option<SurfacePoint> {
     let (w, h) = r.triangle.dims();
     let (x0, y0) = (x.round() as i64, y.round() as i64);
     let mut best: Option<(i64, SurfacePoint)> = None;
-    for dy in -2i64..=2 {
-        for dx in -2i64..=2 {
+    for dy in -4i64..=4 {
+        for dx in -4i64..=4 {
             let (px, py) = (x0 + dx, y0 + dy);
             if px < 0 || py < 0 || px >= w as i64 || py >= h as i64 {
                 continue;
