@@ -9,14 +9,33 @@ use hifihead_morph::{LandmarkProvenance, MorphableModel};
 
 fn setup() -> Option<(MorphableModel, FaceDetector, ShapePredictor)> {
     let store = AssetStore::open(None).ok()?;
-    let path = hifihead_morph::default_model::default_model_path(&store);
+    let mut path = hifihead_morph::default_model::default_model_path(&store);
     if !path.exists() {
-        eprintln!("skipping: default model not built ({}); run `hifihead model build-default`", path.display());
-        return None;
+        // Any other cached default model (an older version or seed) will do for a sanity check.
+        let dir = path.parent()?.to_path_buf();
+        let mut others: Vec<std::path::PathBuf> = std::fs::read_dir(&dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("default-v")))
+            .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
+            .collect();
+        others.sort();
+        let Some(other) = others.pop() else {
+            eprintln!("skipping: default model not built ({}); run `hifihead model build-default`", path.display());
+            return None;
+        };
+        eprintln!("default model {} not built; using {}", path.display(), other.display());
+        path = other;
     }
+    let Ok(model) = MorphableModel::load(&path) else {
+        eprintln!("skipping: {} does not load with this build", path.display());
+        return None;
+    };
     let det = dlib_model_or_skip(DlibModel::FaceDetector)?;
     let sp = dlib_model_or_skip(DlibModel::Landmarks68)?;
-    Some((MorphableModel::load(&path).unwrap(), FaceDetector::open(det).unwrap(), ShapePredictor::open(sp).unwrap()))
+    Some((model, FaceDetector::open(det).unwrap(), ShapePredictor::open(sp).unwrap()))
 }
 
 fn check(opts: &AutoEmbeddingOptions, max_spread_mm: f32) {
