@@ -34,6 +34,9 @@ use crate::model::{region, JAW_CONTOUR};
 use crate::{LandmarkEmbedding, LandmarkProvenance, MorphError, MorphableModel, SampleOptions, SurfacePoint};
 use crate::{Result, LANDMARK_COUNT};
 
+/// The mouth landmarks (outer and inner lip contours).
+const MOUTH: std::ops::Range<usize> = 48..68;
+
 /// Options of [`detect_embedding`].
 #[derive(Clone, Debug)]
 pub struct AutoEmbeddingOptions {
@@ -142,6 +145,8 @@ pub struct RenderedFace {
     pub triangle: Image<u32>,
     /// Barycentrics per pixel (3 channels).
     pub barycentrics: Image<f32>,
+    /// Camera z-depth of the head per pixel (NaN off the head).
+    pub depth: Image<f32>,
     pub camera: Camera,
     pub camera_from_head: Pose,
 }
@@ -235,7 +240,14 @@ pub fn render_face(
     let barycentrics = frame
         .barycentrics
         .ok_or_else(|| MorphError::Invalid("auto embedding: renderer gave no barycentrics".into()))?;
-    Ok(RenderedFace { image, triangle: frame.triangle, barycentrics, camera: *camera, camera_from_head })
+    Ok(RenderedFace {
+        image,
+        triangle: frame.triangle,
+        barycentrics,
+        depth: frame.depth,
+        camera: *camera,
+        camera_from_head,
+    })
 }
 
 /// The eyeball accessory meshes for `shape` (shifted by the mean displacement of the
@@ -288,19 +300,35 @@ fn project(cam: &Camera, pose: &Pose, p: [f32; 3]) -> Option<[f64; 2]> {
 }
 
 /// The surface point seen at pixel `(x, y)` (nearest covered head pixel within 4 px).
-fn hit(r: &RenderedFace, tris: &[[u32; 3]], x: f32, y: f32) -> Option<SurfacePoint> {
+/// With `front_slab_m`, only pixels within that depth of the nearest head pixel of the
+/// window count (lip landmarks must not fall into the mouth cavity behind the lips).
+fn hit(r: &RenderedFace, tris: &[[u32; 3]], x: f32, y: f32, front_slab_m: Option<f32>) -> Option<SurfacePoint> {
     let (w, h) = r.triangle.dims();
     let (x0, y0) = (x.round() as i64, y.round() as i64);
+    let inside = |px: i64, py: i64| px >= 0 && py >= 0 && px < w as i64 && py < h as i64;
+    let mut zmax = f32::INFINITY;
+    if let Some(slab) = front_slab_m {
+        let mut zmin = f32::INFINITY;
+        for dy in -4i64..=4 {
+            for dx in -4i64..=4 {
+                let (px, py) = (x0 + dx, y0 + dy);
+                if inside(px, py) && r.triangle.get(px as usize, py as usize, 0) != NO_TRIANGLE {
+                    zmin = zmin.min(r.depth.get(px as usize, py as usize, 0));
+                }
+            }
+        }
+        zmax = zmin + slab;
+    }
     let mut best: Option<(i64, SurfacePoint)> = None;
     for dy in -4i64..=4 {
         for dx in -4i64..=4 {
             let (px, py) = (x0 + dx, y0 + dy);
-            if px < 0 || py < 0 || px >= w as i64 || py >= h as i64 {
+            if !inside(px, py) {
                 continue;
             }
             let (px, py) = (px as usize, py as usize);
             let t = r.triangle.get(px, py, 0);
-            if t == NO_TRIANGLE {
+            if t == NO_TRIANGLE || r.depth.get(px, py, 0) > zmax {
                 continue;
             }
             let d2 = dx * dx + dy * dy;
@@ -477,7 +505,11 @@ pub fn detect_embedding(
                 let b = [lo[0].round() as i64, lo[1].round() as i64, hi[0].round() as i64, hi[1].round() as i64];
                 pts = predictor.predict(&r.image, b).map_err(|e| err(e.to_string()))?;
             }
-            let hits = pts.iter().map(|p| hit(&r, &model.topology.triangles, p[0], p[1])).collect();
+            let hits = pts
+                .iter()
+                .enumerate()
+                .map(|(l, p)| hit(&r, &model.topology.triangles, p[0], p[1], MOUTH.contains(&l).then_some(0.006)))
+                .collect();
             Ok(ViewResult {
                 identity: id,
                 yaw_deg: yaw,
