@@ -195,27 +195,62 @@ pub fn mirror_flat(x: &[f64], mirror: &[u32]) -> Vec<f64> {
     y
 }
 
-/// Smooths a 0/1 core mask into soft borders by `iterations` of neighbour averaging
-/// (the core stays 1), then eases with smoothstep.
-pub fn soften_mask(core: &[bool], neighbours: &[Vec<u32>], iterations: usize) -> Vec<f64> {
-    let mut w: Vec<f64> = core.iter().map(|&c| if c { 1.0 } else { 0.0 }).collect();
-    for _ in 0..iterations {
-        let prev = w.clone();
-        for i in 0..w.len() {
-            if core[i] || neighbours[i].is_empty() {
-                continue;
-            }
-            let s: f64 = neighbours[i].iter().map(|&j| prev[j as usize]).sum();
-            w[i] = s / neighbours[i].len() as f64;
-        }
+/// Smooths a 0/1 core mask into soft borders `rings` edge-rings wide: a vertex `d`
+/// rings (breadth-first graph distance) outside the core gets `smoothstep(1 − d/(rings+1))`,
+/// the core stays 1. A wide, monotone ramp keeps region replacement from creasing
+/// the surface where donor and receiver differ (a few rings of neighbour averaging
+/// left visible folds on the cheeks at 1σ).
+pub fn soften_mask(core: &[bool], neighbours: &[Vec<u32>], rings: usize) -> Vec<f64> {
+    let n = core.len();
+    let mut dist = vec![usize::MAX; n];
+    let mut frontier: Vec<usize> = (0..n).filter(|&i| core[i]).collect();
+    for &i in &frontier {
+        dist[i] = 0;
     }
-    w.iter().map(|&v| v * v * (3.0 - 2.0 * v)).collect()
+    for d in 1..=rings {
+        let mut next = Vec::new();
+        for &i in &frontier {
+            for &j in neighbours.get(i).map(|v| v.as_slice()).unwrap_or(&[]) {
+                let j = j as usize;
+                if j < n && dist[j] == usize::MAX {
+                    dist[j] = d;
+                    next.push(j);
+                }
+            }
+        }
+        frontier = next;
+    }
+    dist.iter()
+        .map(|&d| {
+            if d == usize::MAX {
+                0.0
+            } else {
+                let v = 1.0 - d as f64 / (rings + 1) as f64;
+                v * v * (3.0 - 2.0 * v)
+            }
+        })
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn soft_mask_ramps_monotonically_over_the_given_rings() {
+        // A path 0-1-2-...-7 with the core at vertex 0.
+        let nb: Vec<Vec<u32>> =
+            (0..8u32).map(|i| [i.checked_sub(1), (i < 7).then_some(i + 1)].into_iter().flatten().collect()).collect();
+        let mut core = vec![false; 8];
+        core[0] = true;
+        let w = soften_mask(&core, &nb, 3);
+        assert_eq!(w[0], 1.0);
+        assert!(w[1] > w[2] && w[2] > w[3] && w[3] > 0.0, "{w:?}");
+        assert!(w[4..].iter().all(|&v| v == 0.0), "{w:?}");
+        // smoothstep(1 - 2/4) = 0.5 exactly.
+        assert!((w[2] - 0.5).abs() < 1e-12);
+    }
 
     #[test]
     fn recipes_are_deterministic_and_mirror_pairs() {

@@ -30,7 +30,10 @@ use crate::{
 };
 
 /// Version of the default-model construction; part of the cache file name.
-pub const DEFAULT_MODEL_VERSION: u32 = 2;
+pub const DEFAULT_MODEL_VERSION: u32 = 3;
+
+/// Width, in coarse edge-rings, of the soft border of the nose/mouth/eye replacement masks.
+pub const REPLACEMENT_BLEND_RINGS: usize = 6;
 /// The pinned asset package.
 pub const ANNY_PACKAGE: &str = "anny==0.6.2";
 /// How far the neck band reaches below the `head` label (decimetres).
@@ -255,7 +258,7 @@ impl HeadTemplate {
                     s[i].max(s[m]) > 0.2 * max
                 })
                 .collect();
-            soften_mask(&core, &nb, 3)
+            soften_mask(&core, &nb, REPLACEMENT_BLEND_RINGS)
         };
         ReplacementMasks { nose: mk("nose"), mouth: mk("mouth"), eyes: mk("eyes") }
     }
