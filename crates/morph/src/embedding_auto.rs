@@ -590,3 +590,28 @@ pub fn detect_embedding(
     };
     Ok((emb, AutoEmbeddingReport { seconds: t0.elapsed().as_secs_f64(), ..report }))
 }
+
+impl AutoEmbeddingReport {
+    /// A compact JSON summary (for a model's metadata): view counts, mean spread,
+    /// distance to the previous embedding, reprojection errors, seconds, and the
+    /// per-point spread / distance rounded to 0.1 mm.
+    pub fn summary_json(&self) -> serde_json::Value {
+        let r1 = |v: &[f32]| v.iter().map(|x| (x * 10.0).round() / 10.0).collect::<Vec<f32>>();
+        serde_json::json!({
+            "method": "rendered mean + random heads, dlib CNN detector + 68-point predictor, back-projected, medoid vote",
+            "views": self.views.len(),
+            "detected_views": self.detected_views,
+            "mean_spread_mm": self.mean_spread_mm,
+            "mean_distance_to_previous_mm": self.mean_distance_to_previous_mm,
+            "reprojection_px": {
+                "detected": self.reprojection_px_detected,
+                "previous": self.reprojection_px_previous,
+                "jaw_detected": self.reprojection_jaw_px_detected,
+                "jaw_previous": self.reprojection_jaw_px_previous,
+            },
+            "seconds": self.seconds,
+            "spread_mm": r1(&self.spread_mm),
+            "distance_to_previous_mm": r1(&self.distance_to_previous_mm),
+        })
+    }
+}

@@ -86,6 +86,7 @@ fn check(opts: &AutoEmbeddingOptions, max_spread_mm: f32) {
     }
     assert!(rep.mean_spread_mm < max_spread_mm, "views disagree: {:.2} mm", rep.mean_spread_mm);
     assert!(rep.reprojection_px_detected.is_finite());
+    assert_eq!(rep.summary_json()["views"], rep.views.len());
 }
 
 /// Three views of the mean head: quick enough for the dev profile.
