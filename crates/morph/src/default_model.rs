@@ -30,7 +30,7 @@ use crate::{
 };
 
 /// Version of the default-model construction; part of the cache file name.
-pub const DEFAULT_MODEL_VERSION: u32 = 3;
+pub const DEFAULT_MODEL_VERSION: u32 = 4;
 
 /// Width, in coarse edge-rings, of the soft border of the nose/mouth/eye replacement masks.
 pub const REPLACEMENT_BLEND_RINGS: usize = 6;
@@ -569,12 +569,38 @@ pub fn ensure_default_model(store: &hifihead_assets::AssetStore) -> Result<PathB
         return Ok(path);
     }
     let anny = store.anny_data().map_err(|e| MorphError::Invalid(format!("anny assets unavailable: {e}")))?;
-    let model = build_default_model(&anny, &BuildOptions::full(0))?;
+    let mut model = build_default_model(&anny, &BuildOptions::full(0))?;
+    use_detected_landmarks(&mut model, store)?;
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| MorphError::io(dir, e))?;
     }
     crate::default_model::save_model(&model, &path)?;
     Ok(path)
+}
+
+/// Replaces the hand-picked landmark embedding of a full build by the one found
+/// automatically ([`crate::embedding_auto::detect_embedding`]: rendered heads, the
+/// dlib detector and 68-point predictor, back-projection and a vote), and records its
+/// summary under `metadata.landmarks` (without timings, so the file stays
+/// byte-identical). The hand-picked embedding still seeds the fallback boxes.
+/// Quick builds keep the hand-picked embedding.
+pub fn use_detected_landmarks(model: &mut MorphableModel, store: &hifihead_assets::AssetStore) -> Result<()> {
+    use hifihead_assets::DlibModel;
+    let file = |m| store.dlib_model(m).map_err(|e| MorphError::Invalid(format!("landmark embedding: {e}")));
+    let face = |e: hifihead_face::FaceError| MorphError::Invalid(format!("landmark embedding: {e}"));
+    let det = hifihead_face::detect::FaceDetector::open(file(DlibModel::FaceDetector)?).map_err(face)?;
+    let sp = hifihead_face::shape::ShapePredictor::open(file(DlibModel::Landmarks68)?).map_err(face)?;
+    tracing::info!("default model: finding the 68-landmark embedding on rendered heads");
+    let (emb, rep) = crate::embedding_auto::detect_embedding(model, &det, &sp, &Default::default())?;
+    model.landmarks = emb;
+    let mut summary = rep.summary_json();
+    if let Some(o) = summary.as_object_mut() {
+        o.remove("seconds");
+    }
+    if let Some(meta) = model.metadata.as_object_mut() {
+        meta.insert("landmarks".into(), summary);
+    }
+    Ok(())
 }
 
 /// Mirror image of a flat coarse vector (for tests and tools).
@@ -823,7 +849,10 @@ pub fn build_default_cached(
     }
     let anny = store.anny_data().map_err(|e| MorphError::Invalid(format!("anny assets unavailable: {e}")))?;
     let opts = if quick { BuildOptions::quick(seed) } else { BuildOptions::full(seed) };
-    let model = build_default_model(&anny, &opts)?;
+    let mut model = build_default_model(&anny, &opts)?;
+    if !quick {
+        use_detected_landmarks(&mut model, store)?;
+    }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| MorphError::io(dir, e))?;
     }
