@@ -2,23 +2,14 @@
 //! exactly one JSON document on stdout. Runs the built binary; needs no network.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::process::{Command, Output};
+
+use common::{code, json};
 
 fn hifihead(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hifihead")).args(args).output().unwrap()
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().unwrap_or(-1)
-}
-
-/// stdout holds exactly one JSON document.
-fn json(o: &Output) -> serde_json::Value {
-    let text = String::from_utf8_lossy(&o.stdout);
-    let mut it = serde_json::Deserializer::from_str(&text).into_iter::<serde_json::Value>();
-    let doc = it.next().unwrap_or_else(|| panic!("no JSON on stdout: {text:?}")).unwrap();
-    assert!(it.next().is_none(), "more than one JSON document on stdout: {text}");
-    doc
 }
 
 #[test]

@@ -3,25 +3,17 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;
+mod common;
+
 use std::process::{Command, Output};
+
+use common::{code, json};
 
 use hifihead_morph::mat5::{write, MatArray, NumData};
 use hifihead_morph::MorphableModel;
 
 fn hifihead(args: &[&str], home: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hifihead")).args(args).env("HIFIHEAD_HOME", home).output().unwrap()
-}
-
-fn code(o: &Output) -> i32 {
-    o.status.code().unwrap_or(-1)
-}
-
-fn json(o: &Output) -> serde_json::Value {
-    let text = String::from_utf8_lossy(&o.stdout);
-    let mut it = serde_json::Deserializer::from_str(&text).into_iter::<serde_json::Value>();
-    let doc = it.next().unwrap_or_else(|| panic!("no JSON on stdout: {text:?}")).unwrap();
-    assert!(it.next().is_none(), "more than one JSON document: {text}");
-    doc
 }
 
 fn s(p: &Path) -> &str {
