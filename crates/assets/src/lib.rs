@@ -548,26 +548,54 @@ impl Drop for Lock {
     }
 }
 
+/// Whether this process runs under CI (`CI` set to anything but empty, `0` or `false`).
+/// Under CI a test whose input is missing must fail instead of skipping.
+pub fn running_in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
+}
+
+/// The one way a test skips for a missing input (assets, the default model, data under
+/// `../shared/data`): locally it prints `skipping: <reason>` on stderr and returns, so
+/// the caller can `return`; with `CI=true` it panics, so that CI with an empty cache or
+/// missing data fails loudly instead of passing on skips.
+///
+/// ```no_run
+/// let path = std::path::Path::new("../shared/data/ict-heads/ict_1_0.obj");
+/// if !path.exists() {
+///     hifihead_assets::skip_or_fail(format_args!("{} absent", path.display()));
+///     return;
+/// }
+/// ```
+#[track_caller]
+pub fn skip_or_fail(reason: impl std::fmt::Display) {
+    if running_in_ci() {
+        panic!("test input missing under CI=true (would skip locally): {reason}");
+    }
+    eprintln!("skipping: {reason}");
+}
+
 /// For tests of any crate: the path of a dlib model from the default store, installing
-/// it when needed; `None` (with a message on stderr) when it is absent and setup cannot
+/// it when needed; `None` (after [`skip_or_fail`]) when it is absent and setup cannot
 /// run (no pip, no network).
+#[track_caller]
 pub fn dlib_model_or_skip(model: DlibModel) -> Option<PathBuf> {
     match AssetStore::open(None).and_then(|s| s.dlib_model(model)) {
         Ok(p) => Some(p),
         Err(e) => {
-            eprintln!("skipping: dlib model {} unavailable: {e}", model.file_name());
+            skip_or_fail(format_args!("dlib model {} unavailable: {e}", model.file_name()));
             None
         }
     }
 }
 
 /// For tests of any crate: the anny data folder from the default store, installing it
-/// when needed; `None` (with a message on stderr) when it is absent and setup cannot run.
+/// when needed; `None` (after [`skip_or_fail`]) when it is absent and setup cannot run.
+#[track_caller]
 pub fn anny_data_or_skip() -> Option<PathBuf> {
     match AssetStore::open(None).and_then(|s| s.anny_data()) {
         Ok(p) => Some(p),
         Err(e) => {
-            eprintln!("skipping: anny data unavailable: {e}");
+            skip_or_fail(format_args!("anny data unavailable: {e}"));
             None
         }
     }
