@@ -11,6 +11,7 @@
 //!                      dlib_face_recognition_resnet_model_v1,shape_predictor_5_face_landmarks}.dat
 //! $HIFIHEAD_HOME/anny/data/{mpfb2,faceunits01,segmentation}/...   (the wheel's anny/data/ tree, in part)
 //! $HIFIHEAD_HOME/assets.json                                      (manifest = the `setup --json` document)
+//! $HIFIHEAD_HOME/models/                                          (built models: hifihead-builder's cache)
 //! ```
 //!
 //! Main types: [`AssetStore`] (a cache folder; [`AssetStore::ensure`] installs what is
@@ -348,10 +349,28 @@ impl AssetStore {
         })
     }
 
+    /// Where a dlib model lives (`$HIFIHEAD_HOME/dlib/<file>`), installed or not;
+    /// [`AssetStore::dlib_model`] installs it when missing.
+    pub fn dlib_model_path(&self, model: DlibModel) -> PathBuf {
+        self.home.join("dlib").join(model.file_name())
+    }
+
+    /// Where the anny data folder lives (`$HIFIHEAD_HOME/anny/data`), installed or not;
+    /// [`AssetStore::anny_data`] installs it when missing.
+    pub fn anny_data_path(&self) -> PathBuf {
+        self.home.join("anny").join("data")
+    }
+
+    /// The folder of built models (`$HIFIHEAD_HOME/models`, the default-model cache of
+    /// `hifihead-builder`), existing or not.
+    pub fn models_dir(&self) -> PathBuf {
+        self.home.join("models")
+    }
+
     /// Path of a dlib model; runs [`AssetStore::ensure`] first (saying so on stderr)
     /// when it is not installed.
     pub fn dlib_model(&self, model: DlibModel) -> Result<PathBuf> {
-        let path = self.home.join("dlib").join(model.file_name());
+        let path = self.dlib_model_path(model);
         if path.is_file() {
             return Ok(path);
         }
@@ -368,7 +387,7 @@ impl AssetStore {
     /// `faceunits01/`, `segmentation/`); runs [`AssetStore::ensure`] first (saying so on
     /// stderr) when it is not installed.
     pub fn anny_data(&self) -> Result<PathBuf> {
-        let data = self.home.join("anny").join("data");
+        let data = self.anny_data_path();
         let probe = data.join("mpfb2/3dobjs/base.obj");
         if probe.is_file() {
             return Ok(data);

@@ -14,7 +14,7 @@ use hifihead_face::descriptor::{FaceDescriptor, Threads, CHIP_SIZE, DESCRIPTOR_L
 fn model() -> FaceDescriptor {
     let path = hifihead_assets::AssetStore::open(None)
         .ok()
-        .map(|s| s.home().join("dlib/dlib_face_recognition_resnet_model_v1.dat"));
+        .map(|s| s.dlib_model_path(hifihead_assets::DlibModel::FaceRecognition));
     match path.filter(|p| p.exists()).map(FaceDescriptor::load) {
         Some(Ok(m)) => m,
         _ => {

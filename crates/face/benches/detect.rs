@@ -17,8 +17,8 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn model(name: &str) -> Option<PathBuf> {
-    let p = hifihead_assets::AssetStore::open(None).ok()?.home().join("dlib").join(name);
+fn model(which: hifihead_assets::DlibModel) -> Option<PathBuf> {
+    let p = hifihead_assets::AssetStore::open(None).ok()?.dlib_model_path(which);
     p.is_file().then_some(p)
 }
 
@@ -52,7 +52,7 @@ fn dlib_times() -> Option<serde_json::Value> {
 
 fn main() {
     let (Some(det_path), Some(sp_path), Some(img)) =
-        (model("mmod_human_face_detector.dat"), model("shape_predictor_68_face_landmarks.dat"), image())
+        (model(hifihead_assets::DlibModel::FaceDetector), model(hifihead_assets::DlibModel::Landmarks68), image())
     else {
         eprintln!("detect bench: dlib models or test image absent, skipping");
         return;

@@ -106,7 +106,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     let t = Instant::now();
     tracing::info!("demo: loading the model {}", inputs.model_path.display());
     let model = Arc::new(MorphableModel::load(inputs.model_path).map_err(|e| PipelineError::new("load model", e))?);
-    let anny = inputs.store.home().join("anny").join("data");
+    let anny = inputs.store.anny_data_path();
     let subject = hifihead_synth::Subject::default_random(model.clone(), Some(&anny), inputs.seed)
         .map_err(|e| PipelineError::new("synth", e))?;
     let capture_dir = dir.join("capture");
