@@ -121,11 +121,11 @@ fn setup_without_pip_fails_with_advice() {
 #[test]
 fn setup_json_shape_when_installed() {
     let store = hifihead_assets::AssetStore::open(None).unwrap();
-    if !store.is_installed() || !hifihead_morph::default_model::default_model_path(&store).exists() {
-        eprintln!(
-            "skipping: assets or default model not installed in {} (run `hifihead setup`)",
+    if !store.is_installed() || !hifihead_builder::default_model_path(&store).exists() {
+        hifihead_assets::skip_or_fail(format_args!(
+            "assets or default model not installed in {} (run `hifihead setup`)",
             store.home().display()
-        );
+        ));
         return;
     }
     let t = std::time::Instant::now();

@@ -3,8 +3,11 @@
 //! Morphable head models (DESIGN §5): the [`MorphableModel`] type that the fitting
 //! stage uses directly, its one-file format (safetensors tensors + JSON metadata,
 //! memory-mapped on load), a MAT-file v5 reader/writer ([`mat5`]), importers for
-//! the paper's HiFi3D MAT files and the Basel Face Model 2009 ([`import`]), and
-//! the construction code (PCA, augmentation, Algorithm 1, the default model).
+//! the paper's HiFi3D MAT files and the Basel Face Model 2009 ([`import`]), and PCA
+//! with the paper's Algorithm 1 as a library ([`pca`]). This crate is the model as
+//! data: it depends on `hifihead-core` only. The default-model builder (MakeHuman
+//! data, population, augmentation, landmark embedding, `model build --meshes`, the
+//! model cache) is the crate `hifihead-builder`, above `render` and `face`.
 //!
 //! Main types: [`MorphableModel`] (topology, mean, [`ShapeBasis`] with per-component
 //! σ, [`AlbedoModel`], [`LandmarkEmbedding`], [`RegionMasks`], [`Expression`]s,
@@ -26,6 +29,7 @@ pub mod file;
 pub mod import;
 pub mod mat5;
 pub mod model;
+pub mod pca;
 
 pub use error::{Mat5Error, MorphError, Result};
 pub use file::LoadOptions;
@@ -34,15 +38,3 @@ pub use model::{
     LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, SampleOptions, ShapeBasis, SurfacePoint, Topology,
     UvLabelMap, VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
 };
-
-// Default-model construction (morph-builder).
-pub mod albedo;
-pub mod augment;
-pub mod capacity;
-pub mod default_model;
-pub mod embedding;
-pub mod embedding_auto;
-pub mod makehuman;
-pub mod pca;
-pub mod population;
-pub mod subdivide;

@@ -11,7 +11,7 @@
 //! ```no_run
 //! use hifihead_pipeline::demo::{run_demo, DemoInputs};
 //! let store = hifihead_assets::AssetStore::open(None)?;
-//! let model = hifihead_morph::default_model::ensure_default_model(&store)?;
+//! let model = hifihead_builder::ensure_default_model(&store)?;
 //! let report = run_demo(&DemoInputs::new(&store, &model, "demo".as_ref()))?;
 //! println!("{}", report.text);
 //! # Ok::<(), Box<dyn std::error::Error>>(())

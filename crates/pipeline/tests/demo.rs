@@ -9,7 +9,7 @@ fn demo_runs_end_to_end_and_reports_measurements() {
         eprintln!("skipping: no asset home");
         return;
     };
-    let model = hifihead_morph::default_model::default_model_path(&store);
+    let model = hifihead_builder::default_model_path(&store);
     if !store.is_installed() || !model.is_file() {
         eprintln!("skipping: assets or default model not installed (run `hifihead setup`)");
         return;

@@ -144,7 +144,7 @@ fn model_path(given: Option<&PathBuf>, ctx: &Ctx) -> Result<PathBuf, CliError> {
         return Ok(p.clone());
     }
     let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
-    hifihead_morph::default_model::ensure_default_model(&store)
+    hifihead_builder::ensure_default_model(&store)
         .context("default model (run `hifihead setup`, or pass a model file)")
         .map_err(CliError::failure)
 }
@@ -170,7 +170,20 @@ fn info(a: &InfoArgs, ctx: &Ctx) -> CmdResult {
     let (path, model) = load(a.model.as_ref(), ctx)?;
     let mut json = model.info_json();
     json["path"] = path.display().to_string().into();
-    Ok(Outcome::new(json, format!("{}\n  file: {}", model.info_text().trim_end(), path.display())))
+    let mut text = format!("{}\n  file: {}", model.info_text().trim_end(), path.display());
+    // Built models carry the cache key of what built them (hifihead_builder::cache).
+    let key = model.metadata.get("cache_key").and_then(|k| k.as_str());
+    json["cache_key"] = key.into();
+    json["builder_version"] = model.metadata.get("builder_version").cloned().unwrap_or_default();
+    match key {
+        Some(k) => {
+            let current = hifihead_builder::current_default_key();
+            let note = if k == current.hex() { " (the current default model)" } else { "" };
+            text.push_str(&format!("\n  cache key: {k}{note}"));
+        }
+        None => text.push_str("\n  cache key: none (not built by the default-model cache)"),
+    }
+    Ok(Outcome::new(json, text))
 }
 
 fn parse_expression(s: &str) -> Result<(String, f32), CliError> {
@@ -253,13 +266,13 @@ fn import_bfm(a: &ImportBfmArgs, _ctx: &Ctx) -> CmdResult {
     saved(&model, &a.out, "model import-bfm")
 }
 
-// The arms below belong to the default-model builder (morph-builder): each calls
-// one library function of hifihead-morph.
+// The arms below belong to the default-model builder: each calls one library
+// function of hifihead-builder.
 
 fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
     let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
     let (path, model, cached) =
-        hifihead_morph::default_model::build_default_cached(&store, a.out.as_deref(), a.seed, a.quick)
+        hifihead_builder::build_default_cached(&store, a.out.as_deref(), a.seed, a.quick)
             .context("model build-default")
             .map_err(CliError::failure)?;
     let mut json = model.info_json();
@@ -270,7 +283,7 @@ fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
 }
 
 fn build(a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
-    let model = hifihead_morph::default_model::build_from_meshes(&a.meshes, a.augment, 0)
+    let model = hifihead_builder::build_from_meshes(&a.meshes, a.augment, 0)
         .context("model build")
         .map_err(CliError::usage)?;
     saved(&model, &a.out, "model build")
@@ -280,7 +293,7 @@ fn eval_capacity(a: &EvalCapacityArgs, ctx: &Ctx) -> CmdResult {
     let (path, model) = load(a.model.as_ref(), ctx)?;
     let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
     let anny = store.anny_data().context("model eval-capacity: anny assets").map_err(CliError::failure)?;
-    let r = hifihead_morph::capacity::run(&model, &anny, a.plot.as_deref())
+    let r = hifihead_builder::capacity::run(&model, &anny, a.plot.as_deref())
         .context("model eval-capacity")
         .map_err(CliError::failure)?;
     let mut json = serde_json::to_value(&r).context("model eval-capacity: JSON").map_err(CliError::failure)?;

@@ -47,7 +47,7 @@ fn model_path(args: &Args, ctx: &Ctx) -> Result<PathBuf, CliError> {
         return Ok(m.clone());
     }
     let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
-    let p = hifihead_morph::default_model::default_model_path(&store);
+    let p = hifihead_builder::default_model_path(&store);
     if p.is_file() {
         Ok(p)
     } else {
@@ -75,7 +75,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let subject = if args.subject == "random" {
         let mp = model_path(args, ctx)?;
         let model = Arc::new(hifihead_morph::MorphableModel::load(&mp).map_err(CliError::usage)?);
-        let anny = hifihead_assets::AssetStore::open(ctx.home.clone()).ok().map(|s| s.home().join("anny").join("data"));
+        let anny = hifihead_assets::AssetStore::open(ctx.home.clone()).ok().map(|s| s.anny_data_path());
         hifihead_synth::Subject::default_random(model, anny.as_deref(), args.seed).map_err(CliError::failure)?
     } else {
         load_mesh_subject(Path::new(&args.subject), args.seed)?

@@ -1,6 +1,6 @@
 //! Finds the default model's landmark embedding automatically and draws it.
 //!
-//! `cargo run --release -p hifihead-morph --example auto_embedding -- OUT_DIR [MODEL]`
+//! `cargo run --release -p hifihead-builder --example auto_embedding -- OUT_DIR [MODEL]`
 //! writes `OUT_DIR/embedding.png` (mean head, frontal and 30° yaw: green = detected,
 //! red = the model's current embedding; jaw candidate lines small cyan / orange),
 //! `OUT_DIR/detections.png` (one rendered view with the detector box and the 68
@@ -10,7 +10,7 @@
 use hifihead_assets::{AssetStore, DlibModel};
 use hifihead_core::{Camera, Image};
 use hifihead_face::{detect::FaceDetector, shape::ShapePredictor};
-use hifihead_morph::embedding_auto::{detect_embedding, face_pose, render_face, AutoEmbeddingOptions};
+use hifihead_builder::embedding_auto::{detect_embedding, face_pose, render_face, AutoEmbeddingOptions};
 use hifihead_morph::{LandmarkEmbedding, MorphableModel};
 
 fn disc(img: &mut Image<f32>, x: f64, y: f64, r: f64, c: [f32; 3]) {
@@ -80,7 +80,7 @@ fn main() {
     let path = args
         .get(2)
         .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| hifihead_morph::default_model::ensure_default_model(&store).unwrap());
+        .unwrap_or_else(|| hifihead_builder::ensure_default_model(&store).unwrap());
     let model = MorphableModel::load(&path).unwrap();
     let det = FaceDetector::open(store.dlib_model(DlibModel::FaceDetector).unwrap()).unwrap();
     let sp = ShapePredictor::open(store.dlib_model(DlibModel::Landmarks68).unwrap()).unwrap();

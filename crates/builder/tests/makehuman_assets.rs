@@ -1,7 +1,7 @@
 //! Tests on the real anny assets (skipped when they are not installed).
 #![allow(clippy::unwrap_used)]
 
-use hifihead_morph::makehuman::*;
+use hifihead_builder::makehuman::*;
 
 fn anny() -> Option<AnnyPaths> {
     if let Ok(p) = std::env::var("HIFIHEAD_ANNY_DATA") {

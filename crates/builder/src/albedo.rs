@@ -14,10 +14,12 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::default_model::{BuildOptions, HeadTemplate};
-use crate::model::region;
-use crate::pca::thin_svd_gram;
-use crate::{AlbedoModel, ColourEncoding, MorphError, RegionMasks, Result, ShapeBasis, UvLabelMap, VertexMask};
+use hifihead_morph::model::region;
+use hifihead_morph::pca::thin_svd_gram;
+use hifihead_morph::{AlbedoModel, ColourEncoding, RegionMasks, ShapeBasis, UvLabelMap, VertexMask};
+
+use crate::template::HeadTemplate;
+use crate::{BuildError, BuildOptions, Result};
 
 /// The 8 UV texture regions (§6.1), label order of the UV map.
 pub const TEXTURE_REGIONS: [&str; 8] =
@@ -49,7 +51,7 @@ impl SampleU8 for hifihead_core::Image<u8> {
 
 fn read_mask(tpl: &HeadTemplate, name: &str) -> Result<hifihead_core::Image<u8>> {
     let p = tpl.paths.texture_mask(name);
-    hifihead_core::io::read_gray8(&p).map_err(|e| MorphError::import(&p, e))
+    hifihead_core::io::read_gray8(&p).map_err(|source| BuildError::Image { path: p.clone(), source })
 }
 
 /// One atlas UV per fine vertex (any of its corners).
@@ -247,7 +249,7 @@ pub fn build_albedo(
     let vvals: Vec<[f32; 5]> = (0..n).map(|i| [face[i], nose[i], mouth[i], eyes[i], brows[i]]).collect();
     let texels = rasterise(tpl, size, mean, &vvals);
     if texels.is_empty() {
-        return Err(MorphError::Invalid("albedo: UV islands cover no texel".into()));
+        return Err(BuildError::Invalid("albedo: UV islands cover no texel".into()));
     }
     let lips_img = read_mask(tpl, "lips")?;
     let lids_img = read_mask(tpl, "eyelids")?;

@@ -10,9 +10,11 @@
 //! line of candidate vertices at the same height, from the frontal point back
 //! towards the ear, among which a fitter picks the silhouette for a pose.
 
-use crate::default_model::HeadTemplate;
-use crate::model::region;
-use crate::{LandmarkEmbedding, LandmarkProvenance, MorphError, RegionMasks, Result, SurfacePoint, LANDMARK_COUNT};
+use hifihead_morph::model::region;
+use hifihead_morph::{LandmarkEmbedding, LandmarkProvenance, RegionMasks, SurfacePoint, LANDMARK_COUNT};
+
+use crate::template::HeadTemplate;
+use crate::{BuildError, Result};
 
 fn rim(tpl: &HeadTemplate, label: &str, side: f32, mean: &[[f32; 3]]) -> Vec<u32> {
     // Fine quads come 4 per coarse quad, in order.
@@ -59,7 +61,7 @@ fn centre(v: &[u32], mean: &[[f32; 3]]) -> [f32; 3] {
 /// The hand-picked embedding (see the module doc).
 pub fn hand_picked(tpl: &HeadTemplate, mean: &[[f32; 3]], regions: &RegionMasks) -> Result<LandmarkEmbedding> {
     let n = mean.len();
-    let err = |what: &str| MorphError::Invalid(format!("landmark embedding: {what}"));
+    let err = |what: &str| BuildError::Invalid(format!("hand-picked landmark embedding: {what}"));
     let normals = hifihead_core::mesh::vertex_normals(mean, &tpl.subdivision.triangles());
     let get = |name: &str| regions.get(name).map(|m| m.weights.clone()).unwrap_or_else(|| vec![0.0; n]);
     let (face, nose) = (get(region::FACE), get(region::NOSE));
@@ -101,7 +103,9 @@ pub fn hand_picked(tpl: &HeadTemplate, mean: &[[f32; 3]], regions: &RegionMasks)
             SurfacePoint::vertex(by_angle(&mrim, mean, [mc[0], mc[1]], -1.0, 180.0 - a).ok_or_else(|| err("lips"))?);
     }
     // Outer lips 48–59 from the lips mask border (fall back to an offset ring).
-    let lips_img = hifihead_core::io::read_gray8(tpl.paths.texture_mask("lips")).map_err(|e| err(&e.to_string()))?;
+    let lips_path = tpl.paths.texture_mask("lips");
+    let lips_img =
+        hifihead_core::io::read_gray8(&lips_path).map_err(|source| BuildError::Image { path: lips_path, source })?;
     let mut vuv = vec![[0.0f64; 2]; n];
     for (q, t) in tpl.subdivision.quads.iter().zip(&tpl.subdivision.quad_uvs) {
         for i in 0..4 {

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use hifihead_morph::makehuman::{parse_base_obj, parse_label_yaml, parse_mirror, read_mirror, read_target};
+use hifihead_builder::makehuman::{parse_base_obj, parse_label_yaml, parse_mirror, read_mirror, read_target};
 use rand::{Rng, SeedableRng};
 
 fn bad_dir() -> std::path::PathBuf {
@@ -42,7 +42,7 @@ fn random_bytes_never_panic() {
     for _ in 0..2000 {
         let len = rng.gen_range(0..200);
         let s: String = (0..len).map(|_| alphabet[rng.gen_range(0..alphabet.len())] as char).collect();
-        let _ = hifihead_morph::makehuman::parse_target(&s, 50, p);
+        let _ = hifihead_builder::makehuman::parse_target(&s, 50, p);
         let _ = parse_mirror(&s, 10, p);
         let _ = parse_base_obj(&s, p);
         let _ = parse_label_yaml(&s, p);

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::path_err;
-use crate::Result;
+use hifihead_morph::Result;
 
 /// One polygon of the base mesh (quads in hm08; triangles are accepted).
 #[derive(Clone, Debug, PartialEq)]
@@ -117,6 +117,6 @@ pub fn parse_base_obj(text: &str, path: &Path) -> Result<BaseMesh> {
 
 /// Reads `base.obj`.
 pub fn read_base_obj(path: &Path) -> Result<BaseMesh> {
-    let text = std::fs::read_to_string(path).map_err(|e| crate::MorphError::io(path, e))?;
+    let text = std::fs::read_to_string(path).map_err(|e| hifihead_morph::MorphError::io(path, e))?;
     parse_base_obj(&text, path)
 }

@@ -28,7 +28,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::makehuman::{read_target, read_target_json, AnnyPaths};
-use crate::Result;
+use hifihead_morph::Result;
 
 /// Decimetres → metres.
 pub const DM_TO_M: f64 = 0.1;

@@ -10,12 +10,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let quick = args.iter().any(|a| a == "--quick");
     let seed =
         args.iter().position(|a| a == "--seed").and_then(|i| args.get(i + 1)).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let opts = if quick {
-        hifihead_morph::default_model::BuildOptions::quick(seed)
-    } else {
-        hifihead_morph::default_model::BuildOptions::full(seed)
-    };
-    let m = hifihead_morph::default_model::build_default_model(std::path::Path::new(&args[1]), &opts)?;
+    let opts = hifihead_builder::cache::preset(seed, quick);
+    let m = hifihead_builder::build_default_model(std::path::Path::new(&args[1]), &opts)?;
     m.save(std::path::Path::new(&args[2]))?;
     eprintln!(
         "vertices {} shape {} plain {}",

@@ -70,6 +70,6 @@ impl AnnyPaths {
     }
 }
 
-pub(crate) fn path_err(path: &Path, reason: impl std::fmt::Display) -> crate::MorphError {
-    crate::MorphError::import(path, reason)
+pub(crate) fn path_err(path: &Path, reason: impl std::fmt::Display) -> hifihead_morph::MorphError {
+    hifihead_morph::MorphError::import(path, reason)
 }

@@ -1,5 +1,7 @@
-//! Pictures of a built model, to look at (not a check): set `MORPH_LOOK_MODEL` to a
-//! model file and `MORPH_LOOK_OUT` to a folder; skipped otherwise.
+//! Pictures of a built model, to look at (not a check: there is nothing to assert):
+//! `cargo run -p hifihead-builder --example look -- MODEL OUT_DIR [ANNY_DATA]` writes
+//! contact sheets of samples, the plain basis, landmarks and expressions to OUT_DIR,
+//! and with ANNY_DATA also the capacity plot.
 #![allow(clippy::unwrap_used)]
 
 use hifihead_core::Image;
@@ -28,22 +30,22 @@ fn render(
     render_preview(&[PreviewMesh { mesh: &mesh, material: mat }], &cam, &pose, &opts).unwrap()
 }
 
-#[test]
-fn look_at_samples() {
-    let (Ok(path), Ok(out)) = (std::env::var("MORPH_LOOK_MODEL"), std::env::var("MORPH_LOOK_OUT")) else {
-        eprintln!("SKIP: set MORPH_LOOK_MODEL and MORPH_LOOK_OUT to render pictures");
-        return;
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let (Some(path), Some(out)) = (args.get(1), args.get(2)) else {
+        eprintln!("usage: look MODEL OUT_DIR [ANNY_DATA]");
+        std::process::exit(2);
     };
     let out = std::path::PathBuf::from(out);
-    if let Ok(anny) = std::env::var("HIFIHEAD_ANNY_DATA") {
-        let m = MorphableModel::load(std::path::Path::new(&path)).unwrap();
-        let r = hifihead_morph::capacity::eval_capacity(&m, std::path::Path::new(&anny), 40).unwrap();
+    if let Some(anny) = args.get(3) {
+        let m = MorphableModel::load(std::path::Path::new(path)).unwrap();
+        let r = hifihead_builder::capacity::eval_capacity(&m, std::path::Path::new(anny), 40).unwrap();
         eprintln!("{}", serde_json::to_string(&r).unwrap());
         std::fs::create_dir_all(&out).unwrap();
-        hifihead_core::io::write_srgb(out.join("capacity.png"), &hifihead_morph::capacity::plot(&r)).unwrap();
+        hifihead_core::io::write_srgb(out.join("capacity.png"), &hifihead_builder::capacity::plot(&r)).unwrap();
     }
     std::fs::create_dir_all(&out).unwrap();
-    let m = MorphableModel::load(std::path::Path::new(&path)).unwrap();
+    let m = MorphableModel::load(std::path::Path::new(path)).unwrap();
     let mean = m.mean.to_vec();
     let k = m.shape_components();
     // Mean (with albedo), ±2σ along the first 3 components, 4 random at 2σ scale... frontal and 60° yaw.

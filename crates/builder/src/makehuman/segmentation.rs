@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::path_err;
-use crate::Result;
+use hifihead_morph::Result;
 
 /// A UV label image and its colour → name table.
 #[derive(Clone, Debug)]
@@ -50,7 +50,7 @@ pub fn parse_label_yaml(text: &str, path: &Path) -> Result<Vec<(String, [u8; 3])
 
 /// Reads the label PNG and YAML.
 pub fn read_label_map(png: &Path, yaml: &Path) -> Result<LabelMap> {
-    let text = std::fs::read_to_string(yaml).map_err(|e| crate::MorphError::io(yaml, e))?;
+    let text = std::fs::read_to_string(yaml).map_err(|e| hifihead_morph::MorphError::io(yaml, e))?;
     let table = parse_label_yaml(&text, yaml)?;
     let img = hifihead_core::io::read_rgb8(png).map_err(|e| path_err(png, e))?;
     let (w, h) = img.dims();

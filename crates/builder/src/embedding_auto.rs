@@ -30,9 +30,10 @@ use hifihead_face::shape::ShapePredictor;
 use hifihead_render::{render, Albedo, Cull, Outputs, RenderOptions, Scene, View, NO_TRIANGLE};
 use rayon::prelude::*;
 
-use crate::model::{region, JAW_CONTOUR};
-use crate::{LandmarkEmbedding, LandmarkProvenance, MorphError, MorphableModel, SampleOptions, SurfacePoint};
-use crate::{Result, LANDMARK_COUNT};
+use hifihead_morph::model::{region, JAW_CONTOUR};
+use hifihead_morph::{LandmarkEmbedding, LandmarkProvenance, MorphableModel, SampleOptions, SurfacePoint, LANDMARK_COUNT};
+
+use crate::{BuildError, Result};
 
 /// The mouth landmarks (outer and inner lip contours).
 const MOUTH: std::ops::Range<usize> = 48..68;
@@ -214,14 +215,13 @@ pub fn render_face(
         background: [0.18, 0.2, 0.22],
         outputs: Outputs { barycentrics: true, ..Outputs::default() },
     };
-    let rerr = |e: hifihead_render::RenderError| MorphError::Invalid(format!("auto embedding: {e}"));
-    let mut frame = render(&scene, &view, &opts).map_err(rerr)?;
+    let mut frame = render(&scene, &view, &opts)?;
     // Eyeballs (accessories), moved with the identity's eye region; composited by depth.
     let (eye_pos, eye_tris, eye_alb) = eyeballs(model, shape);
     if !eye_tris.is_empty() {
         let scene = Scene { positions: &eye_pos, triangles: &eye_tris, albedo: Albedo::PerVertex(&eye_alb) };
         let o = RenderOptions { cull: Cull::None, outputs: Outputs::default(), ..opts };
-        let eyes = render(&scene, &view, &o).map_err(rerr)?;
+        let eyes = render(&scene, &view, &o)?;
         let (w, h) = frame.rgb.dims();
         for y in 0..h {
             for x in 0..w {
@@ -239,7 +239,7 @@ pub fn render_face(
     let image = hifihead_core::io::rgb8_from_linear(&frame.rgb);
     let barycentrics = frame
         .barycentrics
-        .ok_or_else(|| MorphError::Invalid("auto embedding: renderer gave no barycentrics".into()))?;
+        .ok_or_else(|| BuildError::Embedding("the renderer gave no barycentrics".into()))?;
     Ok(RenderedFace {
         image,
         triangle: frame.triangle,
@@ -446,7 +446,7 @@ pub fn detect_embedding(
     opts: &AutoEmbeddingOptions,
 ) -> Result<(LandmarkEmbedding, AutoEmbeddingReport)> {
     let t0 = std::time::Instant::now();
-    let err = |w: String| MorphError::Invalid(format!("auto embedding: {w}"));
+    let err = BuildError::Embedding;
     if predictor.num_parts() != LANDMARK_COUNT {
         return Err(err(format!("shape predictor has {} parts, need 68", predictor.num_parts())));
     }
@@ -486,14 +486,18 @@ pub fn detect_embedding(
             let best = if opts.projected_box {
                 None
             } else {
-                let dets = detector.detect(&r.image, opts.upsample).map_err(|e| err(e.to_string()))?;
+                let dets = detector
+                    .detect(&r.image, opts.upsample)
+                    .map_err(|source| BuildError::Face { what: "face detection", source: Box::new(source) })?;
                 dets.into_iter().max_by(|a, b| a.score.total_cmp(&b.score))
             };
             let (rect, detected, score) = match best {
                 Some(d) => (d.rect, true, Some(d.score)),
                 None => (fallback_box(model, shape, &cam, &pose), false, None),
             };
-            let mut pts = predictor.predict(&r.image, rect).map_err(|e| err(e.to_string()))?;
+            let mut pts = predictor
+                .predict(&r.image, rect)
+                .map_err(|source| BuildError::Face { what: "68-point prediction", source: Box::new(source) })?;
             for _ in 0..opts.refine_box {
                 let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
                 for p in &pts {
@@ -503,7 +507,9 @@ pub fn detect_embedding(
                     }
                 }
                 let b = [lo[0].round() as i64, lo[1].round() as i64, hi[0].round() as i64, hi[1].round() as i64];
-                pts = predictor.predict(&r.image, b).map_err(|e| err(e.to_string()))?;
+                pts = predictor
+                    .predict(&r.image, b)
+                    .map_err(|source| BuildError::Face { what: "68-point prediction", source: Box::new(source) })?;
             }
             let hits = pts
                 .iter()
@@ -556,7 +562,7 @@ pub fn detect_embedding(
         .collect();
     let reproj = |e: &LandmarkEmbedding, range: std::ops::Range<usize>| -> f32 {
         // A light model that only carries the embedding (landmark_points needs no more).
-        let src = crate::ModelSource::Imported { format: "landmarks only".into(), files: vec![] };
+        let src = hifihead_morph::ModelSource::Imported { format: "landmarks only".into(), files: vec![] };
         let mut m = MorphableModel::new("landmarks", src, Vec::new(), Vec::new());
         m.landmarks = e.clone();
         let (mut sum, mut n) = (0.0f64, 0usize);

@@ -5,7 +5,7 @@
 use std::collections::{HashMap, HashSet};
 
 use super::{BaseMesh, LabelMap};
-use crate::{MorphError, Result};
+use hifihead_morph::{MorphError, Result};
 
 /// Labels of the segmentation map that belong to the head.
 pub const HEAD_LABELS: [&str; 4] = ["head", "mouth_cavity", "eye_cavity.L", "eye_cavity.R"];

@@ -15,9 +15,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::default_model::HeadTemplate;
-use crate::model::region;
-use crate::{MorphError, MorphableModel, Result, ShapeBasis};
+use hifihead_morph::model::region;
+use hifihead_morph::{MorphableModel, ShapeBasis};
+
+use crate::template::HeadTemplate;
+use crate::{BuildError, Result};
 
 /// Numbers of bases evaluated.
 pub const DIMS: [usize; 14] = [1, 2, 5, 10, 20, 30, 50, 75, 100, 125, 150, 199, 250, 300];
@@ -137,13 +139,13 @@ fn curve(basis: &ShapeBasis, rows: &[usize], residuals: &[Vec<f64>], nv: usize, 
 pub fn eval_capacity(model: &MorphableModel, anny_root: &Path, held_out: usize) -> Result<CapacityReport> {
     let tpl = HeadTemplate::load(anny_root)?;
     if tpl.fine_count() != model.vertex_count() {
-        return Err(MorphError::Invalid(format!(
+        return Err(BuildError::Invalid(format!(
             "eval-capacity needs a model built from the MakeHuman assets ({} vertices), this one has {}",
             tpl.fine_count(),
             model.vertex_count()
         )));
     }
-    let plain = model.shape_plain.as_ref().ok_or_else(|| MorphError::Invalid("the model has no plain basis".into()))?;
+    let plain = model.shape_plain.as_ref().ok_or_else(|| BuildError::Invalid("the model has no plain basis".into()))?;
     let face = model.regions.vertices(region::FACE).unwrap_or_else(|| (0..model.vertex_count() as u32).collect());
     let rows: Vec<usize> = face.iter().flat_map(|&v| (0..3).map(move |a| 3 * v as usize + a)).collect();
     let seed = model.metadata.get("seed").and_then(|s| s.as_u64()).unwrap_or(0).wrapping_add(1_000_003);
@@ -346,7 +348,7 @@ pub fn run(model: &MorphableModel, anny_root: &Path, plot_path: Option<&Path>) -
     let r = eval_capacity(model, anny_root, 40)?;
     if let Some(p) = plot_path {
         hifihead_core::io::write_srgb(p, &plot(&r))
-            .map_err(|e| MorphError::Invalid(format!("{}: {e}", p.display())))?;
+            .map_err(|source| BuildError::Image { path: p.to_path_buf(), source })?;
     }
     Ok(r)
 }

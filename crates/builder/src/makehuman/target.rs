@@ -4,7 +4,7 @@ use std::io::Read;
 use std::path::Path;
 
 use super::path_err;
-use crate::Result;
+use hifihead_morph::Result;
 
 /// A sparse target: offsets (MakeHuman units) at some vertices of the base mesh.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -39,7 +39,7 @@ pub fn parse_target(text: &str, n_vertices: usize, path: &Path) -> Result<Target
 
 /// Reads a `.target` or `.target.gz` file (gzip detected by its magic bytes).
 pub fn read_target(path: &Path, n_vertices: usize) -> Result<Target> {
-    let bytes = std::fs::read(path).map_err(|e| crate::MorphError::io(path, e))?;
+    let bytes = std::fs::read(path).map_err(|e| hifihead_morph::MorphError::io(path, e))?;
     let text = if bytes.starts_with(&[0x1f, 0x8b]) {
         let mut s = String::new();
         flate2::read::GzDecoder::new(&bytes[..])
@@ -79,7 +79,7 @@ pub fn parse_mirror(text: &str, n_vertices: usize, path: &Path) -> Result<(Vec<u
 
 /// Reads `hm08.mirror`.
 pub fn read_mirror(path: &Path, n_vertices: usize) -> Result<(Vec<u32>, Vec<u8>)> {
-    let text = std::fs::read_to_string(path).map_err(|e| crate::MorphError::io(path, e))?;
+    let text = std::fs::read_to_string(path).map_err(|e| hifihead_morph::MorphError::io(path, e))?;
     parse_mirror(&text, n_vertices, path)
 }
 
@@ -98,7 +98,7 @@ pub struct TargetCategory {
 
 /// Reads the categories of the given families from `target.json`.
 pub fn read_target_json(path: &Path, families: &[&str]) -> Result<Vec<TargetCategory>> {
-    let text = std::fs::read_to_string(path).map_err(|e| crate::MorphError::io(path, e))?;
+    let text = std::fs::read_to_string(path).map_err(|e| hifihead_morph::MorphError::io(path, e))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| path_err(path, format!("bad JSON: {e}")))?;
     let mut out = Vec::new();
     for fam in families {

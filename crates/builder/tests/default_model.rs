@@ -1,0 +1,104 @@
+//! The default-model builder on the real anny assets (skipped locally when they are
+//! absent, failing under CI=true), and the golden hash that ties [`BUILDER_VERSION`]
+//! to the builder's output.
+#![allow(clippy::unwrap_used)]
+
+use hifihead_builder::{build_default_model, BuildOptions, BUILDER_VERSION};
+use sha2::Digest;
+
+/// sha256 of the saved bytes of `build_default_model(anny, &BuildOptions::quick(7))`
+/// with the pinned assets, one row per [`BUILDER_VERSION`], oldest first. Recorded on
+/// x86-64 with AVX-512 (the SIMD level picks the kernels of faer/gemm, so another
+/// level may round differently). When the builder's output changes, bump
+/// `BUILDER_VERSION` and append a row: never edit an old row.
+const QUICK_BUILD_SHA256: &[(u32, &str)] = &[(5, "GOLDEN")];
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn golden_rows_are_well_formed() {
+    assert!(QUICK_BUILD_SHA256.windows(2).all(|w| w[0].0 < w[1].0), "versions must increase row by row");
+    for (v, h) in QUICK_BUILD_SHA256 {
+        assert!(h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit()), "row {v}: {h} is not a sha256");
+    }
+    let (newest, _) = QUICK_BUILD_SHA256.last().unwrap();
+    assert_eq!(
+        *newest, BUILDER_VERSION,
+        "BUILDER_VERSION is {BUILDER_VERSION} but the newest golden row of QUICK_BUILD_SHA256 is for version \
+         {newest}: bump BUILDER_VERSION (crates/builder/src/default_model.rs) and append its golden row \
+         (crates/builder/tests/default_model.rs) together"
+    );
+}
+
+#[test]
+fn quick_build_is_valid_and_deterministic() {
+    let Some(a) = hifihead_assets::anny_data_or_skip() else { return };
+    let t = std::time::Instant::now();
+    let m = build_default_model(&a, &BuildOptions::quick(7)).unwrap();
+    eprintln!("quick build {:.1} s", t.elapsed().as_secs_f64());
+    m.validate().unwrap();
+    assert!(m.vertex_count() >= 15_000, "{}", m.vertex_count());
+    assert_eq!(m.expressions.len(), 52);
+    assert!(m.shape.components() > 5);
+    assert!(m.albedo.as_ref().unwrap().synthetic);
+    // Head-frame axes: the nose tip (landmark 30) is the front-most, at x = 0.
+    let tip = m.landmarks.points[30].eval(&m.mean);
+    assert!(tip[0].abs() < 1e-3 && tip[2] > 0.05, "{tip:?}");
+    let le = m.accessories.left_eye.unwrap();
+    assert!(le.centre[0] > 0.0 && (0.008..0.02).contains(&le.radius), "{le:?}");
+    // Head height is plausible in metres.
+    let ys: Vec<f32> = m.mean.iter().map(|p| p[1]).collect();
+    let h = ys.iter().copied().fold(f32::NEG_INFINITY, f32::max) - ys.iter().copied().fold(f32::INFINITY, f32::min);
+    assert!((0.2..0.45).contains(&h), "head height {h}");
+    eprintln!("{}", serde_json::to_string_pretty(&m.metadata).unwrap());
+    // Capacity curves: finite, non-increasing.
+    let r = hifihead_builder::capacity::eval_capacity(&m, &a, 6).unwrap();
+    let aug: Vec<f64> = r.augmented_mm.iter().flatten().copied().collect();
+    assert!(aug.len() >= 4 && aug.windows(2).all(|w| w[1] <= w[0] + 1e-9), "{aug:?}");
+    let img = hifihead_builder::capacity::plot(&r);
+    assert_eq!(img.dims(), (800, 500));
+    // `model build --meshes`: the same code path on registered meshes.
+    let dir = tempfile::tempdir().unwrap();
+    for seed in 0..4u64 {
+        let mesh = m.to_trimesh(&m.shape(&m.sample_coefficients(seed, 1.0)));
+        hifihead_export::write_mesh(dir.path().join(format!("s{seed}.ply")), &mesh).unwrap();
+    }
+    let params = hifihead_morph::pca::Algorithm1Params {
+        n: 20,
+        m: 3,
+        max_working: 20,
+        working_samples: 20,
+        max_outer: Some(2),
+        ..Default::default()
+    };
+    let scans = hifihead_builder::build_from_meshes_with(dir.path(), true, &params, Some(10)).unwrap();
+    assert_eq!(scans.vertex_count(), m.vertex_count());
+    assert!(scans.shape_components() >= 3 && scans.shape_plain.as_ref().unwrap().components() == 3);
+    assert!(scans.source.describe().contains("4 registered meshes"));
+    // Deterministic per seed: a second build writes the same bytes.
+    let tmp = tempfile::tempdir().unwrap();
+    m.save(&tmp.path().join("a.safetensors")).unwrap();
+    build_default_model(&a, &BuildOptions::quick(7)).unwrap().save(&tmp.path().join("b.safetensors")).unwrap();
+    let bytes = std::fs::read(tmp.path().join("a.safetensors")).unwrap();
+    assert!(bytes == std::fs::read(tmp.path().join("b.safetensors")).unwrap(), "two quick builds differ");
+    // The golden hash: cached default models are keyed by BUILDER_VERSION, so output
+    // that changes without a version bump would let a stale cached model through.
+    let sha = sha256_hex(&bytes);
+    let (version, golden) = QUICK_BUILD_SHA256.last().unwrap();
+    assert!(
+        sha == *golden && *version == BUILDER_VERSION,
+        "the quick build's bytes changed: sha256 {sha}, golden {golden} (row for BUILDER_VERSION {version}, \
+         the code says {BUILDER_VERSION}). The builder's output changed, so cached default models built by the \
+         old code would go stale: bump BUILDER_VERSION in crates/builder/src/default_model.rs to {next} and \
+         append ({next}, \"{sha}\") to QUICK_BUILD_SHA256 in crates/builder/tests/default_model.rs, together. \
+         (If the builder did not change, this machine's SIMD level may differ from the one the golden was \
+         recorded on: see the comment on QUICK_BUILD_SHA256.)",
+        next = BUILDER_VERSION.max(*version) + 1
+    );
+    if let Ok(dir) = std::env::var("MORPH_DUMP") {
+        std::fs::create_dir_all(&dir).unwrap();
+        m.save(&std::path::Path::new(&dir).join("quick.safetensors")).unwrap();
+    }
+}
