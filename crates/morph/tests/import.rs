@@ -257,7 +257,7 @@ fn topology_dir() -> Option<PathBuf> {
     if d.join("HIFI3D.obj").exists() {
         Some(d)
     } else {
-        eprintln!("SKIP: {} absent", d.display());
+        hifihead_assets::skip_or_fail(format_args!("{} absent", d.display()));
         None
     }
 }

@@ -272,7 +272,7 @@ fn bad_corpus_fails_cleanly() {
 fn reads_scipy_written_file() {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/scipy_fixture.mat");
     if !p.exists() {
-        eprintln!("SKIP: {} absent (run tools/make_mat_fixture.sh)", p.display());
+        hifihead_assets::skip_or_fail(format_args!("{} absent (run tools/make_mat_fixture.sh)", p.display()));
         return;
     }
     let f = MatFile::read(&p).unwrap();
