@@ -8,9 +8,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use hifihead_assets::{AssetStore, DlibModel};
+use hifihead_builder::embedding_auto::{detect_embedding, face_pose, render_face, AutoEmbeddingOptions};
 use hifihead_core::{Camera, Image};
 use hifihead_face::{detect::FaceDetector, shape::ShapePredictor};
-use hifihead_builder::embedding_auto::{detect_embedding, face_pose, render_face, AutoEmbeddingOptions};
 use hifihead_morph::{LandmarkEmbedding, MorphableModel};
 
 fn disc(img: &mut Image<f32>, x: f64, y: f64, r: f64, c: [f32; 3]) {

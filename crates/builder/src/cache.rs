@@ -112,7 +112,8 @@ pub fn cached_model_path(store: &AssetStore, seed: u64, quick: bool) -> PathBuf 
 /// Builds `opts` from the store's assets: the model, with the detected landmark
 /// embedding for full builds, and `cache_key` / `builder_version` in its metadata.
 pub fn build_keyed(store: &AssetStore, opts: &BuildOptions) -> Result<MorphableModel> {
-    let anny = store.anny_data().map_err(|source| BuildError::Assets { what: "default model", source: Box::new(source) })?;
+    let anny =
+        store.anny_data().map_err(|source| BuildError::Assets { what: "default model", source: Box::new(source) })?;
     let mut model = build_default_model(&anny, opts)?;
     if opts.detects_landmarks() {
         use_detected_landmarks(&mut model, store)?;
@@ -238,7 +239,9 @@ mod tests {
         for p in hifihead_assets::PACKAGES {
             assert!(text.contains(p.sha256), "{text} lacks the sha256 of {}", p.name);
         }
-        assert!(text.contains("landmarks = detected") && key_text(&preset(0, true)).contains("landmarks = hand-picked"));
+        assert!(
+            text.contains("landmarks = detected") && key_text(&preset(0, true)).contains("landmarks = hand-picked")
+        );
     }
 
     #[test]
@@ -260,7 +263,9 @@ mod tests {
         ] {
             assert!(is_stale_model_name(legacy), "{legacy} must be stale");
         }
-        for other in ["mine.safetensors", "default-v4.safetensors.tmp", "build-default-seedX-0123.safetensors", "notes.txt"] {
+        for other in
+            ["mine.safetensors", "default-v4.safetensors.tmp", "build-default-seedX-0123.safetensors", "notes.txt"]
+        {
             assert!(!is_stale_model_name(other), "{other} is not ours to remove");
         }
     }
@@ -273,7 +278,11 @@ mod tests {
         let models = store.models_dir();
         std::fs::create_dir_all(&models).unwrap();
         let keep = [file_name(0, false), file_name(7, true), "mine.safetensors".to_string()];
-        let gone = ["default-v1.safetensors", "default-v4.safetensors", "build-default-seed7-quick-00000000deadbeef.safetensors"];
+        let gone = [
+            "default-v1.safetensors",
+            "default-v4.safetensors",
+            "build-default-seed7-quick-00000000deadbeef.safetensors",
+        ];
         for n in keep.iter().map(String::as_str).chain(gone) {
             std::fs::write(models.join(n), b"x").unwrap();
         }

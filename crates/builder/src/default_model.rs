@@ -209,7 +209,11 @@ fn build_default_model_inner(anny_root: &Path, opts: &BuildOptions) -> Result<Mo
 /// Quick builds keep the hand-picked embedding.
 pub fn use_detected_landmarks(model: &mut MorphableModel, store: &hifihead_assets::AssetStore) -> Result<()> {
     use hifihead_assets::DlibModel;
-    let file = |m| store.dlib_model(m).map_err(|source| BuildError::Assets { what: "landmark embedding", source: Box::new(source) });
+    let file = |m| {
+        store
+            .dlib_model(m)
+            .map_err(|source| BuildError::Assets { what: "landmark embedding", source: Box::new(source) })
+    };
     let det = hifihead_face::detect::FaceDetector::open(file(DlibModel::FaceDetector)?)
         .map_err(|source| BuildError::Face { what: "opening the face detector", source: Box::new(source) })?;
     let sp = hifihead_face::shape::ShapePredictor::open(file(DlibModel::Landmarks68)?)

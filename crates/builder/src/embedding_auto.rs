@@ -31,7 +31,9 @@ use hifihead_render::{render, Albedo, Cull, Outputs, RenderOptions, Scene, View,
 use rayon::prelude::*;
 
 use hifihead_morph::model::{region, JAW_CONTOUR};
-use hifihead_morph::{LandmarkEmbedding, LandmarkProvenance, MorphableModel, SampleOptions, SurfacePoint, LANDMARK_COUNT};
+use hifihead_morph::{
+    LandmarkEmbedding, LandmarkProvenance, MorphableModel, SampleOptions, SurfacePoint, LANDMARK_COUNT,
+};
 
 use crate::{BuildError, Result};
 
@@ -237,9 +239,8 @@ pub fn render_face(
         }
     }
     let image = hifihead_core::io::rgb8_from_linear(&frame.rgb);
-    let barycentrics = frame
-        .barycentrics
-        .ok_or_else(|| BuildError::Embedding("the renderer gave no barycentrics".into()))?;
+    let barycentrics =
+        frame.barycentrics.ok_or_else(|| BuildError::Embedding("the renderer gave no barycentrics".into()))?;
     Ok(RenderedFace {
         image,
         triangle: frame.triangle,

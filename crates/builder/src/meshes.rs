@@ -139,11 +139,17 @@ pub fn build_from_meshes_with(
         .collect();
     files.sort();
     if files.len() < 2 {
-        return Err(BuildError::Meshes { path: dir.into(), reason: format!("need at least 2 meshes, found {}", files.len()) });
+        return Err(BuildError::Meshes {
+            path: dir.into(),
+            reason: format!("need at least 2 meshes, found {}", files.len()),
+        });
     }
     let mut meshes = Vec::new();
     for f in &files {
-        meshes.push(hifihead_export::read_mesh(f).map_err(|source| BuildError::Mesh { path: f.clone(), source: Box::new(source) })?);
+        meshes.push(
+            hifihead_export::read_mesh(f)
+                .map_err(|source| BuildError::Mesh { path: f.clone(), source: Box::new(source) })?,
+        );
     }
     let first = &meshes[0];
     for (m, f) in meshes.iter().zip(&files) {
@@ -151,7 +157,8 @@ pub fn build_from_meshes_with(
             return Err(BuildError::Meshes { path: f.clone(), reason: "topology differs from the first mesh".into() });
         }
     }
-    let (lo, hi) = first.bounds().ok_or_else(|| BuildError::Meshes { path: files[0].clone(), reason: "empty mesh".into() })?;
+    let (lo, hi) =
+        first.bounds().ok_or_else(|| BuildError::Meshes { path: files[0].clone(), reason: "empty mesh".into() })?;
     let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f32, f32::max) as f64;
     let unit = if extent > 50.0 {
         1e-3

@@ -8,7 +8,9 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use crate::augment::{soften_mask, ReplacementMasks};
-use crate::makehuman::{extract_head, pack_islands, read_base_obj, read_label_map, read_mirror, AnnyPaths, BaseMesh, CoarseHead};
+use crate::makehuman::{
+    extract_head, pack_islands, read_base_obj, read_label_map, read_mirror, AnnyPaths, BaseMesh, CoarseHead,
+};
 use crate::population::SourceGenerator;
 use crate::subdivide::{catmull_clark, Subdivision};
 use hifihead_morph::{Result, Topology};
@@ -28,7 +30,6 @@ pub const HELPERS: [(&str, &str); 6] = [
     ("helper-tongue", "tongue"),
     ("helper-hair", "scalp"),
 ];
-
 
 /// Everything derived from the assets that does not depend on the seed.
 #[derive(Debug)]

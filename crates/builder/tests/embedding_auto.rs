@@ -29,7 +29,10 @@ fn setup() -> Option<(MorphableModel, FaceDetector, ShapePredictor)> {
 
 /// Runs the embedding with `opts` and checks that it is sane; returns the model (with
 /// its shipped embedding), the fresh one and the report.
-fn check(opts: &AutoEmbeddingOptions, max_spread_mm: f32) -> Option<(MorphableModel, LandmarkEmbedding, AutoEmbeddingReport)> {
+fn check(
+    opts: &AutoEmbeddingOptions,
+    max_spread_mm: f32,
+) -> Option<(MorphableModel, LandmarkEmbedding, AutoEmbeddingReport)> {
     let (model, det, sp) = setup()?;
     let (emb, rep) = detect_embedding(&model, &det, &sp, opts).unwrap();
     eprintln!(
@@ -99,7 +102,11 @@ fn shipped_embedding_agrees_with_fresh_detections() {
     let t = std::time::Instant::now();
     let Some((model, _fresh, rep)) = check(&opts, 10.0) else { return };
     assert_eq!(rep.views.len(), 10);
-    assert_eq!(model.landmarks.provenance, LandmarkProvenance::DetectorVoted, "the shipped embedding is the detected one");
+    assert_eq!(
+        model.landmarks.provenance,
+        LandmarkProvenance::DetectorVoted,
+        "the shipped embedding is the detected one"
+    );
     // `distance_to_previous_mm`: fresh point to the model's current (shipped) point.
     let inner = &rep.distance_to_previous_mm[17..68];
     let mean = inner.iter().sum::<f32>() / inner.len() as f32;

@@ -2,8 +2,8 @@
 
 use std::sync::Arc;
 
-use hifihead_core::{Image, TriMesh};
 use hifihead_builder::HeadTemplate;
+use hifihead_core::{Image, TriMesh};
 use hifihead_morph::MorphableModel;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -96,11 +96,7 @@ impl Subject {
     /// population seed `2^32 + seed` — a different population from the one the model
     /// was built from — subdivided to the model's mesh, plus 8 out-of-span bumps and
     /// a random albedo as in [`Subject::random_from_model`].
-    pub fn source_identity(
-        model: Arc<MorphableModel>,
-        template: &HeadTemplate,
-        seed: u64,
-    ) -> Result<Subject> {
+    pub fn source_identity(model: Arc<MorphableModel>, template: &HeadTemplate, seed: u64) -> Result<Subject> {
         let (coarse, _) = template.identity((1u64 << 32) + seed, 0);
         let fine = template.subdivide_flat(&coarse);
         if fine.len() != 3 * model.vertex_count() {

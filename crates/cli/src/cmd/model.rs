@@ -271,10 +271,9 @@ fn import_bfm(a: &ImportBfmArgs, _ctx: &Ctx) -> CmdResult {
 
 fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
     let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
-    let (path, model, cached) =
-        hifihead_builder::build_default_cached(&store, a.out.as_deref(), a.seed, a.quick)
-            .context("model build-default")
-            .map_err(CliError::failure)?;
+    let (path, model, cached) = hifihead_builder::build_default_cached(&store, a.out.as_deref(), a.seed, a.quick)
+        .context("model build-default")
+        .map_err(CliError::failure)?;
     let mut json = model.info_json();
     json["out"] = path.display().to_string().into();
     json["cached"] = cached.into();
@@ -283,9 +282,8 @@ fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
 }
 
 fn build(a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
-    let model = hifihead_builder::build_from_meshes(&a.meshes, a.augment, 0)
-        .context("model build")
-        .map_err(CliError::usage)?;
+    let model =
+        hifihead_builder::build_from_meshes(&a.meshes, a.augment, 0).context("model build").map_err(CliError::usage)?;
     saved(&model, &a.out, "model build")
 }
 

@@ -54,7 +54,10 @@ pub fn ensure_all(ctx: &Ctx, force_model: bool, stage: &str) -> Result<Installed
         .with_context(|| format!("{stage}: removing stale default models"))
         .map_err(CliError::failure)?;
     for p in &removed {
-        eprintln!("hifihead setup: removed the stale default model {} (built by other code, assets or options)", p.display());
+        eprintln!(
+            "hifihead setup: removed the stale default model {} (built by other code, assets or options)",
+            p.display()
+        );
     }
     Ok(Installed { store, report, model_path, model_built, model_seconds, removed })
 }
