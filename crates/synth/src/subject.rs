@@ -2,7 +2,6 @@
 
 use std::sync::Arc;
 
-use hifihead_builder::HeadTemplate;
 use hifihead_core::{Image, TriMesh};
 use hifihead_morph::MorphableModel;
 use rand::{Rng, SeedableRng};
@@ -92,11 +91,15 @@ pub fn add_out_of_span_detail(
 
 impl Subject {
     /// A new identity from the default model's own source generator (MakeHuman macro
-    /// and face targets, [`HeadTemplate`]), drawn from
+    /// and face targets, `hifihead_builder::HeadTemplate`), drawn from
     /// population seed `2^32 + seed` — a different population from the one the model
     /// was built from — subdivided to the model's mesh, plus 8 out-of-span bumps and
     /// a random albedo as in [`Subject::random_from_model`].
-    pub fn source_identity(model: Arc<MorphableModel>, template: &HeadTemplate, seed: u64) -> Result<Subject> {
+    pub fn source_identity(
+        model: Arc<MorphableModel>,
+        template: &hifihead_builder::HeadTemplate,
+        seed: u64,
+    ) -> Result<Subject> {
         let (coarse, _) = template.identity((1u64 << 32) + seed, 0);
         let fine = template.subdivide_flat(&coarse);
         if fine.len() != 3 * model.vertex_count() {
@@ -149,7 +152,7 @@ impl Subject {
     ) -> Result<Subject> {
         let template = anny_data
             .filter(|d| d.join("mpfb2/3dobjs/base.obj").is_file() && model.source.kind() == "makehuman_synthetic")
-            .and_then(|d| HeadTemplate::load(d).ok());
+            .and_then(|d| hifihead_builder::HeadTemplate::load(d).ok());
         if let Some(s) = template.as_ref().and_then(|t| Subject::source_identity(model.clone(), t, seed).ok()) {
             return Ok(s);
         }
