@@ -36,7 +36,7 @@ fn check(
     let (model, det, sp) = setup()?;
     let (emb, rep) = detect_embedding(&model, &det, &sp, opts).unwrap();
     eprintln!(
-        "{} views ({} detected): spread {:.2} mm, to hand-picked {:.2} mm, reprojection {:.2} px (hand-picked {:.2}), {:.1} s",
+        "{} views ({} detected): spread {:.2} mm, to the model's embedding {:.2} mm, reprojection {:.2} px (model's {:.2}), {:.1} s",
         rep.views.len(),
         rep.detected_views,
         rep.mean_spread_mm,
@@ -45,9 +45,18 @@ fn check(
         rep.reprojection_px_previous,
         rep.seconds
     );
+    assert!(rep.detected_views * 2 >= rep.views.len(), "detector found too few faces");
+    assert_sane(&model, &emb);
+    assert!(rep.mean_spread_mm < max_spread_mm, "views disagree: {:.2} mm", rep.mean_spread_mm);
+    assert!(rep.reprojection_px_detected.is_finite());
+    assert_eq!(rep.summary_json()["views"], rep.views.len());
+    Some((model, emb, rep))
+}
+
+/// A detected 68-point embedding that makes sense on the model's (symmetric) mean head.
+fn assert_sane(model: &MorphableModel, emb: &LandmarkEmbedding) {
     assert_eq!(emb.provenance, LandmarkProvenance::DetectorVoted);
     assert_eq!(emb.points.len(), 68);
-    assert!(rep.detected_views * 2 >= rep.views.len(), "detector found too few faces");
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
     let p: Vec<[f32; 3]> = emb.points.iter().map(|s| s.eval(&mean)).collect();
     // Left/right symmetry on the (symmetric) mean head: iBUG mirror pairs.
@@ -78,21 +87,18 @@ fn check(
     for l in (0..17).filter(|&l| l != 8) {
         assert!(emb.jaw_candidates[l].len() >= 2, "jaw {l}: no candidate line");
     }
-    assert!(rep.mean_spread_mm < max_spread_mm, "views disagree: {:.2} mm", rep.mean_spread_mm);
-    assert!(rep.reprojection_px_detected.is_finite());
-    assert_eq!(rep.summary_json()["views"], rep.views.len());
-    Some((model, emb, rep))
 }
 
-/// The bounded form of the full check, for CI in the dev profile: 10 of the 90
-/// views (the mean head and one identity, the 5 yaws at pitch 0). The shipped
-/// embedding (90 views, voted) must agree with these fresh detections: the fresh
-/// points 17–67 within STATED_TOLERANCE_MM of the shipped ones on average and within
-/// 3× that each, and the shipped embedding must reproject onto the fresh detections
-/// about as well as the fresh embedding does (at most 1.5 px worse on average).
+/// The bounded form of the full check, for CI in the dev profile (about 6 s here):
+/// the shipped embedding (90 views, voted) passes the sanity checks, and agrees with
+/// fresh detections on 10 of the 90 views (the mean head and one identity, the 5 yaws
+/// at pitch 0): the fresh points 17–67 lie within STATED_TOLERANCE_MM (2 mm) of the
+/// shipped ones on average and within 3× that each (measured: 1.0 mm / 3.8 mm), and
+/// the shipped embedding reprojects onto the fresh detections about as well as the
+/// fresh embedding does (at most 1.5 px worse on average; measured: 0.35 px better).
 #[test]
 fn shipped_embedding_agrees_with_fresh_detections() {
-    const STATED_TOLERANCE_MM: f32 = 4.0;
+    const STATED_TOLERANCE_MM: f32 = 2.0;
     let opts = AutoEmbeddingOptions {
         yaws_deg: vec![-30.0, -15.0, 0.0, 15.0, 30.0],
         pitches_deg: vec![0.0],
