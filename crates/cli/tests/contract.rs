@@ -140,5 +140,7 @@ fn setup_json_shape_when_installed() {
     }
     assert_eq!(doc["fetched"], serde_json::json!([]));
     assert_eq!(doc["default_model"]["built"], false);
+    assert_eq!(doc["default_model"]["cache_key"], hifihead_builder::current_default_key().hex());
+    assert!(doc["default_model"]["removed"].is_array(), "{}", doc["default_model"]);
     assert!(secs < 1.0, "cached setup took {secs} s");
 }

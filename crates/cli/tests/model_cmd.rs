@@ -20,6 +20,34 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// `model info` prints the cache key of a built model, and says when it is the key
+/// of the current default model.
+#[test]
+fn info_prints_the_cache_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let home = dir.path().join("home");
+    let current = hifihead_builder::current_default_key();
+    let keyed = dir.path().join("keyed.safetensors");
+    let mut m = MorphableModel::toy();
+    m.metadata = serde_json::json!({"cache_key": current.hex(), "builder_version": hifihead_builder::BUILDER_VERSION});
+    m.save(&keyed).unwrap();
+    let plain = dir.path().join("plain.safetensors");
+    MorphableModel::toy().save(&plain).unwrap();
+
+    let o = hifihead(&["model", "info", s(&keyed)], &home);
+    assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains(&format!("cache key: {current} (the current default model)")), "{text}");
+    let j = json(&hifihead(&["model", "info", s(&keyed), "--json"], &home));
+    assert_eq!(j["cache_key"], current.hex());
+    assert_eq!(j["builder_version"], hifihead_builder::BUILDER_VERSION);
+
+    let o = hifihead(&["model", "info", s(&plain)], &home);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("cache key: none"), "{}", String::from_utf8_lossy(&o.stdout));
+    let j = json(&hifihead(&["model", "info", s(&plain), "--json"], &home));
+    assert!(j["cache_key"].is_null(), "{j}");
+}
+
 #[test]
 fn info_and_sample_on_a_model_file() {
     let dir = tempfile::tempdir().unwrap();
