@@ -29,6 +29,10 @@ pub enum CaptureError {
     /// An image/depth codec error from `hifihead-core` (it names the file itself).
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// A mesh of the ground truth (`gt/mesh.obj`) could not be read or written
+    /// (`hifihead-export` names the file itself).
+    #[error(transparent)]
+    Mesh(#[from] hifihead_export::ExportError),
 }
 
 /// Results of this crate.

@@ -14,6 +14,9 @@
 //! - **single RGB-D frame** (`.jpg` + `.npy` depth in metres + `.npy` 3×3 K, [`single`]);
 //! - **TrueDepth PNG folder** (`rgb_T.png` + 16-bit `depth_T.png` in 0.1 mm + `DepthMetadata.json`, [`single`]).
 //!
+//! Ground truth (`gt/` beside `capture.json`, synthetic captures only) is part of the
+//! format: [`gt::GroundTruthWriter`] writes it, [`gt::read_ground_truth`] reads it.
+//!
 //! Depth registration: when a format stores depth at another resolution than colour
 //! (Record3D: 256×192 depth for 1920×1440 colour), each colour pixel takes the depth
 //! sample whose pixel area contains it (nearest neighbour under the pixel-centre
@@ -36,6 +39,7 @@
 
 pub mod error;
 pub mod folder;
+pub mod gt;
 pub mod hifi3d;
 pub mod npy;
 pub mod r3d;

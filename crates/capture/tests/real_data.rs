@@ -1,4 +1,5 @@
-//! The readers against the real files in `../shared/data` (skipped when absent).
+//! The readers against the real files in `../shared/data` (skipped when absent;
+//! failing under `CI=true`, `hifihead_assets::skip_or_fail`).
 #![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
@@ -10,7 +11,7 @@ fn data(name: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("skipping: {} not present", p.display());
+        hifihead_assets::skip_or_fail(format_args!("{} not present", p.display()));
         None
     }
 }
