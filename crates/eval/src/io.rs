@@ -1,21 +1,21 @@
 //! Loading what `hifihead eval` compares: the ground truth of a synthetic capture
-//! (`gt/`, see `hifihead_synth::gt`) and a result (a build output folder holding
+//! (`gt/`, see `hifihead_capture::gt`) and a result (a build output folder holding
 //! `avatar.obj`, or a mesh file), plus the JSON document of `eval --json`.
 
 use std::path::{Path, PathBuf};
 
 use hifihead_core::Image;
 
+use crate::regions::{external_face_region, NOW_CROP_RADIUS_M};
 use crate::{EvalError, GeometryResult, GroundTruth, Prediction, Result};
 
-fn input(what: impl std::fmt::Display) -> EvalError {
-    EvalError::Input { what: what.to_string() }
-}
-
-/// The ground truth of a synthetic capture folder.
+/// The ground truth of a synthetic capture folder. Its face region is `gt/face_mask.json`
+/// when present (a model subject), else the NoW-like crop of the mesh (an external
+/// mesh, DESIGN §8).
 pub fn load_ground_truth(capture: &Path) -> Result<GroundTruth> {
-    let g = hifihead_synth::read_ground_truth(capture).map_err(input)?;
-    Ok(GroundTruth { mesh: g.mesh, face: g.face, landmarks: g.landmarks3d, albedo: g.albedo })
+    let g = hifihead_capture::gt::read_ground_truth(capture).map_err(EvalError::GroundTruth)?;
+    let face = g.face.unwrap_or_else(|| external_face_region(&g.mesh.positions, NOW_CROP_RADIUS_M));
+    Ok(GroundTruth { mesh: g.mesh, face, landmarks: g.landmarks3d, albedo: g.albedo })
 }
 
 /// The mesh file of a result: the path itself, or `avatar.obj` in a folder.
@@ -27,22 +27,28 @@ pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
                 return Ok(p);
             }
         }
-        return Err(input(format!("{}: no avatar.obj in this folder", result.display())));
+        return Err(EvalError::NoResult {
+            path: result.to_path_buf(),
+            reason: "no avatar.obj, avatar.glb, mesh.obj or gt/mesh.obj in this folder",
+        });
     }
     if result.is_file() {
         return Ok(result.to_path_buf());
     }
-    Err(input(format!("{}: no such file or folder", result.display())))
+    Err(EvalError::NoResult { path: result.to_path_buf(), reason: "no such file or folder" })
 }
 
 /// Loads a result: its mesh (OBJ, PLY, GLB, glTF) and, beside it, `albedo.png` when present.
 pub fn load_prediction(result: &Path) -> Result<Prediction> {
     let mp = result_mesh_path(result)?;
-    let mesh = hifihead_synth::gt::read_mesh(&mp).map_err(input)?;
+    let mesh = hifihead_capture::gt::read_mesh(&mp).map_err(EvalError::ResultMesh)?;
     let dir = mp.parent().unwrap_or(Path::new("."));
     let ap = dir.join("albedo.png");
-    let albedo: Option<Image<f32>> =
-        if ap.is_file() { Some(hifihead_core::io::read_rgb_linear(&ap).map_err(input)?) } else { None };
+    let albedo: Option<Image<f32>> = if ap.is_file() {
+        Some(hifihead_core::io::read_rgb_linear(&ap).map_err(EvalError::ResultAlbedo)?)
+    } else {
+        None
+    };
     Ok(Prediction { mesh, landmarks: None, albedo })
 }
 

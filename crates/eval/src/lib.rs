@@ -17,6 +17,12 @@
 //! ground truth. [`albedo_psnr`] compares albedo maps in one UV layout over the
 //! face region's texels.
 //!
+//! [`evaluate`] is the one evaluation routine of a result folder (or mesh file)
+//! against a capture's ground truth: geometry, albedo PSNR when both albedos exist in
+//! one UV layout, the heat-map, the `eval --json` document. `hifihead eval` and the
+//! demo both call it. The ground truth is read from the capture format
+//! (`hifihead_capture::gt`); this crate does not depend on the generator.
+//!
 //! ```
 //! use hifihead_core::TriMesh;
 //! use hifihead_eval::{evaluate_geometry, EvalOptions, GroundTruth, Prediction};
@@ -32,6 +38,9 @@ pub mod bvh;
 pub mod heatmap;
 pub mod io;
 pub mod regions;
+pub mod run;
+
+use std::path::PathBuf;
 
 use hifihead_core::{Image, TriMesh};
 use rayon::prelude::*;
@@ -40,12 +49,45 @@ use serde::Serialize;
 pub use align::{icp, umeyama, IcpOptions, Similarity};
 pub use bvh::MeshBvh;
 pub use regions::{define_regions, external_face_region, Regions};
+pub use run::{evaluate, EvalRequest, Evaluation};
 
-/// Errors of the evaluation.
+/// Errors of the evaluation, split by cause; lower-crate errors are kept as the source.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    #[error("eval: {what}")]
-    Input { what: String },
+    /// The ground truth (`gt/` of a capture) is missing or unreadable; the capture
+    /// error names the file.
+    #[error("eval: ground truth: {0}")]
+    GroundTruth(#[source] hifihead_capture::CaptureError),
+    /// The result to evaluate does not exist, or its folder holds no result mesh.
+    #[error("eval: {}: {reason}", path.display())]
+    NoResult { path: PathBuf, reason: &'static str },
+    /// The result mesh could not be read or is not a valid mesh (the error names the file).
+    #[error("eval: result mesh: {0}")]
+    ResultMesh(#[source] hifihead_capture::CaptureError),
+    /// The result's `albedo.png` could not be read.
+    #[error("eval: result albedo: {0}")]
+    ResultAlbedo(#[source] hifihead_core::CoreError),
+    /// The inputs were read but cannot be compared (an empty predicted mesh, a face
+    /// region of fewer than 3 vertices).
+    #[error("eval: cannot evaluate: {0}")]
+    Unusable(String),
+    /// Writing the heat-map failed.
+    #[error("eval: writing the heat-map: {0}")]
+    WriteHeatmap(#[source] hifihead_core::CoreError),
+}
+
+impl EvalError {
+    /// Whether an input is missing or unreadable (exit code 2 in the CLI) rather than
+    /// the evaluation failing on readable inputs (exit 1).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            EvalError::GroundTruth(_)
+                | EvalError::NoResult { .. }
+                | EvalError::ResultMesh(_)
+                | EvalError::ResultAlbedo(_)
+        )
+    }
 }
 
 pub type Result<T, E = EvalError> = std::result::Result<T, E>;
@@ -149,12 +191,12 @@ fn to_f64(p: [f32; 3]) -> [f64; 3] {
 /// Runs the NoW-style protocol (crate doc).
 pub fn evaluate_geometry(gt: &GroundTruth, pred: &Prediction, opts: &EvalOptions) -> Result<GeometryResult> {
     if pred.mesh.triangles.is_empty() || pred.mesh.positions.is_empty() {
-        return Err(EvalError::Input { what: "the predicted mesh has no triangles".into() });
+        return Err(EvalError::Unusable("the predicted mesh has no triangles".into()));
     }
     let nv = gt.mesh.positions.len();
     let face: Vec<u32> = gt.face.iter().copied().filter(|&v| (v as usize) < nv).collect();
     if face.len() < 3 {
-        return Err(EvalError::Input { what: format!("the ground-truth face region has {} vertices", face.len()) });
+        return Err(EvalError::Unusable(format!("the ground-truth face region has {} vertices", face.len())));
     }
     let bvh = MeshBvh::new(&pred.mesh.positions, &pred.mesh.triangles);
     let mut alignment = vec![];

@@ -1,10 +1,13 @@
 //! Face regions on the ground-truth geometry.
 //!
-//! **Face crop of an external mesh** (NoW-like): the vertices within 95 mm of the nose
-//! tip and in front of the ears. The nose tip is the most +Z vertex (head frame: +Z
-//! out of the face) among those within ±4 cm of the mesh's x-centre; the ear plane is
-//! the mean z of the 1 % of vertices with the largest |x − x_centre| (the widest part
-//! of a head is at the ears); "in front" means z above it.
+//! **Face crop of an external mesh** (NoW-like, DESIGN §8; [`external_face_region`]):
+//! the face region of a ground truth whose `gt/` has no face mask. The vertices within
+//! 95 mm ([`NOW_CROP_RADIUS_M`]) of the nose tip and in front of the ears. The nose tip
+//! is the most +Z vertex (head frame: +Z out of the face) among those within ±4 cm of
+//! the mesh's x-centre; the ear plane is the mean z of the 5 % of vertices within
+//! ±4 cm of the tip's height with the largest |x − x_centre| (the widest part of a head
+//! at that height is at the ears; a bust's shoulders are lower); "in front" means z
+//! above it.
 //!
 //! **REALY-style regions** (nose, mouth, forehead, cheek), defined in a face frame
 //! centred on the nose tip. With 68 iBUG landmarks (0-based, `L[i]`) the frame's x
@@ -50,7 +53,59 @@ fn cross(a: V3, b: V3) -> V3 {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
-pub use hifihead_synth::crop::{external_face_region, nose_tip};
+/// Radius of the NoW-like crop around the nose tip (DESIGN §8).
+pub const NOW_CROP_RADIUS_M: f64 = 0.095;
+
+/// The nose tip of a head mesh in the head frame (module doc).
+pub fn nose_tip(positions: &[[f32; 3]]) -> Option<V3> {
+    if positions.is_empty() {
+        return None;
+    }
+    let (lo, hi) = positions.iter().fold(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]), |(mut lo, mut hi), p| {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a] as f64);
+            hi[a] = hi[a].max(p[a] as f64);
+        }
+        (lo, hi)
+    });
+    let xc = 0.5 * (lo[0] + hi[0]);
+    positions
+        .iter()
+        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+        .filter(|p| (p[0] - xc).abs() < 0.04)
+        .max_by(|a, b| a[2].total_cmp(&b[2]))
+}
+
+/// The NoW-like face crop of an external mesh (module doc): indices within
+/// `radius_m` ([`NOW_CROP_RADIUS_M`]) of the nose tip and in front of the ear plane.
+pub fn external_face_region(positions: &[[f32; 3]], radius_m: f64) -> Vec<u32> {
+    let Some(tip) = nose_tip(positions) else { return vec![] };
+    let (lo, hi) = positions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0] as f64), hi.max(p[0] as f64)));
+    let xc = 0.5 * (lo + hi);
+    // The ears: the widest vertices near the nose's height (a bust's shoulders are lower).
+    let mut by_width: Vec<(f64, f64)> = positions
+        .iter()
+        .filter(|p| (p[1] as f64 - tip[1]).abs() < 0.04)
+        .map(|p| ((p[0] as f64 - xc).abs(), p[2] as f64))
+        .collect();
+    if by_width.is_empty() {
+        return vec![];
+    }
+    by_width.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let k = (by_width.len() / 20).max(1);
+    let ear_z = by_width[..k].iter().map(|v| v.1).sum::<f64>() / k as f64;
+    positions
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| {
+            let q = [p[0] as f64, p[1] as f64, p[2] as f64];
+            norm(sub(q, tip)) <= radius_m && q[2] > ear_z
+        })
+        .map(|(i, _)| i as u32)
+        .collect()
+}
 
 /// The four regions (module doc), restricted to `face` (vertex indices).
 pub fn define_regions(positions: &[[f32; 3]], face: &[u32], landmarks: Option<&[V3]>) -> Regions {
@@ -138,4 +193,55 @@ pub fn define_regions(positions: &[[f32; 3]], face: &[u32], landmarks: Option<&[
         }
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An ellipsoidal "head" (half-axes 75 × 110 × 95 mm) with a nose bump at +Z.
+    fn head() -> Vec<[f32; 3]> {
+        let mut p = vec![];
+        for j in 1..40 {
+            let th = std::f32::consts::PI * j as f32 / 40.0;
+            for i in 0..80 {
+                let ph = std::f32::consts::TAU * i as f32 / 80.0;
+                let (x, y, z) = (0.075 * th.sin() * ph.sin(), 0.11 * th.cos(), 0.095 * th.sin() * ph.cos());
+                let bump = 0.02 * (-(x * x + y * y) / (2.0 * 0.012f32.powi(2))).exp();
+                p.push([x, y, z + bump]);
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn crop_keeps_the_front_near_the_nose() {
+        let p = head();
+        let tip = nose_tip(&p).unwrap();
+        assert!(tip[2] > 0.11 && tip[0].abs() < 0.005 && tip[1].abs() < 0.01, "{tip:?}");
+        let face = external_face_region(&p, NOW_CROP_RADIUS_M);
+        assert!(!face.is_empty() && face.len() < p.len() / 2, "{} of {}", face.len(), p.len());
+        for &v in &face {
+            let q = p[v as usize];
+            let d = norm(sub([q[0] as f64, q[1] as f64, q[2] as f64], tip));
+            assert!(d <= NOW_CROP_RADIUS_M && q[2] > -0.01, "vertex {v} at {q:?}");
+        }
+        // The cheeks are in (the back of the head is out, checked above).
+        assert!(face.iter().any(|&v| p[v as usize][0].abs() > 0.04));
+        assert!(external_face_region(&[], NOW_CROP_RADIUS_M).is_empty());
+    }
+
+    #[test]
+    fn regions_without_landmarks_are_disjoint_and_inside_the_face() {
+        let p = head();
+        let face = external_face_region(&p, NOW_CROP_RADIUS_M);
+        let r = define_regions(&p, &face, None);
+        let all: Vec<u32> = [&r.nose, &r.mouth, &r.forehead, &r.cheek].into_iter().flatten().copied().collect();
+        assert!(!r.nose.is_empty() && !r.cheek.is_empty(), "{r:?}");
+        let mut sorted = all.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), all.len(), "a vertex in two regions");
+        assert!(all.iter().all(|v| face.contains(v)));
+    }
 }

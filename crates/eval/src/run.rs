@@ -1,0 +1,102 @@
+//! The one evaluation routine: a result against a capture's ground truth, as
+//! `hifihead eval` runs it and the demo reports it.
+
+use std::path::{Path, PathBuf};
+
+use crate::{
+    albedo_psnr, evaluate_geometry, face_uv_mask, heatmap, io, same_uv_layout, EvalError, EvalOptions, GeometryResult,
+    GroundTruth, Result,
+};
+
+/// What to evaluate.
+#[derive(Clone, Debug)]
+pub struct EvalRequest {
+    /// A result folder (holding `avatar.obj`, optionally `albedo.png`) or a mesh file.
+    pub result: PathBuf,
+    /// The capture whose `gt/` is the ground truth.
+    pub ground_truth: PathBuf,
+    /// Where to write the heat-map PNG; `None`: [`default_heatmap_path`].
+    pub heatmap: Option<PathBuf>,
+    /// Colour scale of the heat-map: red at this error (mm).
+    pub heatmap_max_mm: f64,
+    /// Side of the heat-map in pixels.
+    pub heatmap_size: usize,
+    pub options: EvalOptions,
+}
+
+impl EvalRequest {
+    /// The defaults of `hifihead eval`: heat-map beside the result, red at 3 mm, 512².
+    pub fn new(result: impl Into<PathBuf>, ground_truth: impl Into<PathBuf>) -> Self {
+        EvalRequest {
+            result: result.into(),
+            ground_truth: ground_truth.into(),
+            heatmap: None,
+            heatmap_max_mm: 3.0,
+            heatmap_size: 512,
+            options: EvalOptions::default(),
+        }
+    }
+}
+
+/// What [`evaluate`] measured and wrote.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    pub ground_truth: GroundTruth,
+    pub geometry: GeometryResult,
+    /// Albedo PSNR (dB) over the face region's texels, when both sides have an albedo
+    /// map in one UV layout.
+    pub albedo_psnr_db: Option<f64>,
+    /// The heat-map written.
+    pub heatmap: PathBuf,
+    /// The `eval --json` document ([`io::report_json`]).
+    pub json: serde_json::Value,
+    /// A summary for people.
+    pub text: String,
+}
+
+/// `eval_heatmap.png` in a result folder, or `<stem>_eval_heatmap.png` beside a mesh file.
+pub fn default_heatmap_path(result: &Path) -> PathBuf {
+    if result.is_dir() {
+        return result.join("eval_heatmap.png");
+    }
+    let stem = result.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    result.with_file_name(format!("{stem}_eval_heatmap.png"))
+}
+
+/// Loads the ground truth and the result, runs the NoW-style geometry protocol and the
+/// albedo PSNR, writes the heat-map and builds the report.
+pub fn evaluate(req: &EvalRequest) -> Result<Evaluation> {
+    let gt = io::load_ground_truth(&req.ground_truth)?;
+    let pred = io::load_prediction(&req.result)?;
+    let geo = evaluate_geometry(&gt, &pred, &req.options)?;
+    let psnr = match (&gt.albedo, &pred.albedo) {
+        (Some(a), Some(b)) if same_uv_layout(&gt.mesh, &pred.mesh) => {
+            let mask = face_uv_mask(&gt.mesh, &gt.face, a.width(), a.height());
+            albedo_psnr(a, b, &mask)
+        }
+        _ => None,
+    };
+    let heat_path = req.heatmap.clone().unwrap_or_else(|| default_heatmap_path(&req.result));
+    let img = heatmap::render_heatmap(&gt.mesh, &geo.errors_mm, req.heatmap_max_mm, req.heatmap_size.max(16));
+    hifihead_core::io::write_srgb(&heat_path, &img).map_err(EvalError::WriteHeatmap)?;
+    let json = io::report_json(&geo, psnr, Some(&heat_path));
+    let r = &geo.report;
+    let mut text = format!(
+        "geometry: mean {:.3} mm, median {:.3} mm, std {:.3} mm over {} points ({})\n  nose {:.3}  mouth {:.3}  forehead {:.3}  cheek {:.3} mm",
+        r.mean_mm,
+        r.median_mm,
+        r.std_mm,
+        r.points,
+        r.alignment,
+        r.regions.nose,
+        r.regions.mouth,
+        r.regions.forehead,
+        r.regions.cheek
+    );
+    match psnr {
+        Some(p) => text.push_str(&format!("\nalbedo: PSNR {p:.2} dB over the face region")),
+        None => text.push_str("\nalbedo: not compared (no albedo map on both sides in one UV layout)"),
+    }
+    text.push_str(&format!("\nheat-map: {}", heat_path.display()));
+    Ok(Evaluation { ground_truth: gt, geometry: geo, albedo_psnr_db: psnr, heatmap: heat_path, json, text })
+}
