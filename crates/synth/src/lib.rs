@@ -2,7 +2,8 @@
 //!
 //! [`synthesize`] renders a [`Subject`] (a random identity of a morphable model with
 //! out-of-span detail, or any mesh) along a head-turn trajectory and writes a
-//! canonical capture folder (`hifihead-capture`) plus `gt/` ([`gt`]).
+//! canonical capture folder with its ground truth `gt/` (both written through
+//! `hifihead-capture`: [`hifihead_capture::gt`]).
 //!
 //! ## What a frame goes through
 //! 1. **Pose** ([`trajectory`]): front → left (+40° yaw, nose to the subject's left)
@@ -31,17 +32,15 @@
 //! Every random draw comes from a `ChaCha8Rng` seeded by (seed, frame): frames are
 //! rendered in parallel and the files are byte-identical for the same seed.
 
-pub mod crop;
-pub mod gt;
 pub mod preview;
 pub mod sensor;
 pub mod subject;
-pub mod toy;
 pub mod trajectory;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use hifihead_capture::gt::{FrameTruth, GroundTruthWriter};
 use hifihead_capture::CaptureWriter;
 use hifihead_core::{Camera, DepthMap, Image, Pose};
 use hifihead_render::{render, Albedo, Outputs, RenderOptions, Scene, View};
@@ -50,20 +49,61 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-pub use gt::{read_ground_truth, FrameTruth, GroundTruthFiles};
-pub use subject::{Subject, SubjectAlbedo};
+pub use subject::{read_subject, Subject, SubjectAlbedo};
 
-/// Errors of the generator.
+/// Errors of the generator, split by cause; lower-crate errors are kept as the source.
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
-    #[error("synth: bad input: {0}")]
-    Input(String),
+    /// [`SynthOptions`] out of range (frames, resolution).
+    #[error("synth: invalid options: {0}")]
+    InvalidOptions(String),
+    /// A subject that cannot be rendered (no vertices, no nose tip, a model that does
+    /// not match its source generator).
+    #[error("synth: invalid subject: {0}")]
+    InvalidSubject(String),
+    /// The subject mesh file could not be read (the export error names the file).
+    #[error("synth: reading the subject mesh: {0}")]
+    ReadMesh(#[from] hifihead_export::ExportError),
+    /// The subject mesh was read but is not a valid mesh (indices, values).
+    #[error("synth: {}: invalid subject mesh: {source}", path.display())]
+    InvalidMesh {
+        path: PathBuf,
+        #[source]
+        source: hifihead_core::CoreError,
+    },
+    /// The model's albedo basis does not make an image of its stated size.
+    #[error("synth: the model's albedo: {0}")]
+    ModelAlbedo(#[source] hifihead_core::CoreError),
+    /// The renderer refused the scene.
     #[error("synth: {0}")]
-    Io(String),
-    #[error("synth: render: {0}")]
-    Render(String),
-    #[error(transparent)]
+    Render(#[from] hifihead_render::RenderError),
+    /// The renderer returned no normal buffer although one was asked for.
+    #[error("synth: render: the renderer returned no normal buffer")]
+    NoNormals,
+    /// Writing the capture or its ground truth failed (the error names the file).
+    #[error("synth: writing the capture: {0}")]
     Capture(#[from] hifihead_capture::CaptureError),
+    /// Writing another output file (the contact sheet) failed.
+    #[error("synth: writing {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: hifihead_core::CoreError,
+    },
+}
+
+impl SynthError {
+    /// Whether the caller's input is at fault (bad options or an unreadable or
+    /// unusable subject: exit code 2 in the CLI) rather than the processing (exit 1).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            SynthError::InvalidOptions(_)
+                | SynthError::InvalidSubject(_)
+                | SynthError::ReadMesh(_)
+                | SynthError::InvalidMesh { .. }
+        )
+    }
 }
 
 pub type Result<T, E = SynthError> = std::result::Result<T, E>;
@@ -209,16 +249,22 @@ fn plan_events(seed: u64, n: usize, can_blink: bool, can_open: bool) -> Events {
 pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<SynthReport> {
     let t0 = Instant::now();
     if opts.frames == 0 || opts.frames > hifihead_capture::MAX_FRAMES {
-        return Err(SynthError::Input(format!("frames must be 1..=10000, got {}", opts.frames)));
+        return Err(SynthError::InvalidOptions(format!(
+            "frames must be 1..={}, got {}",
+            hifihead_capture::MAX_FRAMES,
+            opts.frames
+        )));
     }
     if opts.width < 16 || opts.height < 16 || opts.width > 8192 || opts.height > 8192 {
-        return Err(SynthError::Input(format!("resolution {}×{} out of range", opts.width, opts.height)));
+        return Err(SynthError::InvalidOptions(format!(
+            "resolution {}×{} out of range (16..=8192 per side)",
+            opts.width, opts.height
+        )));
     }
     let cam = default_camera(opts.width, opts.height);
     let look = capture_look(opts.seed, opts.lighting);
     let writer = CaptureWriter::create(dir, cam, 0.001, Some(look.jpeg_quality))?;
-    let gtdir = dir.join("gt");
-    std::fs::create_dir_all(&gtdir).map_err(|e| SynthError::Io(format!("{}: {e}", gtdir.display())))?;
+    let gt = GroundTruthWriter::create(dir)?;
     let model = subject.model.as_deref();
     let ex = |name: &str| model.and_then(|m| m.expression_index(name));
     let (blink_l, blink_r, jaw) = (ex("eyeBlinkLeft"), ex("eyeBlinkRight"), ex("jawOpen"));
@@ -267,7 +313,7 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
                 cull: hifihead_render::Cull::None,
                 ..Default::default()
             };
-            let mut frame = render(&scene, &view, &ropts).map_err(|e| SynthError::Render(e.to_string()))?;
+            let mut frame = render(&scene, &view, &ropts)?;
             // Shoulders: a clothed ellipsoid below the head that does not turn with it.
             let neck = pose.transform_point(pivot);
             let body_pose = Pose::from_translation([neck[0], neck[1] + 0.25, neck[2] + 0.08]);
@@ -275,10 +321,10 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
                 Scene { positions: &torso.positions, triangles: &torso.triangles, albedo: Albedo::Uniform(look.cloth) };
             let body_view = View { camera: cam, camera_from_head: body_pose, sh };
             if !subject.has_body {
-                let body = render(&body_scene, &body_view, &ropts).map_err(|e| SynthError::Render(e.to_string()))?;
+                let body = render(&body_scene, &body_view, &ropts)?;
                 composite(&mut frame, &body);
             }
-            let normal = frame.normal.as_ref().ok_or_else(|| SynthError::Render("no normals".into()))?;
+            let normal = frame.normal.as_ref().ok_or(SynthError::NoNormals)?;
             let (rgb, depth) =
                 sensor::make_frame(&cam, &frame.rgb, &frame.depth, normal, &look, &events, i, n, &mut rng);
             let entry = writer.write_frame(i, &rgb, &depth, i as f64 / 30.0)?;
@@ -323,11 +369,13 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
         truths.push(t);
     }
     // Ground truth.
-    gt::write_obj(&gtdir.join("mesh.obj"), &subject.mesh)?;
+    gt.write_mesh(&subject.mesh)?;
     if let SubjectAlbedo::Texture(t) = &subject.albedo {
-        hifihead_core::io::write_srgb(gtdir.join("albedo.png"), t).map_err(|e| SynthError::Io(e.to_string()))?;
+        gt.write_albedo(t)?;
     }
-    gt::write_json(&gtdir.join("face_mask.json"), &gt::FaceMask { vertices: subject.face.clone() })?;
+    if let Some(face) = &subject.face {
+        gt.write_face_mask(face)?;
+    }
     let lm3d: Option<Vec<[f64; 3]>> = model.filter(|m| m.landmarks.points.len() >= 68).map(|m| {
         m.landmark_points(&subject.mesh.positions, None)
             .iter()
@@ -337,8 +385,8 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
             })
             .collect()
     });
-    gt::write_json(&gtdir.join("landmarks3d.json"), &lm3d)?;
-    gt::write_json(&gtdir.join("frames.json"), &truths)?;
+    gt.write_landmarks3d(lm3d.as_deref())?;
+    gt.write_frames(&truths)?;
     let mut notes = subject.notes.clone();
     notes.push(
         "depth noise: sigma_z = 0.0012 + 0.0019 (z - 0.4)^2 + 0.0001/sqrt(z) theta^2/(pi/2 - theta)^2 m (Nguyen et al. 2012); 1 mm quantisation"
@@ -355,7 +403,7 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
         "lighting": opts.lighting,
         "notes": notes,
     });
-    gt::write_json(&gtdir.join("subject.json"), &subject_json)?;
+    gt.write_subject(&subject_json)?;
     let preview = if opts.preview {
         let p = dir.join("preview.png");
         preview::contact_sheet(&p, &thumbs, &truths)?;

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use hifihead_core::{DepthMap, Image};
 
-use crate::gt::FrameTruth;
+use hifihead_capture::gt::FrameTruth;
+
 use crate::{Result, SynthError};
 
 /// The frames a contact sheet shows for a capture of `n` frames.
@@ -80,5 +81,5 @@ pub fn contact_sheet(path: &Path, thumbs: &[(usize, (Image<u8>, DepthMap))], tru
             }
         }
     }
-    hifihead_core::io::write_u8(path, &sheet).map_err(|e| SynthError::Io(e.to_string()))
+    hifihead_core::io::write_u8(path, &sheet).map_err(|source| SynthError::Write { path: path.to_path_buf(), source })
 }

@@ -25,8 +25,11 @@ pub struct Subject {
     pub kind: String,
     pub mesh: TriMesh,
     pub albedo: SubjectAlbedo,
-    /// Vertex indices of the face region (the model's face mask, or the NoW-like crop).
-    pub face: Vec<u32>,
+    /// Vertex indices of the face region when the subject defines one (a model
+    /// subject: the model's face mask). `None` for an external mesh: its face region
+    /// is the evaluation's NoW-like crop (`hifihead_eval::regions::external_face_region`),
+    /// and `gt/` then has no `face_mask.json`.
+    pub face: Option<Vec<u32>>,
     /// The model the subject came from: landmark embedding and ARKit blendshapes.
     pub model: Option<Arc<MorphableModel>>,
     /// What was done, and what could not be (written to `gt/subject.json`).
@@ -103,7 +106,7 @@ impl Subject {
         let (coarse, _) = template.identity((1u64 << 32) + seed, 0);
         let fine = template.subdivide_flat(&coarse);
         if fine.len() != 3 * model.vertex_count() {
-            return Err(SynthError::Input(format!(
+            return Err(SynthError::InvalidSubject(format!(
                 "source generator gives {} vertices, the model has {}",
                 fine.len() / 3,
                 model.vertex_count()
@@ -180,6 +183,7 @@ impl Subject {
         notes.push(format!("out-of-span detail: {}", bumps.join("; ")));
         let mesh = model.to_trimesh(&shape);
         let face: Vec<u32> = (0..shape.len() as u32).filter(|&i| face_w[i as usize] > 0.5).collect();
+        let face = Some(face);
         let albedo = match &model.albedo {
             Some(a) if mesh.has_uvs() => {
                 let ka = a.basis.components();
@@ -193,7 +197,7 @@ impl Subject {
                     }
                 };
                 notes.push(format!("albedo: model albedo basis ({s}², {ka} components, synthetic = {})", a.synthetic));
-                SubjectAlbedo::Texture(Image::from_vec(s, s, 3, lin).map_err(|e| SynthError::Input(e.to_string()))?)
+                SubjectAlbedo::Texture(Image::from_vec(s, s, 3, lin).map_err(SynthError::ModelAlbedo)?)
             }
             _ => {
                 notes.push("albedo: the model has no albedo basis; procedural per-vertex skin".into());
@@ -217,8 +221,9 @@ impl Subject {
     /// quarter of the width. A bust (more than 0.15 m below the tip) keeps its own
     /// shoulders. Its own texture is used when given, a procedural skin otherwise.
     pub fn from_mesh(mut mesh: TriMesh, texture: Option<Image<f32>>, seed: u64) -> Result<Subject> {
-        mesh.validate().map_err(|e| SynthError::Input(format!("subject mesh: {e}")))?;
-        let (lo, hi) = mesh.bounds().ok_or_else(|| SynthError::Input("subject mesh has no vertices".into()))?;
+        mesh.validate().map_err(|e| SynthError::InvalidSubject(format!("subject mesh: {e}")))?;
+        let (lo, hi) =
+            mesh.bounds().ok_or_else(|| SynthError::InvalidSubject("subject mesh has no vertices".into()))?;
         let (xc, ymid) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
         let (wx, hy) = (hi[0] - lo[0], hi[1] - lo[1]);
         let tip = mesh
@@ -227,7 +232,7 @@ impl Subject {
             .filter(|p| (p[0] - xc).abs() < 0.25 * wx && p[1] >= ymid)
             .max_by(|a, b| a[2].total_cmp(&b[2]))
             .copied()
-            .ok_or_else(|| SynthError::Input("subject mesh: cannot find the nose tip".into()))?;
+            .ok_or_else(|| SynthError::InvalidSubject("subject mesh: cannot find the nose tip".into()))?;
         let mut half: Vec<f32> = mesh
             .positions
             .iter()
@@ -249,8 +254,10 @@ impl Subject {
         if has_body {
             notes.push(format!("the mesh reaches {below:.2} m below the nose: its own shoulders, no proxy"));
         }
-        let face = crate::crop::external_face_region(&mesh.positions, 0.095);
-        notes.push(format!("face region: {} vertices within 95 mm of the nose tip, in front of the ears", face.len()));
+        notes.push(
+            "face region: not written (no face_mask.json); the evaluation uses its NoW-like crop, within 95 mm of the nose tip and in front of the ears"
+                .into(),
+        );
         notes.push("an external mesh has no landmark embedding or ARKit blendshapes: landmarks are null, blink and mouth-open are skipped".into());
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA1BED0);
         let albedo = match texture {
@@ -263,8 +270,63 @@ impl Subject {
                 SubjectAlbedo::PerVertex(procedural_skin(&mesh, &mut rng))
             }
         };
-        Ok(Subject { kind: "mesh".into(), mesh, albedo, face, model: None, notes, pivot: [0.0, 0.0, 0.0], has_body })
+        Ok(Subject {
+            kind: "mesh".into(),
+            mesh,
+            albedo,
+            face: None,
+            model: None,
+            notes,
+            pivot: [0.0, 0.0, 0.0],
+            has_body,
+        })
     }
+}
+
+/// Reads a subject mesh with its base-colour texture when it has one (GLB/glTF
+/// materials, OBJ `map_Kd`); the nodes are merged and the first textured node's
+/// texture is used (linear RGB).
+pub fn read_subject(path: &std::path::Path) -> Result<(TriMesh, Option<Image<f32>>)> {
+    let scene = hifihead_export::read_scene(path)?;
+    let mut mesh = scene.merged_mesh();
+    mesh.validate().map_err(|source| SynthError::InvalidMesh { path: path.to_path_buf(), source })?;
+    mesh.compute_normals();
+    let tex = scene.nodes.iter().find_map(|n| n.material.base_color_texture.clone()).map(|t| {
+        if t.channels() == 3 {
+            t
+        } else {
+            let (w, h) = t.dims();
+            let c = t.channels();
+            let data: Vec<f32> = (0..w * h).flat_map(|i| [0, 1, 2].map(|k| t.data()[i * c + k.min(c - 1)])).collect();
+            Image::from_vec(w, h, 3, data).unwrap_or_else(|_| Image::new(w, h, 3, 0.5))
+        }
+    });
+    // A texture beside the file (e.g. a GLB whose colour map ships as color.jpg).
+    let tex = tex.or_else(|| {
+        if !mesh.has_uvs() {
+            return None;
+        }
+        let dir = path.parent()?;
+        let stem = path.file_stem()?.to_string_lossy().into_owned();
+        ["color", "albedo", "texture", "diffuse", stem.as_str()]
+            .iter()
+            .flat_map(|n| ["png", "jpg", "jpeg"].map(|e| dir.join(format!("{n}.{e}"))))
+            .find(|p| p.is_file())
+            .and_then(|p| hifihead_core::io::read_rgb_linear(p).ok())
+            .map(|t| {
+                // A loose texture beside a glTF file follows the OpenGL/three.js
+                // convention (v = 0 at the bottom, `flipY`): flip it to ours.
+                let (w, h) = t.dims();
+                let mut f = t.clone();
+                for y in 0..h {
+                    for x in 0..w {
+                        f.pixel_mut(x, y).copy_from_slice(t.pixel(x, h - 1 - y));
+                    }
+                }
+                f
+            })
+    });
+    Ok((mesh, tex))
 }
 
 /// A procedural skin tone (linear RGB) with smooth low-frequency variation.
