@@ -8,11 +8,15 @@
 //!    frame, head pose by EPnP against the 3D template; compared with the projected
 //!    ground-truth landmarks and poses.
 //! 3. **baseline avatar** — the model's mean head with the mean albedo, exported as
-//!    `OUT/avatar.glb` / `OUT/avatar.obj` and rendered to `OUT/preview.png`.
-//! 4. **eval** — NoW-style error of that baseline against the ground truth
-//!    (`OUT/eval_heatmap.png`).
+//!    `OUT/avatar.glb` / `OUT/avatar.obj` + `OUT/albedo.png` and rendered to
+//!    `OUT/preview.png`.
+//! 4. **eval** — the evaluation of `hifihead eval OUT --gt OUT/capture`
+//!    (`hifihead_eval::evaluate`): NoW-style geometry error of that baseline against
+//!    the ground truth, albedo PSNR over the face, `OUT/eval_heatmap.png`.
 //!
-//! Everything goes to `OUT/report.json`. The stages not built yet (selection,
+//! OUT follows the output rule of [`crate::output`] (existing OUT needs `force`) and
+//! is written under a temporary name, renamed when complete. Everything goes to
+//! `OUT/report.json`. The stages not built yet (selection,
 //! fitting, reflectance, rig) are listed under `"not_implemented"`.
 
 use std::path::{Path, PathBuf};
@@ -29,6 +33,7 @@ use hifihead_morph::MorphableModel;
 use serde::Serialize;
 use serde_json::json;
 
+use crate::output::OutputDir;
 use crate::{PipelineError, Result};
 
 /// What the demo needs.
@@ -38,13 +43,15 @@ pub struct DemoInputs<'a> {
     pub model_path: &'a Path,
     /// The output folder; written under a temporary name and renamed when complete.
     pub out: &'a Path,
+    /// Replace an existing OUT ([`crate::output::check_output`]).
+    pub force: bool,
     pub seed: u64,
     pub frames: usize,
 }
 
 impl<'a> DemoInputs<'a> {
     pub fn new(store: &'a AssetStore, model_path: &'a Path, out: &'a Path) -> Self {
-        DemoInputs { store, model_path, out, seed: 7, frames: 250 }
+        DemoInputs { store, model_path, out, force: false, seed: 7, frames: 250 }
     }
 }
 
@@ -71,29 +78,15 @@ pub struct DemoReport {
     pub text: String,
 }
 
-/// Runs the demo into `inputs.out` (which must not exist: the caller decides on `--force`).
+/// Runs the demo into `inputs.out` ([`crate::output`]: refused when OUT holds
+/// something and `inputs.force` is not set; written under a temporary name).
 pub fn run_demo(inputs: &DemoInputs) -> Result<DemoReport> {
     let t_all = Instant::now();
-    let tmp = io::temp_sibling(inputs.out);
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(|e| PipelineError::new("demo", format!("{}: {e}", tmp.display())))?;
-    let result = run_into(inputs, &tmp, t_all);
-    match result {
-        Ok(mut report) => {
-            if inputs.out.exists() {
-                std::fs::remove_dir_all(inputs.out)
-                    .map_err(|e| PipelineError::new("demo", format!("{}: {e}", inputs.out.display())))?;
-            }
-            std::fs::rename(&tmp, inputs.out)
-                .map_err(|e| PipelineError::new("demo", format!("{}: {e}", inputs.out.display())))?;
-            report.text = report.text.replace(&tmp.display().to_string(), &inputs.out.display().to_string());
-            Ok(report)
-        }
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            Err(e)
-        }
-    }
+    let out = OutputDir::begin(inputs.out, inputs.force)?;
+    let mut report = run_into(inputs, out.path(), t_all)?;
+    report.text = report.text.replace(&out.path().display().to_string(), &inputs.out.display().to_string());
+    out.commit()?;
+    Ok(report)
 }
 
 fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoReport> {
@@ -105,21 +98,19 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     // 1. synth
     let t = Instant::now();
     tracing::info!("demo: loading the model {}", inputs.model_path.display());
-    let model = Arc::new(MorphableModel::load(inputs.model_path).map_err(|e| PipelineError::new("load model", e))?);
+    let model = Arc::new(MorphableModel::load(inputs.model_path)?);
     let anny = inputs.store.home().join("anny").join("data");
-    let subject = hifihead_synth::Subject::default_random(model.clone(), Some(&anny), inputs.seed)
-        .map_err(|e| PipelineError::new("synth", e))?;
+    let subject = hifihead_synth::Subject::default_random(model.clone(), Some(&anny), inputs.seed)?;
     let capture_dir = dir.join("capture");
     tracing::info!("demo: synthesising {} frames into {}", inputs.frames, capture_dir.display());
     let opts =
         hifihead_synth::SynthOptions { seed: inputs.seed, frames: inputs.frames, preview: true, ..Default::default() };
-    let synth =
-        hifihead_synth::synthesize(&subject, &opts, &capture_dir).map_err(|e| PipelineError::new("synth", e))?;
+    let synth = hifihead_synth::synthesize(&subject, &opts, &capture_dir)?;
     tick("synth", t);
 
     // 2. landmarks over every frame, against the ground truth
     let t = Instant::now();
-    let truth = hifihead_synth::read_ground_truth(&capture_dir).map_err(|e| PipelineError::new("landmarks", e))?;
+    let truth = hifihead_capture::gt::read_ground_truth(&capture_dir)?;
     let landmarks = track_capture(inputs.store, &capture_dir, &truth.frames)?;
     tick("landmarks", t);
 
@@ -132,26 +123,29 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     }
     let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
     let obj_path = dir.join("avatar.obj");
-    hifihead_export::write_mesh(&obj_path, &mesh).map_err(|e| PipelineError::new("export", e))?;
+    hifihead_export::write_mesh(&obj_path, &mesh)?;
+    if let Some(a) = &albedo {
+        // Beside avatar.obj, where the evaluation looks for the result's albedo.
+        io::write_srgb(dir.join("albedo.png"), a).map_err(PipelineError::write("export"))?;
+    }
     let mut node = Node::new("head", mesh.clone());
     node.material = Material { name: "skin".into(), base_color_texture: albedo.clone(), ..Default::default() };
     let scene = Scene { nodes: vec![node] };
     let glb_path = dir.join("avatar.glb");
-    hifihead_export::write_scene(&glb_path, &scene).map_err(|e| PipelineError::new("export", e))?;
+    hifihead_export::write_scene(&glb_path, &scene)?;
     let preview_path = dir.join("preview.png");
     write_preview(&mesh, albedo.as_ref(), &preview_path)?;
     tick("export", t);
 
     // 4. eval of the baseline
     let t = Instant::now();
-    let gt = hifihead_eval::io::load_ground_truth(&capture_dir).map_err(|e| PipelineError::new("eval", e))?;
-    let pred = hifihead_eval::io::load_prediction(&obj_path).map_err(|e| PipelineError::new("eval", e))?;
-    let geo = hifihead_eval::evaluate_geometry(&gt, &pred, &hifihead_eval::EvalOptions::default())
-        .map_err(|e| PipelineError::new("eval", e))?;
-    let heat_path = dir.join("eval_heatmap.png");
-    let heat = hifihead_eval::heatmap::render_heatmap(&gt.mesh, &geo.errors_mm, 3.0, 512);
-    io::write_srgb(&heat_path, &heat).map_err(|e| PipelineError::new("eval", e))?;
-    let eval_json = hifihead_eval::io::report_json(&geo, None, Some(Path::new("eval_heatmap.png")));
+    // The evaluation of `hifihead eval OUT --gt OUT/capture`, with its defaults.
+    let mut request = hifihead_eval::EvalRequest::new(dir, &capture_dir);
+    request.heatmap = Some(dir.join("eval_heatmap.png"));
+    let evaluation = hifihead_eval::evaluate(&request)?;
+    let mut eval_json = evaluation.json.clone();
+    // Paths in report.json are relative to OUT.
+    eval_json["heatmap"] = json!("eval_heatmap.png");
     tick("eval", t);
     timings.insert("total".into(), json!((t_all.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
 
@@ -171,7 +165,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         "landmarks": landmarks,
         "baseline": {
             "what": "the default model's mean head with the mean albedo (no fitting yet)",
-            "avatar": ["avatar.glb", "avatar.obj"],
+            "avatar": ["avatar.glb", "avatar.obj", "albedo.png"],
             "preview": "preview.png",
             "eval": eval_json,
         },
@@ -179,18 +173,22 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         "warnings": [format!("the avatar is the model's mean head: the stages {} are not implemented yet", not_implemented.join(", "))],
     });
     let report_path = dir.join("report.json");
-    let text_json = serde_json::to_string_pretty(&report).map_err(|e| PipelineError::new("report", e))?;
+    let text_json = serde_json::to_string_pretty(&report)?;
     io::write_atomic(&report_path, |p| {
         std::fs::write(p, text_json.as_bytes()).map_err(|e| hifihead_core::CoreError::io(p, e))
     })
-    .map_err(|e| PipelineError::new("report", e))?;
+    .map_err(PipelineError::write("report"))?;
 
-    let r = &geo.report;
+    let r = &evaluation.geometry.report;
+    let albedo_text = match evaluation.albedo_psnr_db {
+        Some(p) => format!("albedo PSNR {p:.2} dB"),
+        None => "albedo not compared".to_string(),
+    };
     let text = format!(
         "demo written to {dir}\n\
          synth:     {} frames of a synthetic subject ({} blink, {} mouth-open, {} blurred) -> capture/ (contact sheet capture/preview.png)\n\
          landmarks: face in {}/{} frames, {} detector runs, mean error {:.2} px (inner points {:.2} px), pose error yaw {:.1}° pitch {:.1}°, {:.1} ms/frame\n\
-         baseline:  mean head -> avatar.glb, avatar.obj, preview.png; vs ground truth: mean {:.2} mm, median {:.2} mm (eval_heatmap.png)\n\
+         baseline:  mean head -> avatar.glb, avatar.obj, albedo.png, preview.png; vs ground truth: mean {:.2} mm, median {:.2} mm, {} (eval_heatmap.png)\n\
          not implemented yet: {} (the avatar is the model's mean head until they exist)\n\
          total {:.1} s; details in report.json",
         synth.frames,
@@ -207,6 +205,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         landmarks.seconds_per_frame * 1000.0,
         r.mean_mm,
         r.median_mm,
+        albedo_text,
         not_implemented.join(", "),
         t_all.elapsed().as_secs_f64(),
         dir = dir.display(),
@@ -218,15 +217,11 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
 pub fn track_capture(
     store: &AssetStore,
     capture_dir: &Path,
-    truth: &[hifihead_synth::FrameTruth],
+    truth: &[hifihead_capture::gt::FrameTruth],
 ) -> Result<LandmarkSummary> {
-    let model_path = |m| store.dlib_model(m).map_err(|e| PipelineError::new("landmarks", e));
-    let detector =
-        FaceDetector::open(model_path(DlibModel::FaceDetector)?).map_err(|e| PipelineError::new("landmarks", e))?;
-    let predictor =
-        ShapePredictor::open(model_path(DlibModel::Landmarks68)?).map_err(|e| PipelineError::new("landmarks", e))?;
-    let capture = hifihead_capture::open_capture(capture_dir, &Default::default())
-        .map_err(|e| PipelineError::new("landmarks", e))?;
+    let detector = FaceDetector::open(store.dlib_model(DlibModel::FaceDetector)?)?;
+    let predictor = ShapePredictor::open(store.dlib_model(DlibModel::Landmarks68)?)?;
+    let capture = hifihead_capture::open_capture(capture_dir, &Default::default())?;
     let camera = capture.intrinsics;
     let mut tracker =
         Tracker::new(DetectorWithUpsample { detector, upsample: 0 }, predictor, TrackerOptions::default());
@@ -234,9 +229,9 @@ pub fn track_capture(
     let (mut with_face, mut n_err, mut sum_err, mut sum_inner, mut n_pose, mut yaw_err, mut pitch_err) =
         (0usize, 0usize, 0.0, 0.0, 0usize, 0.0, 0.0);
     for i in 0..capture.frames.len() {
-        let colour = capture.load_color(i).map_err(|e| PipelineError::new("landmarks", e))?;
+        let colour = capture.load_color(i)?;
         let rgb8: Image<u8> = io::rgb8_from_linear(&colour);
-        let Some(face) = tracker.track(&rgb8).map_err(|e| PipelineError::new("landmarks", e))? else { continue };
+        let Some(face) = tracker.track(&rgb8)? else { continue };
         with_face += 1;
         let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
         let Some(ft) = truth.iter().find(|f| f.frame == i) else { continue };
@@ -278,12 +273,11 @@ fn write_preview(mesh: &hifihead_core::TriMesh, albedo: Option<&Image<f32>>, pat
     let mut views = Vec::new();
     for yaw in [-35.0, 0.0, 35.0] {
         let (cam, pose) = frame_camera(&mesh.positions, 384, yaw, 0.0, 30.0);
-        let img = render_preview(&[PreviewMesh { mesh, material }], &cam, &pose, &opts)
-            .map_err(|e| PipelineError::new("preview", e))?;
+        let img = render_preview(&[PreviewMesh { mesh, material }], &cam, &pose, &opts)?;
         views.push(img);
     }
     let sheet = contact_sheet(&views, 3, opts.background);
-    io::write_srgb(path, &sheet).map_err(|e| PipelineError::new("preview", e))
+    io::write_srgb(path, &sheet).map_err(PipelineError::write("preview"))
 }
 
 /// Where the demo puts the capture inside OUT.

@@ -4,9 +4,14 @@
 //! synthesises an RGB-D selfie capture with ground truth, runs the face analysis over
 //! every frame (tracked detection, 68 landmarks, head pose) and measures it against
 //! the ground truth, exports the morphable model's mean head as the baseline avatar
-//! (GLB + OBJ + preview), and evaluates that baseline NoW-style. The fitting,
-//! reflectance and rig stages are not built yet; the demo's report lists them, so
-//! its numbers are the baseline that those stages must beat.
+//! (GLB + OBJ + albedo + preview), and evaluates that baseline with the one
+//! evaluation routine of `hifihead eval` (`hifihead_eval::evaluate`: NoW-style
+//! geometry, albedo PSNR, heat-map). The fitting, reflectance and rig stages are not
+//! built yet; the demo's report lists them, so its numbers are the baseline that those
+//! stages must beat.
+//!
+//! [`output`] holds the one rule for output paths (existing OUT needs `--force`) and
+//! the temporary-folder-then-rename writer every job uses.
 //!
 //! ```no_run
 //! use hifihead_pipeline::demo::{run_demo, DemoInputs};
@@ -18,18 +23,74 @@
 //! ```
 
 pub mod demo;
+pub mod output;
 
-/// An error of a pipeline job: the stage that failed and why.
+use std::path::PathBuf;
+
+/// An error of a pipeline job, by cause; the message names the stage (DESIGN §7) and
+/// the lower crate's error is kept as the source.
 #[derive(Debug, thiserror::Error)]
-#[error("{stage}: {message}")]
-pub struct PipelineError {
-    pub stage: &'static str,
-    pub message: String,
+pub enum PipelineError {
+    /// The output path exists (and is not an empty folder) and `--force` was not given.
+    #[error("output {} exists and is not an empty folder: pass --force to replace it", path.display())]
+    OutputExists { path: PathBuf },
+    /// A file or folder of the output could not be created, removed or renamed.
+    #[error("{stage}: {}: {source}", path.display())]
+    Io {
+        stage: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The morphable model could not be loaded.
+    #[error("load model: {0}")]
+    Model(#[from] hifihead_morph::MorphError),
+    /// The synthetic capture could not be made (its message starts with `synth:`).
+    #[error("{0}")]
+    Synth(#[from] hifihead_synth::SynthError),
+    /// The dlib models could not be located.
+    #[error("landmarks: {0}")]
+    Assets(#[from] hifihead_assets::AssetError),
+    /// Face detection, landmarks or pose failed.
+    #[error("landmarks: {0}")]
+    Face(#[from] hifihead_face::FaceError),
+    /// The capture or its ground truth could not be read back.
+    #[error("landmarks: {0}")]
+    Capture(#[from] hifihead_capture::CaptureError),
+    /// Writing the avatar failed.
+    #[error("export: {0}")]
+    Export(#[from] hifihead_export::ExportError),
+    /// Rendering the preview failed.
+    #[error("preview: {0}")]
+    Render(#[from] hifihead_render::RenderError),
+    /// The evaluation failed (its message starts with `eval:`).
+    #[error("{0}")]
+    Eval(#[from] hifihead_eval::EvalError),
+    /// Writing an image or the report failed.
+    #[error("{stage}: {source}")]
+    Write {
+        stage: &'static str,
+        #[source]
+        source: hifihead_core::CoreError,
+    },
+    /// The report could not be serialised.
+    #[error("report: {0}")]
+    Report(#[from] serde_json::Error),
 }
 
 impl PipelineError {
-    pub fn new(stage: &'static str, e: impl std::fmt::Display) -> Self {
-        PipelineError { stage, message: e.to_string() }
+    /// Whether the caller's usage is at fault (exit code 2 in the CLI: an existing
+    /// output without `--force`) rather than the processing (exit 1).
+    pub fn is_usage(&self) -> bool {
+        matches!(self, PipelineError::OutputExists { .. })
+    }
+
+    pub(crate) fn io(stage: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        PipelineError::Io { stage, path: path.into(), source }
+    }
+
+    pub(crate) fn write(stage: &'static str) -> impl FnOnce(hifihead_core::CoreError) -> Self {
+        move |source| PipelineError::Write { stage, source }
     }
 }
 

@@ -1,25 +1,36 @@
 //! The demo end to end on a short capture, when the assets and the default model are
-//! installed (`hifihead setup`); skipped with a message otherwise.
+//! installed (`hifihead setup`); skipped with a message otherwise, and failing under
+//! `CI=true` (`hifihead_assets::skip_or_fail`).
 
-use hifihead_assets::AssetStore;
+use hifihead_assets::{skip_or_fail, AssetStore};
 
 #[test]
 fn demo_runs_end_to_end_and_reports_measurements() {
-    let Ok(store) = AssetStore::open(None) else {
-        eprintln!("skipping: no asset home");
-        return;
+    let store = match AssetStore::open(None) {
+        Ok(s) => s,
+        Err(e) => return skip_or_fail(format_args!("no asset home: {e}")),
     };
     let model = hifihead_morph::default_model::default_model_path(&store);
     if !store.is_installed() || !model.is_file() {
-        eprintln!("skipping: assets or default model not installed (run `hifihead setup`)");
-        return;
+        return skip_or_fail(format_args!(
+            "assets or default model {} not installed (run `hifihead setup`)",
+            model.display()
+        ));
     }
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("demo");
     let mut inputs = hifihead_pipeline::demo::DemoInputs::new(&store, &model, &out);
     inputs.frames = 6;
     let report = hifihead_pipeline::demo::run_demo(&inputs).expect("demo");
-    for f in ["report.json", "avatar.glb", "avatar.obj", "preview.png", "eval_heatmap.png", "capture/capture.json"] {
+    for f in [
+        "report.json",
+        "avatar.glb",
+        "avatar.obj",
+        "albedo.png",
+        "preview.png",
+        "eval_heatmap.png",
+        "capture/capture.json",
+    ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
     let j = &report.json;
@@ -34,6 +45,16 @@ fn demo_runs_end_to_end_and_reports_measurements() {
     // The mean head is a few millimetres from a random subject: neither 0 nor absurd.
     let mean_mm = j["baseline"]["eval"]["geometry"]["mean_mm"].as_f64().unwrap_or(f64::NAN);
     assert!(mean_mm > 0.3 && mean_mm < 10.0, "baseline error {mean_mm} mm");
+    // The same evaluation as `hifihead eval`: the mean albedo against the subject's,
+    // one UV layout, so a PSNR that is neither identical (> 100 dB) nor noise.
+    let eval = &j["baseline"]["eval"];
+    let psnr = eval["albedo"]["psnr_db"].as_f64().unwrap_or(f64::NAN);
+    assert!(psnr > 12.0 && psnr < 100.0, "albedo PSNR {psnr}: {eval}");
+    assert_eq!(eval["heatmap"], "eval_heatmap.png");
+    assert!(eval["geometry"]["regions"]["nose"].as_f64().is_some_and(|v| v > 0.0), "{eval}");
+    // The output rule: OUT now exists, so a second run needs force.
+    let again = hifihead_pipeline::demo::run_demo(&inputs).expect_err("existing OUT without force");
+    assert!(again.is_usage(), "{again}");
     assert!(j["not_implemented"].as_array().is_some_and(|a| !a.is_empty()));
     // Nothing is left under a temporary name.
     let leftovers: Vec<_> = std::fs::read_dir(dir.path()).expect("read_dir").flatten().collect();
