@@ -62,6 +62,36 @@ impl CliError {
     pub fn not_implemented(stage: &str) -> Self {
         CliError::failure(anyhow::anyhow!("not implemented yet: {stage}"))
     }
+    /// A pipeline error: exit 2 for bad usage (an existing OUT without `--force`), else 1.
+    pub fn pipeline(e: hifihead_pipeline::PipelineError) -> Self {
+        if e.is_usage() {
+            CliError::usage(e)
+        } else {
+            CliError::failure(e)
+        }
+    }
+    /// An evaluation error: exit 2 when an input is missing or unreadable, else 1.
+    pub fn eval(e: hifihead_eval::EvalError) -> Self {
+        if e.is_bad_input() {
+            CliError::usage(e)
+        } else {
+            CliError::failure(e)
+        }
+    }
+    /// A generator error: exit 2 for bad options or an unusable subject, else 1.
+    pub fn synth(e: hifihead_synth::SynthError) -> Self {
+        if e.is_bad_input() {
+            CliError::usage(e)
+        } else {
+            CliError::failure(e)
+        }
+    }
+}
+
+/// The one output-path rule (`hifihead_pipeline::output::check_output`): exit 2 when
+/// OUT holds something (a file, a folder with entries) and `--force` is not given.
+pub fn check_output(out: &std::path::Path, force: bool) -> Result<(), CliError> {
+    hifihead_pipeline::output::check_output(out, force).map_err(CliError::pipeline)
 }
 
 pub type CmdResult = Result<Outcome, CliError>;
@@ -110,14 +140,33 @@ pub fn finish(result: CmdResult, ctx: &Ctx) -> i32 {
             0
         }
         Err(e) => {
-            eprintln!("error: {:#}", e.error);
+            let message = error_message(&e.error);
+            eprintln!("error: {message}");
             if ctx.json {
-                let doc = serde_json::json!({"error": format!("{:#}", e.error), "exit_code": e.code});
+                let doc = serde_json::json!({"error": message, "exit_code": e.code});
                 print_stdout(&doc.to_string());
             }
             e.code
         }
     }
+}
+
+/// The error and its causes, joined by ": ", leaving out a cause whose text the
+/// message already holds (typed errors show their source in their own message and
+/// also keep it as the `source()`).
+pub fn error_message(e: &anyhow::Error) -> String {
+    let mut message = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if message.contains(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+    }
+    message
 }
 
 /// Writes one line to stdout; a closed pipe (`hifihead ... | head`) is not an error.
@@ -134,16 +183,4 @@ pub fn require_input(path: &std::path::Path, what: &str) -> Result<(), CliError>
         Ok(_) => Ok(()),
         Err(e) => Err(CliError::usage(anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))),
     }
-}
-
-/// Exit 2 when the output folder exists and `--force` is not given (DESIGN §10).
-#[allow(dead_code)]
-pub fn check_output_dir(out: &std::path::Path, force: bool) -> Result<(), CliError> {
-    if out.exists() && !force {
-        return Err(CliError::usage(anyhow::anyhow!(
-            "output folder {} exists; pass --force to replace it",
-            out.display()
-        )));
-    }
-    Ok(())
 }

@@ -72,11 +72,79 @@ fn unreadable_input_exits_2() {
 
 #[test]
 fn existing_output_needs_force() {
+    // The one output rule: an OUT holding something (here one file) is refused with
+    // exit 2 and the advice, before any work starts (demo would run setup first).
     let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("keep.txt"), b"mine").unwrap();
     let out = dir.path().to_str().unwrap();
-    let o = hifihead(&["--json", "demo", "-o", out]);
+    let cap = tempfile::tempdir().unwrap();
+    let cap = cap.path().to_str().unwrap();
+    for args in [
+        &["--json", "demo", "-o", out][..],
+        &["--json", "synth", "-o", out, "--model", "/nonexistent/model.safetensors"],
+        &["--json", "build", cap, "-o", out],
+    ] {
+        let o = hifihead(args);
+        assert_eq!(code(&o), 2, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let msg = json(&o)["error"].as_str().unwrap().to_string();
+        assert!(msg.contains("--force") && msg.contains(out), "{args:?}: {msg}");
+    }
+    assert_eq!(std::fs::read(dir.path().join("keep.txt")).unwrap(), b"mine", "OUT is untouched");
+}
+
+#[test]
+fn eval_exit_codes() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing");
+    let m = missing.to_str().unwrap();
+    // Unreadable ground truth or result: exit 2, naming the path.
+    let o = hifihead(&["--json", "eval", m, "--gt", m]);
+    assert_eq!(code(&o), 2, "{}", String::from_utf8_lossy(&o.stderr));
+    let msg = json(&o)["error"].as_str().unwrap().to_string();
+    assert!(msg.contains("ground truth") && msg.contains("missing"), "{msg}");
+    // A readable ground truth whose result folder holds no mesh: exit 2 too.
+    let cap = dir.path().join("cap");
+    let w = hifihead_capture::gt::GroundTruthWriter::create(&cap).unwrap();
+    let tri = hifihead_core::TriMesh::new(vec![[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0]], vec![[0, 1, 2]]);
+    w.write_mesh(&tri).unwrap();
+    w.write_face_mask(&[0, 1, 2]).unwrap();
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let o = hifihead(&["--json", "eval", empty.to_str().unwrap(), "--gt", cap.to_str().unwrap()]);
     assert_eq!(code(&o), 2);
-    assert!(json(&o)["error"].as_str().unwrap().contains("--force"));
+    assert!(json(&o)["error"].as_str().unwrap().contains("avatar.obj"));
+    // The mesh against itself: exit 0, the eval document with numbers in it.
+    let mesh = cap.join("gt/mesh.obj");
+    let o = hifihead(&["--json", "eval", mesh.to_str().unwrap(), "--gt", cap.to_str().unwrap()]);
+    assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
+    let doc = json(&o);
+    assert!(doc["geometry"]["mean_mm"].as_f64().unwrap() < 1e-3, "{doc}");
+    assert_eq!(doc["geometry"]["points"], 3);
+    assert!(doc["heatmap"].as_str().is_some_and(|p| std::path::Path::new(p).is_file()), "{doc}");
+}
+
+#[test]
+fn synth_bad_options_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("toy.safetensors");
+    hifihead_morph::MorphableModel::toy().save(&model).unwrap();
+    let out = dir.path().join("cap");
+    let (m, o) = (model.to_str().unwrap(), out.to_str().unwrap());
+    for args in [
+        &["--json", "synth", "-o", o, "--model", m, "--frames", "0"][..],
+        &["--json", "synth", "-o", o, "--model", m, "--resolution", "8x8"],
+    ] {
+        let r = hifihead(args);
+        assert_eq!(code(&r), 2, "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
+        assert!(json(&r)["error"].as_str().unwrap().contains("invalid options"), "{args:?}");
+    }
+    assert!(!out.exists(), "nothing written, not even a temporary folder");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    // A good run writes OUT in one piece.
+    let r = hifihead(&["--json", "synth", "-o", o, "--model", m, "--frames", "2", "--resolution", "48x36"]);
+    assert_eq!(code(&r), 0, "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(json(&r)["frames"], 2);
+    assert!(out.join("capture.json").is_file() && out.join("gt/mesh.obj").is_file());
 }
 
 #[test]
@@ -84,19 +152,15 @@ fn unbuilt_stages_exit_1_and_say_so() {
     let dir = tempfile::tempdir().unwrap();
     let cap = dir.path().to_str().unwrap();
     let out = dir.path().join("out");
+    // When one of these stages lands, its line moves to a test of what it does.
     for args in
         [&["--json", "bench"][..], &["--json", "select", cap], &["--json", "build", cap, "-o", out.to_str().unwrap()]]
     {
         let o = hifihead(args);
-        let c = code(&o);
-        if c == 1 {
-            let doc = json(&o);
-            assert_eq!(doc["exit_code"], 1);
-            assert!(doc["error"].as_str().unwrap().contains("not implemented yet"), "{doc}");
-        } else {
-            // Once a stage exists this test no longer applies to it.
-            assert_ne!(c, 101, "{args:?} panicked");
-        }
+        assert_eq!(code(&o), 1, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let doc = json(&o);
+        assert_eq!(doc["exit_code"], 1);
+        assert!(doc["error"].as_str().unwrap().contains("not implemented yet"), "{doc}");
     }
 }
 
@@ -122,11 +186,10 @@ fn setup_without_pip_fails_with_advice() {
 fn setup_json_shape_when_installed() {
     let store = hifihead_assets::AssetStore::open(None).unwrap();
     if !store.is_installed() || !hifihead_morph::default_model::default_model_path(&store).exists() {
-        eprintln!(
-            "skipping: assets or default model not installed in {} (run `hifihead setup`)",
+        return hifihead_assets::skip_or_fail(format_args!(
+            "assets or default model not installed in {} (run `hifihead setup`)",
             store.home().display()
-        );
-        return;
+        ));
     }
     let t = std::time::Instant::now();
     let o = hifihead(&["--json", "--home", store.home().to_str().unwrap(), "setup"]);

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::util::{check_output_dir, require_input, CliError, CmdResult, Ctx};
+use crate::util::{check_output, require_input, CliError, CmdResult, Ctx};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -24,6 +24,6 @@ pub fn run(args: &Args, _ctx: &Ctx) -> CmdResult {
     if let Some(m) = &args.model {
         require_input(m, "model")?;
     }
-    check_output_dir(&args.out, args.force)?;
+    check_output(&args.out, args.force)?;
     Err(CliError::not_implemented("build"))
 }

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::util::{check_output_dir, CliError, CmdResult, Ctx, Outcome};
+use crate::util::{check_output, CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -22,14 +22,16 @@ pub struct Args {
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
-    check_output_dir(&args.out, args.force)?;
+    // Before setup, which may take minutes; the demo checks again when it starts.
+    check_output(&args.out, args.force)?;
     if args.frames == 0 || args.frames > 10_000 {
         return Err(CliError::usage(anyhow::anyhow!("--frames must be 1..=10000, got {}", args.frames)));
     }
     let installed = crate::cmd::setup::ensure_all(ctx, false, "demo: setup")?;
     let mut inputs = hifihead_pipeline::demo::DemoInputs::new(&installed.store, &installed.model_path, &args.out);
+    inputs.force = args.force;
     inputs.seed = args.seed;
     inputs.frames = args.frames;
-    let report = hifihead_pipeline::demo::run_demo(&inputs).map_err(CliError::failure)?;
+    let report = hifihead_pipeline::demo::run_demo(&inputs).map_err(CliError::pipeline)?;
     Ok(Outcome::new(report.json, report.text))
 }

@@ -6,7 +6,7 @@ use anyhow::Context;
 use hifihead_morph::import::{bfm, hifi3d, Units};
 use hifihead_morph::{MorphableModel, SampleOptions};
 
-use crate::util::{CliError, CmdResult, Ctx, Outcome};
+use crate::util::{check_output, CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Subcommand, Debug)]
 pub enum ModelCommand {
@@ -155,13 +155,6 @@ fn load(given: Option<&PathBuf>, ctx: &Ctx) -> Result<(PathBuf, MorphableModel),
     Ok((path, model))
 }
 
-fn check_out(out: &Path, force: bool) -> Result<(), CliError> {
-    if out.exists() && !force {
-        return Err(CliError::usage(anyhow::anyhow!("{} exists (use --force to overwrite)", out.display())));
-    }
-    Ok(())
-}
-
 fn units(s: &str) -> Result<Units, CliError> {
     Units::parse(s).ok_or_else(|| CliError::usage(anyhow::anyhow!("--units must be auto, m, cm or mm, not '{s}'")))
 }
@@ -184,7 +177,7 @@ fn parse_expression(s: &str) -> Result<(String, f32), CliError> {
 }
 
 fn sample(a: &SampleArgs, ctx: &Ctx) -> CmdResult {
-    check_out(&a.out, a.force)?;
+    check_output(&a.out, a.force)?;
     hifihead_export::MeshFormat::from_path(&a.out).map_err(CliError::usage)?;
     if !(a.sigma.is_finite() && a.sigma >= 0.0) {
         return Err(CliError::usage(anyhow::anyhow!("--sigma must be a non-negative number")));
@@ -236,7 +229,7 @@ fn saved(model: &MorphableModel, out: &Path, what: &str) -> CmdResult {
 }
 
 fn import_hifi3d(a: &ImportHifi3dArgs, _ctx: &Ctx) -> CmdResult {
-    check_out(&a.out, a.force)?;
+    check_output(&a.out, a.force)?;
     let opts = hifi3d::Hifi3dOptions {
         units: units(&a.units)?,
         keypoints_bary: a.keypoints_bary.clone(),
@@ -248,7 +241,7 @@ fn import_hifi3d(a: &ImportHifi3dArgs, _ctx: &Ctx) -> CmdResult {
 }
 
 fn import_bfm(a: &ImportBfmArgs, _ctx: &Ctx) -> CmdResult {
-    check_out(&a.out, a.force)?;
+    check_output(&a.out, a.force)?;
     let model = bfm::import(&a.mat, Some(units(&a.units)?)).context("model import-bfm").map_err(CliError::usage)?;
     saved(&model, &a.out, "model import-bfm")
 }

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::util::{CliError, CmdResult, Ctx, Outcome};
+use crate::util::{check_output, CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -59,24 +59,18 @@ fn model_path(args: &Args, ctx: &Ctx) -> Result<PathBuf, CliError> {
 }
 
 fn load_mesh_subject(path: &Path, seed: u64) -> Result<hifihead_synth::Subject, CliError> {
-    let (mesh, texture) = hifihead_synth::gt::read_subject(path).map_err(CliError::usage)?;
-    hifihead_synth::Subject::from_mesh(mesh, texture, seed).map_err(CliError::usage)
+    let (mesh, texture) = hifihead_synth::read_subject(path).map_err(CliError::synth)?;
+    hifihead_synth::Subject::from_mesh(mesh, texture, seed).map_err(CliError::synth)
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let (width, height) = parse_resolution(&args.resolution)?;
-    if args.out.exists() {
-        if !args.force {
-            return Err(CliError::usage(anyhow::anyhow!("{} exists: pass --force to replace it", args.out.display())));
-        }
-        std::fs::remove_dir_all(&args.out)
-            .map_err(|e| CliError::failure(anyhow::anyhow!("synth: cannot remove {}: {e}", args.out.display())))?;
-    }
+    check_output(&args.out, args.force)?;
     let subject = if args.subject == "random" {
         let mp = model_path(args, ctx)?;
         let model = Arc::new(hifihead_morph::MorphableModel::load(&mp).map_err(CliError::usage)?);
         let anny = hifihead_assets::AssetStore::open(ctx.home.clone()).ok().map(|s| s.home().join("anny").join("data"));
-        hifihead_synth::Subject::default_random(model, anny.as_deref(), args.seed).map_err(CliError::failure)?
+        hifihead_synth::Subject::default_random(model, anny.as_deref(), args.seed).map_err(CliError::synth)?
     } else {
         load_mesh_subject(Path::new(&args.subject), args.seed)?
     };
@@ -88,18 +82,10 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         lighting: args.lighting,
         preview: args.preview,
     };
-    // Write to a temporary sibling, rename when complete (DESIGN §10).
-    let tmp = hifihead_core::io::temp_sibling(&args.out);
-    let _ = std::fs::remove_dir_all(&tmp);
-    let report = match hifihead_synth::synthesize(&subject, &opts, &tmp) {
-        Ok(r) => r,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(CliError::failure(e));
-        }
-    };
-    std::fs::rename(&tmp, &args.out)
-        .map_err(|e| CliError::failure(anyhow::anyhow!("synth: cannot rename to {}: {e}", args.out.display())))?;
+    // Written to a temporary sibling, renamed when complete (DESIGN §10).
+    let out = hifihead_pipeline::output::OutputDir::begin(&args.out, args.force).map_err(CliError::pipeline)?;
+    let report = hifihead_synth::synthesize(&subject, &opts, out.path()).map_err(CliError::synth)?;
+    out.commit().map_err(CliError::pipeline)?;
     let mut json = serde_json::to_value(&report).unwrap_or_default();
     json["dir"] = serde_json::json!(args.out);
     if report.preview.is_some() {
