@@ -184,3 +184,20 @@ pub fn require_input(path: &std::path::Path, what: &str) -> Result<(), CliError>
         Err(e) => Err(CliError::usage(anyhow::anyhow!("cannot read {what} {}: {e}", path.display()))),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_message_keeps_each_cause_once() {
+        // A typed error that shows its source in its message: the source is not repeated.
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let e = hifihead_capture::CaptureError::io("/x/capture.json", io);
+        let e = hifihead_eval::EvalError::GroundTruth(e);
+        assert_eq!(error_message(&anyhow::Error::new(e)), "eval: ground truth: /x/capture.json: no such file");
+        // Context that does not repeat its cause: both appear.
+        let e = anyhow::Error::new(std::io::Error::other("disk full")).context("setup: assets");
+        assert_eq!(error_message(&e), "setup: assets: disk full");
+    }
+}

@@ -89,14 +89,25 @@ fn info_and_sample_on_a_model_file() {
     // corrupt or missing model.
     let exists = hifihead(&["model", "sample", "--model", s(&model), "-o", s(&a)], &home);
     assert_eq!(code(&exists), 2);
-    for args in [
-        vec!["model", "sample", "--model", s(&model), "--expression", "smile=1", "-o", "/nonexistent/x.obj"],
-        vec!["model", "sample", "--model", s(&model), "--expression", "jawOpen", "-o", "x.obj"],
-        vec!["model", "sample", "--model", s(&model), "-o", "x.stl"],
+    assert!(json(&hifihead(&["--json", "model", "sample", "--model", s(&model), "-o", s(&a)], &home))["error"]
+        .as_str()
+        .unwrap()
+        .contains("--force"));
+    let x_obj = dir.path().join("x.obj");
+    let x_stl = dir.path().join("x.stl");
+    for (args, says) in [
+        (vec!["model", "sample", "--model", s(&model), "--expression", "smile=1", "-o", "/nonexistent/x.obj"], "smile"),
+        (vec!["model", "sample", "--model", s(&model), "--expression", "jawOpen", "-o", s(&x_obj)], "NAME=WEIGHT"),
+        (vec!["model", "sample", "--model", s(&model), "-o", s(&x_stl)], "x.stl"),
     ] {
+        let mut args = args;
+        args.push("--json");
         let o = hifihead(&args, &home);
         assert_eq!(code(&o), 2, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let msg = json(&o)["error"].as_str().unwrap().to_string();
+        assert!(msg.contains(says), "{args:?}: {msg}");
     }
+    assert!(!x_obj.exists() && !x_stl.exists());
     let bad = dir.path().join("bad.safetensors");
     std::fs::write(&bad, b"garbage garbage garbage").unwrap();
     let o = hifihead(&["model", "info", s(&bad), "--json"], &home);

@@ -64,10 +64,11 @@ pub enum SynthError {
     /// The subject mesh file could not be read (the export error names the file).
     #[error("synth: reading the subject mesh: {0}")]
     ReadMesh(#[from] hifihead_export::ExportError),
-    /// The subject mesh was read but is not a valid mesh (indices, values).
-    #[error("synth: {}: invalid subject mesh: {source}", path.display())]
+    /// The subject mesh is not a valid mesh (indices, values); `path` is its file
+    /// when it came from one.
+    #[error("synth: {}invalid subject mesh: {source}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
     InvalidMesh {
-        path: PathBuf,
+        path: Option<PathBuf>,
         #[source]
         source: hifihead_core::CoreError,
     },

@@ -221,7 +221,7 @@ impl Subject {
     /// quarter of the width. A bust (more than 0.15 m below the tip) keeps its own
     /// shoulders. Its own texture is used when given, a procedural skin otherwise.
     pub fn from_mesh(mut mesh: TriMesh, texture: Option<Image<f32>>, seed: u64) -> Result<Subject> {
-        mesh.validate().map_err(|e| SynthError::InvalidSubject(format!("subject mesh: {e}")))?;
+        mesh.validate().map_err(|source| SynthError::InvalidMesh { path: None, source })?;
         let (lo, hi) =
             mesh.bounds().ok_or_else(|| SynthError::InvalidSubject("subject mesh has no vertices".into()))?;
         let (xc, ymid) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
@@ -289,7 +289,7 @@ impl Subject {
 pub fn read_subject(path: &std::path::Path) -> Result<(TriMesh, Option<Image<f32>>)> {
     let scene = hifihead_export::read_scene(path)?;
     let mut mesh = scene.merged_mesh();
-    mesh.validate().map_err(|source| SynthError::InvalidMesh { path: path.to_path_buf(), source })?;
+    mesh.validate().map_err(|source| SynthError::InvalidMesh { path: Some(path.to_path_buf()), source })?;
     mesh.compute_normals();
     let tex = scene.nodes.iter().find_map(|n| n.material.base_color_texture.clone()).map(|t| {
         if t.channels() == 3 {

@@ -99,7 +99,7 @@ fn ground_truth_against_itself_through_eval_is_zero() {
 fn external_mesh_leaves_the_face_region_to_eval() {
     // A mesh subject has no face mask in gt/: eval's NoW-like crop defines the region.
     let head = MorphableModel::toy();
-    let mesh = head.to_trimesh(&head.mean.to_vec());
+    let mesh = head.to_trimesh(&head.mean);
     let s = Subject::from_mesh(mesh, None, 1).unwrap();
     assert!(s.face.is_none());
     let tmp = tempfile::tempdir().unwrap();
