@@ -140,9 +140,8 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     // 4. eval of the baseline
     let t = Instant::now();
     // The evaluation of `hifihead eval OUT --gt OUT/capture`, with its defaults.
-    let mut request = hifihead_eval::EvalRequest::new(dir, &capture_dir);
-    request.heatmap = Some(dir.join("eval_heatmap.png"));
-    let evaluation = hifihead_eval::evaluate(&request)?;
+    // (its heat-map: eval_heatmap.png in the result folder).
+    let evaluation = hifihead_eval::evaluate(&hifihead_eval::EvalRequest::new(dir, &capture_dir))?;
     let mut eval_json = evaluation.json.clone();
     // Paths in report.json are relative to OUT.
     eval_json["heatmap"] = json!("eval_heatmap.png");
