@@ -83,6 +83,7 @@ fn existing_output_needs_force() {
         &["--json", "demo", "-o", out][..],
         &["--json", "synth", "-o", out, "--model", "/nonexistent/model.safetensors"],
         &["--json", "build", cap, "-o", out],
+        &["--json", "model", "build", "--meshes", cap, "-o", out],
     ] {
         let o = hifihead(args);
         assert_eq!(code(&o), 2, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));

@@ -77,6 +77,9 @@ pub struct BuildArgs {
     pub augment: bool,
     #[arg(short, long)]
     pub out: PathBuf,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -275,6 +278,7 @@ fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
 }
 
 fn build(a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
+    check_output(&a.out, a.force)?;
     let model =
         hifihead_builder::build_from_meshes(&a.meshes, a.augment, 0).context("model build").map_err(CliError::usage)?;
     saved(&model, &a.out, "model build")
