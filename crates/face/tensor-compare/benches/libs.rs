@@ -8,10 +8,14 @@ use hifihead_face::descriptor::{cosine, FaceDescriptor, Threads, CHIP_SIZE, DESC
 use hifihead_face_tensor_compare::{burn_net, candle_net};
 
 fn model() -> FaceDescriptor {
-    let home = std::env::var("HIFIHEAD_HOME").map(std::path::PathBuf::from).unwrap_or_else(|_| {
-        std::path::PathBuf::from(std::env::var("HOME").unwrap_or_default()).join(".cache/hifihead")
-    });
-    let p = home.join("dlib/dlib_face_recognition_resnet_model_v1.dat");
+    // The one asset locator ($HIFIHEAD_HOME or ~/.cache/hifihead); no setup is run here.
+    let p = match hifihead_assets::AssetStore::open(None) {
+        Ok(store) => store.dlib_model_path(hifihead_assets::DlibModel::FaceRecognition),
+        Err(e) => {
+            eprintln!("no asset home ({e}); random weights");
+            return FaceDescriptor::random(1);
+        }
+    };
     FaceDescriptor::load(&p).unwrap_or_else(|_| {
         eprintln!("released model not found at {}; random weights", p.display());
         FaceDescriptor::random(1)
