@@ -10,8 +10,11 @@
 //! * [`Pose`] — a rigid transform stored as axis-angle ω and translation t (the
 //!   paper's 6-number x_pose), named by what it maps: `camera_from_head`.
 //! * [`TriMesh`] — triangle mesh with per-vertex positions/normals and wedge UVs.
+//! * [`Real`] — the scalar trait (`f32`, `f64`) of the generic numeric code: the
+//!   renderer, the face networks' kernels and [`sh`] are written once over it.
 //! * [`sh`] — second-order real spherical harmonics (9 per channel) with the
-//!   Lambertian convolution constants; the normalisation is documented there.
+//!   Lambertian convolution constants, generic over [`Real`] (basis, Jacobian,
+//!   vector-Jacobian product); the normalisation is documented there.
 //! * [`colour`] — sRGB ↔ linear conversion.
 //! * [`io`] — image, depth and EXR reading/writing with typed errors.
 //!
@@ -31,6 +34,7 @@ pub mod image;
 pub mod io;
 pub mod mesh;
 pub mod pose;
+pub mod real;
 pub mod sh;
 
 pub use camera::Camera;
@@ -38,3 +42,4 @@ pub use error::{CoreError, Result};
 pub use image::{DepthMap, Image};
 pub use mesh::TriMesh;
 pub use pose::Pose;
+pub use real::Real;

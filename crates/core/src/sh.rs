@@ -17,8 +17,17 @@
 //! [`lambert_basis`] returns `(A_l / π) · Y_k(n)`, so shading is a dot product with the
 //! coefficients. Uniform white radiance 1 from every direction is `L_00 = √(4π)`
 //! ([`AMBIENT_L00`]) and shades every normal to exactly ρ.
+//!
+//! ## One implementation, any precision
+//!
+//! The basis, its Jacobian and its vector-Jacobian product are generic over
+//! [`Real`]: the renderer shades and differentiates in `f32` (and `f64` in its
+//! finite-difference tests) with these same functions; light constructors
+//! ([`ambient`], [`directional`]) return `f64` coefficients.
 
 use std::f64::consts::PI;
+
+use crate::real::Real;
 
 /// Number of coefficients per colour channel.
 pub const SH_COEFFS: usize = 9;
@@ -33,49 +42,93 @@ const C3: f64 = 0.315_391_565_252_520_05; // √(5 / 16π)
 const C4: f64 = 0.546_274_215_296_039_6; // √(15 / 16π)
 
 /// The orthonormal real SH basis at unit direction `n`.
-#[inline]
-pub fn basis(n: [f64; 3]) -> [f64; 9] {
+#[inline(always)]
+pub fn basis<T: Real>(n: [T; 3]) -> [T; 9] {
     let [x, y, z] = n;
-    [C0, C1 * y, C1 * z, C1 * x, C2 * x * y, C2 * y * z, C3 * (3.0 * z * z - 1.0), C2 * x * z, C4 * (x * x - y * y)]
+    let c = T::c;
+    [
+        c(C0),
+        c(C1) * y,
+        c(C1) * z,
+        c(C1) * x,
+        c(C2) * x * y,
+        c(C2) * y * z,
+        c(C3) * (c(3.0) * z * z - T::one()),
+        c(C2) * x * z,
+        c(C4) * (x * x - y * y),
+    ]
 }
 
 /// The Lambertian transfer per band, `A_l / π`.
 pub const LAMBERT_BAND: [f64; 3] = [1.0, 2.0 / 3.0, 0.25];
 
+const A1: f64 = LAMBERT_BAND[1];
+const A2: f64 = LAMBERT_BAND[2];
+
 /// `(A_l / π) · Y_k(n)`: radiance of unit albedo is `Σ_k L_k · lambert_basis(n)[k]`.
-#[inline]
-pub fn lambert_basis(n: [f64; 3]) -> [f64; 9] {
-    let y = basis(n);
-    let band = [0, 1, 1, 1, 2, 2, 2, 2, 2];
-    let mut out = [0.0; 9];
-    for k in 0..9 {
-        out[k] = y[k] * LAMBERT_BAND[band[k]];
-    }
-    out
+///
+/// The band factor is folded into each constant in `f64` before the one rounding to
+/// `T` (the renderer's per-pixel shading, so one multiply fewer per term).
+#[inline(always)]
+pub fn lambert_basis<T: Real>(n: [T; 3]) -> [T; 9] {
+    let [x, y, z] = n;
+    let c = T::c;
+    [
+        c(C0),
+        c(A1 * C1) * y,
+        c(A1 * C1) * z,
+        c(A1 * C1) * x,
+        c(A2 * C2) * x * y,
+        c(A2 * C2) * y * z,
+        c(A2 * C3) * (c(3.0) * z * z - T::one()),
+        c(A2 * C2) * x * z,
+        c(A2 * C4) * (x * x - y * y),
+    ]
 }
 
-/// Gradient of [`lambert_basis`] with respect to the (unnormalised-input-agnostic) unit
-/// direction components: `d[k][j] = ∂ lambert_basis(n)[k] / ∂ n_j`.
-pub fn lambert_basis_grad(n: [f64; 3]) -> [[f64; 3]; 9] {
+/// Jacobian of [`lambert_basis`] with respect to the components of `n` (taken as
+/// independent: no renormalisation): `d[k][j] = ∂ lambert_basis(n)[k] / ∂ n_j`.
+pub fn lambert_basis_grad<T: Real>(n: [T; 3]) -> [[T; 3]; 9] {
     let [x, y, z] = n;
-    let a1 = LAMBERT_BAND[1];
-    let a2 = LAMBERT_BAND[2];
+    let c = T::c;
+    let o = T::zero();
+    let a1 = c(A1 * C1);
+    let b2 = c(A2 * C2);
+    let b3 = c(A2 * C3 * 6.0);
+    let b4 = c(A2 * C4 * 2.0);
     [
-        [0.0, 0.0, 0.0],
-        [0.0, a1 * C1, 0.0],
-        [0.0, 0.0, a1 * C1],
-        [a1 * C1, 0.0, 0.0],
-        [a2 * C2 * y, a2 * C2 * x, 0.0],
-        [0.0, a2 * C2 * z, a2 * C2 * y],
-        [0.0, 0.0, a2 * C3 * 6.0 * z],
-        [a2 * C2 * z, 0.0, a2 * C2 * x],
-        [a2 * C4 * 2.0 * x, -a2 * C4 * 2.0 * y, 0.0],
+        [o, o, o],
+        [o, a1, o],
+        [o, o, a1],
+        [a1, o, o],
+        [b2 * y, b2 * x, o],
+        [o, b2 * z, b2 * y],
+        [o, o, b3 * z],
+        [b2 * z, o, b2 * x],
+        [b4 * x, -b4 * y, o],
+    ]
+}
+
+/// `Σ_k w_k ∂ lambert_basis(n)_k / ∂n` for weights `w`: the vector-Jacobian product of
+/// [`lambert_basis_grad`] without forming the 9×3 matrix (the renderer's backward pass).
+#[inline(always)]
+pub fn lambert_basis_vjp<T: Real>(n: [T; 3], w: &[T; 9]) -> [T; 3] {
+    let [x, y, z] = n;
+    let c = T::c;
+    let a1 = c(A1 * C1);
+    let b2 = c(A2 * C2);
+    let b3 = c(A2 * C3 * 6.0);
+    let b4 = c(A2 * C4 * 2.0);
+    [
+        a1 * w[3] + b2 * (y * w[4] + z * w[7]) + b4 * x * w[8],
+        a1 * w[1] + b2 * (x * w[4] + z * w[5]) - b4 * y * w[8],
+        a1 * w[2] + b2 * (y * w[5] + x * w[7]) + b3 * z * w[6],
     ]
 }
 
 /// Shading of one channel: `Σ_k coeffs[k] · lambert_basis(n)[k]`.
 #[inline]
-pub fn shade(coeffs: &[f64; 9], n: [f64; 3]) -> f64 {
+pub fn shade<T: Real>(coeffs: &[T; 9], n: [T; 3]) -> T {
     let b = lambert_basis(n);
     (0..9).map(|k| coeffs[k] * b[k]).sum()
 }
@@ -160,8 +213,38 @@ mod tests {
     }
 
     #[test]
+    fn vjp_is_the_jacobian_transposed() {
+        let n = [0.3f64, -0.5, 0.81];
+        let g = lambert_basis_grad(n);
+        for k in 0..9 {
+            let mut w = [0.0; 9];
+            w[k] = 1.0;
+            let v = lambert_basis_vjp(n, &w);
+            for j in 0..3 {
+                assert!((v[j] - g[k][j]).abs() < 1e-15, "{k} {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn f32_agrees_with_f64() {
+        let n = [0.3f64, -0.5, 0.81];
+        let a = lambert_basis(n);
+        let b = lambert_basis(n.map(|v| v as f32));
+        for k in 0..9 {
+            assert!((a[k] - b[k] as f64).abs() < 1e-6, "{k}: {} vs {}", a[k], b[k]);
+        }
+        // The band factors: lambert_basis = LAMBERT_BAND[l] · basis.
+        let y = basis(n);
+        let band = [0, 1, 1, 1, 2, 2, 2, 2, 2];
+        for k in 0..9 {
+            assert!((a[k] - LAMBERT_BAND[band[k]] * y[k]).abs() < 1e-15, "{k}");
+        }
+    }
+
+    #[test]
     fn gradient_matches_finite_differences() {
-        let n = [0.3, -0.5, 0.81];
+        let n = [0.3f64, -0.5, 0.81];
         let g = lambert_basis_grad(n);
         let h = 1e-6;
         for j in 0..3 {

@@ -10,8 +10,11 @@
 //!   textured albedo with normals from the current geometry, and the gradients of a
 //!   per-pixel loss on colour and depth w.r.t. vertex positions, albedo, the 27 SH
 //!   coefficients and the 6-number pose. See [`render`](mod@render) for the model.
-//! * [`Real`] — the scalar: `f32` for speed, `f64` for the finite-difference tests
-//!   (one generic implementation, so both are the same code).
+//! * [`Real`] — the scalar (`hifihead_core::Real`): `f32` for speed, `f64` for the
+//!   finite-difference tests (one generic implementation, so both are the same code).
+//!   Shading uses `hifihead_core::sh` (generic over the same trait); the crate keeps
+//!   only its small private `[T; 3]` vector helpers.
+//! * [`RenderError`] — the error type, one variant per cause.
 //! * [`uv`] — UV-space rasterisation (triangle, barycentrics, position, normal per texel).
 //! * [`preview`] — Lambert + GGX + normal maps, supersampled.
 //! * [`shapes`] — procedural test meshes (a head-like closed ellipsoid with UVs).
@@ -45,23 +48,21 @@
 
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
+pub mod error;
 pub mod preview;
 pub mod raster;
-pub mod real;
+mod real;
 pub mod render;
-pub mod sh;
 pub mod shapes;
 pub mod uv;
 
+pub use error::RenderError;
 pub use raster::{rasterize, Cull, NO_TRIANGLE, SUBPIXEL_BITS};
-pub use real::Real;
+
+/// The largest image side the renderer accepts (pixels), for every output it makes.
+pub const MAX_SIDE: usize = 16384;
+/// The scalar of the generic code paths (`f32`, `f64`), defined once in core.
+pub use hifihead_core::Real;
 pub use render::{
     backward, render, reshade, Albedo, Frame, Gradients, ImageGrads, Outputs, RenderOptions, Scene, View,
 };
-
-/// Errors of the renderer: bad parameters (sizes, indices) named in `what`.
-#[derive(Debug, thiserror::Error)]
-pub enum RenderError {
-    #[error("render: invalid input: {what}")]
-    Param { what: String },
-}

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use hifihead_core::{Camera, Image, Pose, TriMesh};
 
 use crate::raster::{rasterize, Cull, NO_TRIANGLE};
-use crate::RenderError;
+use crate::{RenderError, MAX_SIDE};
 
 /// Surface description of one mesh.
 #[derive(Clone, Copy, Debug)]
@@ -198,8 +198,13 @@ pub fn render_preview(
 ) -> Result<Image<f32>, RenderError> {
     let s = opts.supersample.clamp(1, 8);
     let (w, h) = (camera.width, camera.height);
-    if w == 0 || h == 0 || w * s > 16384 || h * s > 16384 {
-        return Err(RenderError::Param { what: format!("preview size {w}×{h} at {s}× supersampling") });
+    if w == 0 || h == 0 || w * s > MAX_SIDE || h * s > MAX_SIDE {
+        return Err(RenderError::ImageSize {
+            what: "supersampled preview",
+            width: w * s,
+            height: h * s,
+            limit: MAX_SIDE,
+        });
     }
     let mut prepared = Vec::new();
     let mut all_pc: Vec<[f64; 3]> = Vec::new();
@@ -207,10 +212,10 @@ pub fn render_preview(
     let mut owner: Vec<(u32, u32)> = Vec::new();
     for (mi, pm) in meshes.iter().enumerate() {
         let m = pm.mesh;
-        m.validate().map_err(|e| RenderError::Param { what: format!("mesh {mi}: {e}") })?;
+        m.validate().map_err(|source| RenderError::InvalidMesh { mesh: mi, source })?;
         for t in [pm.material.base_colour_texture, pm.material.normal_texture].into_iter().flatten() {
             if t.width() == 0 || t.height() == 0 {
-                return Err(RenderError::Param { what: format!("mesh {mi}: empty texture") });
+                return Err(RenderError::EmptyTexture { mesh: mi });
             }
         }
         let pc: Vec<[f64; 3]> =

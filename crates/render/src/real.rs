@@ -1,40 +1,7 @@
-//! The scalar type of the differentiable path (`f32` for speed, `f64` for
-//! finite-difference tests) and the small vector helpers on `[T; 3]`.
+//! The renderer's small vector helpers on `[T; 3]` for any [`Real`] (the scalar trait
+//! itself is `hifihead_core::Real`, shared with the face networks and the SH basis).
 
-use std::fmt::Debug;
-use std::iter::Sum;
-
-use num_traits::{Float, NumAssign};
-
-/// A floating-point scalar: implemented for `f32` and `f64`.
-pub trait Real: Float + NumAssign + Sum + Default + Debug + Send + Sync + 'static {
-    /// The value of an `f64` constant in this type.
-    fn c(v: f64) -> Self;
-    /// This value as `f64`.
-    fn f64(self) -> f64;
-}
-
-impl Real for f32 {
-    #[inline(always)]
-    fn c(v: f64) -> Self {
-        v as f32
-    }
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self as f64
-    }
-}
-
-impl Real for f64 {
-    #[inline(always)]
-    fn c(v: f64) -> Self {
-        v
-    }
-    #[inline(always)]
-    fn f64(self) -> f64 {
-        self
-    }
-}
+pub(crate) use hifihead_core::Real;
 
 pub(crate) type V3<T> = [T; 3];
 

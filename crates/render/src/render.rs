@@ -34,8 +34,8 @@ use hifihead_core::{Camera, Image, Pose};
 
 use crate::raster::{rasterize, Cull, NO_TRIANGLE};
 use crate::real::*;
-use crate::sh::{lambert_basis, lambert_basis_vjp};
-use crate::RenderError;
+use crate::{RenderError, MAX_SIDE};
+use hifihead_core::sh::{lambert_basis, lambert_basis_vjp};
 
 /// Surface colour (linear RGB, before shading).
 #[derive(Clone, Copy, Debug)]
@@ -167,47 +167,43 @@ pub struct ImageGrads<'a, T> {
     pub depth: Option<&'a Image<T>>,
 }
 
-fn param(what: impl Into<String>) -> RenderError {
-    RenderError::Param { what: what.into() }
-}
-
 fn check<T: Real>(scene: &Scene<T>, view: &View<T>) -> Result<(), RenderError> {
     let n = scene.positions.len();
     if let Some(t) = scene.triangles.iter().flatten().find(|&&i| i as usize >= n) {
-        return Err(param(format!("triangle index {t} ≥ vertex count {n}")));
+        return Err(RenderError::TriangleIndex { index: *t, vertices: n });
     }
     let c = &view.camera;
-    if c.width == 0 || c.height == 0 || c.width > 16384 || c.height > 16384 {
-        return Err(param(format!("image size {}×{}", c.width, c.height)));
+    if c.width == 0 || c.height == 0 || c.width > MAX_SIDE || c.height > MAX_SIDE {
+        return Err(RenderError::ImageSize { what: "camera image", width: c.width, height: c.height, limit: MAX_SIDE });
     }
     if !(c.fx.is_finite() && c.fy.is_finite() && c.fx != 0.0 && c.fy != 0.0) {
-        return Err(param("camera focal length must be finite and non-zero"));
+        return Err(RenderError::Focal { fx: c.fx, fy: c.fy });
     }
     match scene.albedo {
         Albedo::Uniform(_) => {}
         Albedo::PerVertex(a) => {
             if a.len() != n {
-                return Err(param(format!("{} albedo values for {n} vertices", a.len())));
+                return Err(RenderError::Count { what: "albedo values", got: a.len(), expected: n, per: "vertices" });
             }
         }
         Albedo::Texture { uvs, uv_triangles, texture } => {
             if uv_triangles.len() != scene.triangles.len() {
-                return Err(param(format!(
-                    "{} UV triangles for {} triangles",
-                    uv_triangles.len(),
-                    scene.triangles.len()
-                )));
+                return Err(RenderError::Count {
+                    what: "UV triangles",
+                    got: uv_triangles.len(),
+                    expected: scene.triangles.len(),
+                    per: "triangles",
+                });
             }
             if let Some(t) = uv_triangles.iter().flatten().find(|&&i| i as usize >= uvs.len()) {
-                return Err(param(format!("UV index {t} ≥ UV count {}", uvs.len())));
+                return Err(RenderError::UvIndex { index: *t, uvs: uvs.len() });
             }
             if texture.channels() != 3 || texture.width() == 0 || texture.height() == 0 {
-                return Err(param(format!(
-                    "albedo texture must be a non-empty 3-channel image, got {}×{}×{}",
-                    texture.width(),
-                    texture.height(),
-                    texture.channels()
-                )));
+                return Err(RenderError::ImageShape {
+                    what: "albedo texture",
+                    got: (texture.width(), texture.height(), texture.channels()),
+                    expected: (0, 0, 3),
+                });
             }
         }
     }
@@ -516,7 +512,11 @@ pub fn reshade<T: Real>(
     let (pc, vn, inv) = vertex_setup(scene, &view.camera_from_head);
     let (w, h) = (view.camera.width, view.camera.height);
     if triangle.dims() != (w, h) {
-        return Err(param("triangle-id image size differs from the camera's"));
+        return Err(RenderError::ImageShape {
+            what: "triangle-id image",
+            got: (triangle.width(), triangle.height(), triangle.channels()),
+            expected: (w, h, 1),
+        });
     }
     let bg = cast3::<T>(opts.background);
     let mut rgb = Image::new(w, h, 3, T::zero());
@@ -560,16 +560,24 @@ pub fn backward<T: Real>(
     let (w, h) = (view.camera.width, view.camera.height);
     let nv = scene.positions.len();
     if frame.triangle.dims() != (w, h) || frame.camera_positions.len() != nv {
-        return Err(param("frame does not belong to this scene and view"));
+        return Err(RenderError::FrameMismatch);
     }
     if let Some(g) = grads.rgb {
         if g.dims() != (w, h) || g.channels() != 3 {
-            return Err(param("dL/d rgb must be a 3-channel image of the view's size"));
+            return Err(RenderError::ImageShape {
+                what: "dL/d rgb",
+                got: (g.width(), g.height(), g.channels()),
+                expected: (w, h, 3),
+            });
         }
     }
     if let Some(g) = grads.depth {
         if g.dims() != (w, h) || g.channels() != 1 {
-            return Err(param("dL/d depth must be a 1-channel image of the view's size"));
+            return Err(RenderError::ImageShape {
+                what: "dL/d depth",
+                got: (g.width(), g.height(), g.channels()),
+                expected: (w, h, 1),
+            });
         }
     }
     let ctx = Ctx::new(scene, view, &frame.camera_positions, &frame.vertex_normals);
@@ -615,7 +623,7 @@ pub fn backward<T: Real>(
     // Reduce the chunk accumulators.
     let mut it = accs.into_iter();
     let Some(mut acc) = it.next() else {
-        return Err(param("empty image"));
+        return Err(RenderError::ImageSize { what: "camera image", width: w, height: h, limit: MAX_SIDE });
     };
     for a in it {
         for (d, s) in acc.gp.iter_mut().zip(&a.gp) {

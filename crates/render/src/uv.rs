@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use hifihead_core::{Image, TriMesh};
 
 use crate::raster::{area2, raster_triangle, round_i64, NO_TRIANGLE, SUBPIXEL_BITS};
-use crate::RenderError;
+use crate::{RenderError, MAX_SIDE};
 
 /// How a texel got its values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,13 +74,12 @@ fn bary2(t: &[[f64; 2]; 3], q: [f64; 2]) -> [f64; 3] {
 /// Rasterises `mesh`'s UV layout into a `width`×`height` map. The mesh needs UVs;
 /// normals are taken from the mesh or computed (area-weighted) when absent.
 pub fn rasterize_uv(mesh: &TriMesh, width: usize, height: usize, opts: &UvOptions) -> Result<UvMap, RenderError> {
-    let param = |what: String| RenderError::Param { what };
-    mesh.validate().map_err(|e| param(format!("mesh: {e}")))?;
+    mesh.validate().map_err(|source| RenderError::InvalidMesh { mesh: 0, source })?;
     if !mesh.has_uvs() {
-        return Err(param("UV rasterisation needs a mesh with UVs".into()));
+        return Err(RenderError::NoUvs { what: "UV rasterisation" });
     }
-    if width == 0 || height == 0 || width > 16384 || height > 16384 {
-        return Err(param(format!("UV map size {width}×{height}")));
+    if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
+        return Err(RenderError::ImageSize { what: "UV map", width, height, limit: MAX_SIDE });
     }
     let computed;
     let normals = if mesh.normals.is_empty() {

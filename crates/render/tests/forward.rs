@@ -149,3 +149,69 @@ fn hostile_input_never_panics() {
         let _ = rasterize_uv(&mesh, rng.gen_range(0..9), 8, &UvOptions::default());
     }
 }
+
+/// Each bad input gives the variant of its cause (no catch-all), and a mesh that fails
+/// validation keeps core's error as the source.
+#[test]
+fn errors_are_typed_by_cause() {
+    use hifihead_render::{backward, ImageGrads, RenderError};
+    use std::error::Error as _;
+    let (p, t) = square(0.01);
+    let good_view = View {
+        camera: Camera::new(100.0, 100.0, 3.5, 3.5, 8, 8),
+        camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]),
+        sh: sh::ambient(1.0),
+    };
+    let opts = RenderOptions::default();
+    let bad_tris = [[0u32, 1, 7]];
+    let e =
+        render(&Scene { positions: &p, triangles: &bad_tris, albedo: Albedo::Uniform([1.0; 3]) }, &good_view, &opts)
+            .unwrap_err();
+    assert!(matches!(e, RenderError::TriangleIndex { index: 7, vertices: 4 }), "{e}");
+    let scene = Scene { positions: &p, triangles: &t, albedo: Albedo::Uniform([1.0; 3]) };
+    let mut v = good_view;
+    v.camera.width = 0;
+    assert!(matches!(render(&scene, &v, &opts).unwrap_err(), RenderError::ImageSize { width: 0, .. }));
+    let mut v = good_view;
+    v.camera.fx = f64::NAN;
+    assert!(matches!(render(&scene, &v, &opts).unwrap_err(), RenderError::Focal { .. }));
+    let few = [[0.5f64; 3]; 3];
+    let e = render(&Scene { albedo: Albedo::PerVertex(&few), ..scene }, &good_view, &opts).unwrap_err();
+    assert!(matches!(e, RenderError::Count { got: 3, expected: 4, .. }), "{e}");
+    let tex = Image::new(2, 2, 1, 0.5f64);
+    let uvs = [[0.0f32; 2]; 4];
+    let e = render(
+        &Scene { albedo: Albedo::Texture { uvs: &uvs, uv_triangles: &t, texture: &tex }, ..scene },
+        &good_view,
+        &opts,
+    )
+    .unwrap_err();
+    assert!(matches!(e, RenderError::ImageShape { got: (2, 2, 1), .. }), "{e}");
+    let bad_uv_tris = [[0u32, 1, 2], [0, 2, 9]];
+    let tex3 = Image::new(2, 2, 3, 0.5f64);
+    let e = render(
+        &Scene { albedo: Albedo::Texture { uvs: &uvs, uv_triangles: &bad_uv_tris, texture: &tex3 }, ..scene },
+        &good_view,
+        &opts,
+    )
+    .unwrap_err();
+    assert!(matches!(e, RenderError::UvIndex { index: 9, uvs: 4 }), "{e}");
+    // Backward: a gradient image of the wrong size, a frame of another scene.
+    let f = render(&scene, &good_view, &opts).unwrap();
+    let g = Image::new(4, 4, 3, 1.0f64);
+    let e = backward(&scene, &good_view, &f, &ImageGrads { rgb: Some(&g), depth: None }).unwrap_err();
+    assert!(matches!(e, RenderError::ImageShape { what: "dL/d rgb", expected: (8, 8, 3), .. }), "{e}");
+    let (p2, t2) = (vec![[0.0f64; 3]; 5], vec![[0u32, 1, 2]]);
+    let other = Scene { positions: &p2, triangles: &t2, albedo: Albedo::Uniform([1.0; 3]) };
+    assert!(matches!(
+        backward(&other, &good_view, &f, &ImageGrads::default()).unwrap_err(),
+        RenderError::FrameMismatch
+    ));
+    // UV rasterisation: no UVs; a mesh that fails validation keeps the source.
+    let mesh = hifihead_core::TriMesh::new(p.iter().map(|q| q.map(|c| c as f32)).collect(), t.clone());
+    assert!(matches!(rasterize_uv(&mesh, 8, 8, &UvOptions::default()).unwrap_err(), RenderError::NoUvs { .. }));
+    let broken = hifihead_core::TriMesh::new(vec![[f32::NAN; 3]; 3], vec![[0, 1, 2]]);
+    let e = rasterize_uv(&broken, 8, 8, &UvOptions::default()).unwrap_err();
+    assert!(matches!(e, RenderError::InvalidMesh { mesh: 0, .. }), "{e}");
+    assert!(e.source().is_some_and(|s| s.to_string().contains("non-finite")), "{e}");
+}
