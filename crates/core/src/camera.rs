@@ -22,6 +22,28 @@ impl Camera {
         Camera { fx, fy, cx, cy, width, height }
     }
 
+    /// The camera assumed for an image whose intrinsics are unknown, and the colour
+    /// camera of synthetic captures: the one default camera of hifihead.
+    ///
+    /// `fx = fy = `[`Self::DEFAULT_FOCAL_PER_WIDTH`]` · width` with the principal point
+    /// at the image centre (`(width − 1)/2, (height − 1)/2`, DESIGN §3 pixel centres).
+    ///
+    /// Why this focal length: the input of hifihead is an RGB-D selfie from a phone's
+    /// front depth camera, and the one such sensor measured here (an iPhone TrueDepth
+    /// frame, `shared/data/truedepth-depth-sample`) has fx = fy = 436.8 at 640 px wide,
+    /// i.e. 0.6825 · width, a ≈ 72° horizontal field of view. Photos from other
+    /// cameras have other intrinsics; pass them explicitly when known (a capture's
+    /// metadata, [`Camera::from_k`]). The focal length scales with the width only, so
+    /// pixels stay square for any aspect ratio.
+    pub fn default_for_size(width: usize, height: usize) -> Self {
+        let f = Self::DEFAULT_FOCAL_PER_WIDTH * width as f64;
+        Camera::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)
+    }
+
+    /// Focal length of [`Camera::default_for_size`] in units of the image width:
+    /// 436.8 / 640, the iPhone TrueDepth colour camera.
+    pub const DEFAULT_FOCAL_PER_WIDTH: f64 = 0.6825;
+
     /// From a row-major 3×3 intrinsic matrix K.
     pub fn from_k(k: [[f64; 3]; 3], width: usize, height: usize) -> Self {
         Camera::new(k[0][0], k[1][1], k[0][2], k[1][2], width, height)
@@ -86,6 +108,20 @@ mod tests {
         }
         assert!(cam.project([0.0, 0.0, -1.0]).is_none());
         assert_eq!(cam.project([0.0, 0.0, 2.0]).unwrap(), [321.6, 239.5]);
+    }
+
+    #[test]
+    fn default_camera_is_the_truedepth_one() {
+        let cam = Camera::default_for_size(640, 480);
+        assert!((cam.fx - 436.8).abs() < 1e-9 && cam.fy == cam.fx);
+        assert_eq!((cam.cx, cam.cy, cam.width, cam.height), (319.5, 239.5, 640, 480));
+        // ≈ 72° horizontal field of view.
+        let fov = 2.0 * (320.0 / cam.fx).atan().to_degrees();
+        assert!((fov - 72.5).abs() < 0.5, "{fov}");
+        // Scales with the image: the half-size image has the resized camera.
+        let half = Camera::default_for_size(320, 240);
+        let resized = cam.resized(320, 240);
+        assert!((half.fx - resized.fx).abs() < 1e-9 && (half.cx - resized.cx).abs() < 1e-9);
     }
 
     #[test]

@@ -70,13 +70,6 @@ pub fn estimate_pose_68(landmarks: &[[f64; 2]], camera: &Camera) -> Result<HeadP
     estimate_pose(landmarks, &MEAN_FACE_68, camera, &PoseOptions::default())
 }
 
-/// A camera for an image whose intrinsics are unknown: focal length = image width
-/// (≈ 53° horizontal field of view), principal point at the centre.
-pub fn default_camera(width: usize, height: usize) -> Camera {
-    let f = width.max(1) as f64;
-    Camera::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)
-}
-
 fn residuals(pose: &Pose, img: &[[f64; 2]], obj: &[[f64; 3]], cam: &Camera) -> Vec<[f64; 2]> {
     obj.iter()
         .zip(img)
@@ -474,7 +467,7 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error() {
-        let cam = default_camera(640, 480);
+        let cam = Camera::default_for_size(640, 480);
         assert!(estimate_pose(&[[0.0, 0.0]; 5], &MEAN_FACE_68[..5], &cam, &PoseOptions::default()).is_err());
         assert!(estimate_pose(&[[f64::NAN, 0.0]; 68], &MEAN_FACE_68, &cam, &PoseOptions::default()).is_err());
         // All landmarks at one pixel: no panic (an error or some pose, either is fine).

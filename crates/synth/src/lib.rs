@@ -103,14 +103,6 @@ pub struct SynthReport {
     pub notes: Vec<String>,
 }
 
-/// The colour camera of a synthetic capture: an iPhone TrueDepth-like front camera
-/// (fx = fy = 436.8 at 640×480, the value measured on `shared/data/truedepth-depth-sample`;
-/// ~72° horizontal field of view), scaled with the width.
-pub fn default_camera(width: usize, height: usize) -> Camera {
-    let f = 0.6825 * width as f64;
-    Camera::new(f, f, (width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0, width, height)
-}
-
 /// Per-capture random settings (drawn once from the seed).
 #[derive(Clone, Debug)]
 pub(crate) struct CaptureLook {
@@ -214,7 +206,7 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
     if opts.width < 16 || opts.height < 16 || opts.width > 8192 || opts.height > 8192 {
         return Err(SynthError::Input(format!("resolution {}×{} out of range", opts.width, opts.height)));
     }
-    let cam = default_camera(opts.width, opts.height);
+    let cam = Camera::default_for_size(opts.width, opts.height);
     let look = capture_look(opts.seed, opts.lighting);
     let writer = CaptureWriter::create(dir, cam, 0.001, Some(look.jpeg_quality))?;
     let gtdir = dir.join("gt");

@@ -95,7 +95,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
                 .collect(),
             (None, None) => Vec::new(),
         };
-        let camera = hifihead_face::pose::default_camera(img.width(), img.height());
+        let camera = hifihead_core::Camera::default_for_size(img.width(), img.height());
         let linear = descriptor.as_ref().map(|_| img.map(|v| v as f32));
         let mut out_faces = Vec::new();
         for (rect, score) in faces {
