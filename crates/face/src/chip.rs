@@ -7,6 +7,9 @@
 //! maps to image point `A·(c, r) + b`, a sample whose 2×2 neighbourhood leaves the
 //! image is black (0).
 //!
+//! This module knows nothing of the networks that read chips (it sits below them):
+//! the descriptor's chip (size and padding) is `descriptor::face_chip_map`.
+//!
 //! When the chip is much smaller than its source rectangle (rectangle area / 4 > chip
 //! area, i.e. a chip rectangle above ≈ 300 px for a 150 px chip) dlib first takes a
 //! crop of the image down a `pyramid_down<2>` pyramid and samples that; so does
@@ -14,7 +17,7 @@
 //! adjoint is part of the backward pass.
 
 use crate::error::{FaceError, Result};
-use hifihead_core::Image;
+use hifihead_core::{Image, Real};
 
 /// A drectangle as dlib stores it: `left, top, right, bottom`; dlib counts its width
 /// as `right − left + 1` (pixel centres at the corners).
@@ -284,7 +287,7 @@ fn rect_area(r: Rect) -> f64 {
 /// One `pyramid_down<2>` level on interleaved pixels: a separable [1 4 6 4 1]/16 filter
 /// and every other row/column; output `((h−3)/2) × ((w−3)/2)`, empty when `h` or `w` ≤ 8.
 /// (dlib truncates each level to 8 bits; this float version does not.)
-pub fn pyramid_down2<T: num_traits::Float>(src: &[T], w: usize, h: usize, ch: usize) -> (Vec<T>, usize, usize) {
+pub fn pyramid_down2<T: Real>(src: &[T], w: usize, h: usize, ch: usize) -> (Vec<T>, usize, usize) {
     if w <= 8 || h <= 8 {
         return (Vec::new(), 0, 0);
     }
@@ -319,7 +322,7 @@ pub fn pyramid_down2<T: num_traits::Float>(src: &[T], w: usize, h: usize, ch: us
 }
 
 /// The adjoint of [`pyramid_down2`]: `d_src += Pᵀ d_out`.
-pub fn pyramid_down2_backward<T: num_traits::Float>(d_out: &[T], w: usize, h: usize, ch: usize, d_src: &mut [T]) {
+pub fn pyramid_down2_backward<T: Real>(d_out: &[T], w: usize, h: usize, ch: usize, d_src: &mut [T]) {
     if w <= 8 || h <= 8 {
         return;
     }
@@ -424,7 +427,7 @@ impl ChipMap {
     }
 
     /// The image the taps read: the crop taken down the pyramid.
-    fn pyramid<T: num_traits::Float>(&self, image: &[T], ch: usize) -> Vec<T> {
+    fn pyramid<T: Real>(&self, image: &[T], ch: usize) -> Vec<T> {
         let (x0, y0, w, h) = self.crop;
         let mut cur = Vec::with_capacity(w * h * ch);
         for y in y0..y0 + h {
@@ -441,7 +444,7 @@ impl ChipMap {
     }
 
     /// `chip = S · image` on interleaved pixels with `ch` channels, any float type.
-    pub fn forward_slice<T: num_traits::Float>(&self, image: &[T], ch: usize) -> Vec<T> {
+    pub fn forward_slice<T: Real>(&self, image: &[T], ch: usize) -> Vec<T> {
         let owned;
         let src: &[T] = if self.levels == 0 {
             image
@@ -465,7 +468,7 @@ impl ChipMap {
     }
 
     /// `d_image += Sᵀ · d_chip` (the adjoint of [`ChipMap::forward_slice`]).
-    pub fn backward_slice<T: num_traits::Float>(&self, d_chip: &[T], ch: usize, d_image: &mut [T]) {
+    pub fn backward_slice<T: Real>(&self, d_chip: &[T], ch: usize, d_image: &mut [T]) {
         let (x0, y0, cw, chh) = self.crop;
         // Sizes of every pyramid level.
         let mut dims = vec![(cw, chh)];
@@ -552,12 +555,6 @@ impl ChipMap {
         self.backward_slice(d_chip.data(), ch, d.data_mut());
         Ok(d)
     }
-}
-
-/// The descriptor-ready chip of a face: dlib's `get_face_chip(img, shape, 150, 0.25)`.
-pub fn face_chip_map(landmarks: &[[f64; 2]], image_width: usize, image_height: usize) -> Result<ChipMap> {
-    let details = ChipDetails::from_landmarks(landmarks, crate::descriptor::CHIP_SIZE, 0.25)?;
-    ChipMap::new(details, image_width, image_height)
 }
 
 #[cfg(test)]

@@ -8,8 +8,9 @@
 //!    previous until it is < 5 rows, tiled into one tensor with dlib's layout
 //!    (`compute_tiled_image_pyramid_details`: padding 10, outer padding 11), each level
 //!    a bilinear resize of the previous level, values `(pixel - mean)/256`.
-//! 3. The conv stack (affine layers folded into the convolutions at load time),
-//!    im2col + GEMM, tiles of output rows in parallel with rayon.
+//! 3. The conv stack (affine layers folded into the convolutions at load time, ReLUs
+//!    fused) on the crate's kernels ([`crate::nn`]: im2col + GEMM, tiles of output rows
+//!    in parallel with rayon).
 //! 4. MMOD decoding: every output position scoring above `adjust_threshold` (0) gives
 //!    an 80×80 window centred at the mapped input point; the window is mapped from
 //!    tensor space to image space through the nearest pyramid tile; non-max
@@ -19,10 +20,10 @@
 use std::path::Path;
 
 use hifihead_core::Image;
-use rayon::prelude::*;
 
 use crate::dlib::dnn::{read_net, BoxOverlap, DnnNet, InputLayer, Layer, LossLayer};
 use crate::error::FaceError;
+use crate::nn::{Activation, Conv, Tensor, Threads, Window};
 
 /// A rectangle with dlib's inclusive conventions: width = `right - left + 1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,30 +97,11 @@ pub struct Detection {
     pub score: f32,
 }
 
-/// A CHW tensor.
-#[derive(Debug, Clone)]
-struct Tensor {
-    k: usize,
-    h: usize,
-    w: usize,
-    data: Vec<f32>,
-}
-
 /// A convolution with its following affine folded in, and optionally a ReLU.
 #[derive(Debug, Clone)]
 struct FusedConv {
-    m: usize,
-    k: usize,
-    kh: usize,
-    kw: usize,
-    sy: usize,
-    sx: usize,
-    py: usize,
-    px: usize,
-    /// `[m][k*kh*kw]`
-    w: Vec<f32>,
-    b: Vec<f32>,
-    relu: bool,
+    conv: Conv<f32>,
+    act: Activation,
 }
 
 /// The loaded CNN face detector.
@@ -160,43 +142,48 @@ impl FaceDetector {
         for (i, l) in net.layers.iter().enumerate() {
             match l {
                 Layer::Conv(c) => convs.push(FusedConv {
-                    m: c.num_filters,
-                    k: c.k,
-                    kh: c.nr,
-                    kw: c.nc,
-                    sy: c.stride_y,
-                    sx: c.stride_x,
-                    py: c.padding_y,
-                    px: c.padding_x,
-                    w: c.weights.clone(),
-                    b: c.bias.clone(),
-                    relu: false,
+                    conv: Conv {
+                        cout: c.num_filters,
+                        cin: c.k,
+                        win: Window {
+                            kh: c.nr,
+                            kw: c.nc,
+                            sy: c.stride_y,
+                            sx: c.stride_x,
+                            py: c.padding_y,
+                            px: c.padding_x,
+                        },
+                        filters: c.weights.clone(),
+                        bias: if c.bias.is_empty() { vec![0.0; c.num_filters] } else { c.bias.clone() },
+                    },
+                    act: Activation::Identity,
                 }),
                 Layer::Affine(a) => {
-                    let Some(c) = convs.last_mut().filter(|c| !c.relu) else {
+                    let Some(FusedConv { conv: c, .. }) = convs.last_mut().filter(|c| c.act == Activation::Identity)
+                    else {
                         return Err(format!("layer {i}: affine not directly after a conv"));
                     };
-                    if !a.conv_mode || a.gamma.len() != c.m {
+                    if !a.conv_mode || a.gamma.len() != c.cout || a.beta.len() != c.cout {
                         return Err(format!("layer {i}: affine does not match the conv"));
                     }
-                    let kk = c.k * c.kh * c.kw;
-                    for m in 0..c.m {
-                        for v in &mut c.w[m * kk..(m + 1) * kk] {
+                    let kk = c.k();
+                    for m in 0..c.cout {
+                        for v in &mut c.filters[m * kk..(m + 1) * kk] {
                             *v *= a.gamma[m];
                         }
-                        c.b[m] = c.b[m] * a.gamma[m] + a.beta[m];
+                        c.bias[m] = c.bias[m] * a.gamma[m] + a.beta[m];
                     }
                 }
                 Layer::Relu => {
-                    let Some(c) = convs.last_mut().filter(|c| !c.relu) else {
+                    let Some(c) = convs.last_mut().filter(|c| c.act == Activation::Identity) else {
                         return Err(format!("layer {i}: relu not after a conv"));
                     };
-                    c.relu = true;
+                    c.act = Activation::Relu;
                 }
                 other => return Err(format!("layer {i}: unsupported layer {other:?}")),
             }
         }
-        if convs.is_empty() || convs.last().map(|c| c.m) != Some(1) {
+        if convs.is_empty() || convs.last().map(|c| c.conv.cout) != Some(1) {
             return Err("the last conv must have one output channel".into());
         }
         let w = &opts.detector_windows[0];
@@ -250,8 +237,13 @@ impl FaceDetector {
             return Ok(Vec::new());
         }
         let mut t = tensor;
+        let mut scratch = Vec::new();
         for c in &self.convs {
-            t = conv_forward(&t, c);
+            // An image too small for the network's receptive field has no detections.
+            let Some(next) = c.conv.forward(&t, c.act, &mut scratch, Threads::Rayon(0)) else {
+                return Ok(Vec::new());
+            };
+            t = next;
         }
         let dets = self.decode(&t, &rects, adjust_threshold);
         Ok(dets
@@ -267,13 +259,13 @@ impl FaceDetector {
     }
 
     /// The input tensor (3 × NR × NC) and the pyramid tiles.
-    fn to_tensor(&self, img: &Image<u8>) -> (Tensor, Vec<Tile>) {
+    fn to_tensor(&self, img: &Image<u8>) -> (Tensor<f32>, Vec<Tile>) {
         let (nc, nr) = (img.width() as i64, img.height() as i64);
         let (rects, tnr, tnc) = tiled_pyramid_layout(nr, nc, self.padding as i64, self.outer_padding as i64);
         let (th, tw) = (tnr.max(0) as usize, tnc.max(0) as usize);
         let mut data = vec![0f32; 3 * th * tw];
         if rects.is_empty() {
-            return (Tensor { k: 3, h: th, w: tw, data }, rects);
+            return (Tensor { c: 3, h: th, w: tw, data }, rects);
         }
         let r0 = rects[0];
         let plane = th * tw;
@@ -295,11 +287,11 @@ impl FaceDetector {
                 resize_bilinear_in_place(p, tw, s, d);
             }
         }
-        (Tensor { k: 3, h: th, w: tw, data }, rects)
+        (Tensor { c: 3, h: th, w: tw, data }, rects)
     }
 
     /// Output tensor → detections in the (possibly upsampled) image, after NMS.
-    fn decode(&self, out: &Tensor, rects: &[Tile], thresh: f64) -> Vec<(DRect, f32)> {
+    fn decode(&self, out: &Tensor<f32>, rects: &[Tile], thresh: f64) -> Vec<(DRect, f32)> {
         let mut cands: Vec<(DRect, f32)> = Vec::new();
         for r in 0..out.h {
             for c in 0..out.w {
@@ -333,8 +325,9 @@ impl FaceDetector {
     /// `output_tensor_to_input_tensor`: `p·stride - padding + size/2` per conv).
     fn output_to_input(&self, mut x: i64, mut y: i64) -> (i64, i64) {
         for c in self.convs.iter().rev() {
-            x = x * c.sx as i64 - c.px as i64 + (c.kw / 2) as i64;
-            y = y * c.sy as i64 - c.py as i64 + (c.kh / 2) as i64;
+            let w = &c.conv.win;
+            x = x * w.sx as i64 - w.px as i64 + (w.kw / 2) as i64;
+            y = y * w.sy as i64 - w.py as i64 + (w.kh / 2) as i64;
         }
         (x, y)
     }
@@ -536,161 +529,6 @@ fn rect_down2(r: [i64; 4]) -> [i64; 4] {
     [fx(r[0]), fy(r[1]), fx(r[2]), fy(r[3])]
 }
 
-/// Convolution (+ bias, + ReLU) by im2col and GEMM over tiles of output rows.
-fn conv_forward(inp: &Tensor, c: &FusedConv) -> Tensor {
-    let oh = (inp.h + 2 * c.py).saturating_sub(c.kh) / c.sy + 1;
-    let ow = (inp.w + 2 * c.px).saturating_sub(c.kw) / c.sx + 1;
-    if inp.h + 2 * c.py < c.kh || inp.w + 2 * c.px < c.kw {
-        return Tensor { k: c.m, h: 0, w: 0, data: Vec::new() };
-    }
-    debug_assert_eq!(inp.k, c.k);
-    if c.m <= 2 && c.sx == 1 && c.sy == 1 {
-        return conv_direct_s1(inp, c, oh, ow);
-    }
-    let kk = c.k * c.kh * c.kw;
-    // Rows per tile: about 4096 output pixels, at least one row.
-    let rows_per_tile = (4096 / ow.max(1)).clamp(1, oh.max(1));
-    let tiles: Vec<(usize, usize)> =
-        (0..oh).step_by(rows_per_tile).map(|r0| (r0, (r0 + rows_per_tile).min(oh))).collect();
-    let results: Vec<Vec<f32>> = tiles
-        .par_iter()
-        .map(|&(r0, r1)| {
-            let n = (r1 - r0) * ow;
-            let mut col = vec![0f32; kk * n];
-            im2col(inp, c, r0, r1, ow, &mut col);
-            let mut out = vec![0f32; c.m * n];
-            // out[m][n] = w[m][kk] · col[kk][n]
-            // SAFETY: all pointers cover the given (row-major) matrices exactly.
-            unsafe {
-                gemm::gemm(
-                    c.m,
-                    n,
-                    kk,
-                    out.as_mut_ptr(),
-                    1,
-                    n as isize,
-                    false,
-                    c.w.as_ptr(),
-                    1,
-                    kk as isize,
-                    col.as_ptr(),
-                    1,
-                    n as isize,
-                    0.0f32,
-                    1.0f32,
-                    false,
-                    false,
-                    false,
-                    gemm::Parallelism::None,
-                );
-            }
-            for m in 0..c.m {
-                let b = c.b[m];
-                for v in &mut out[m * n..(m + 1) * n] {
-                    *v += b;
-                    if c.relu && *v < 0.0 {
-                        *v = 0.0;
-                    }
-                }
-            }
-            out
-        })
-        .collect();
-    let mut data = vec![0f32; c.m * oh * ow];
-    for (&(r0, r1), out) in tiles.iter().zip(&results) {
-        let n = (r1 - r0) * ow;
-        for m in 0..c.m {
-            let dst = m * oh * ow + r0 * ow;
-            data[dst..dst + n].copy_from_slice(&out[m * n..(m + 1) * n]);
-        }
-    }
-    Tensor { k: c.m, h: oh, w: ow, data }
-}
-
-/// Stride-1 convolution with few output channels (the detector's final 45→1 9×9
-/// layer): row saxpys instead of a huge im2col matrix; rows in parallel.
-fn conv_direct_s1(inp: &Tensor, c: &FusedConv, oh: usize, ow: usize) -> Tensor {
-    let mut data = vec![0f32; c.m * oh * ow];
-    let plane = inp.h * inp.w;
-    for m in 0..c.m {
-        let wm = &c.w[m * c.k * c.kh * c.kw..(m + 1) * c.k * c.kh * c.kw];
-        data[m * oh * ow..(m + 1) * oh * ow].par_chunks_mut(ow).enumerate().for_each(|(y, out)| {
-            out.fill(c.b[m]);
-            for ch in 0..c.k {
-                for i in 0..c.kh {
-                    let iy = (y + i) as isize - c.py as isize;
-                    if iy < 0 || iy >= inp.h as isize {
-                        continue;
-                    }
-                    let row = &inp.data[ch * plane + iy as usize * inp.w..][..inp.w];
-                    for j in 0..c.kw {
-                        let w = wm[(ch * c.kh + i) * c.kw + j];
-                        // out[x] += w * row[x + j - px] where the index is inside.
-                        let off = j as isize - c.px as isize;
-                        let x_lo = (-off).max(0) as usize;
-                        let x_hi = ((inp.w as isize - off).min(ow as isize)).max(0) as usize;
-                        if x_hi <= x_lo {
-                            continue;
-                        }
-                        let src = &row[(x_lo as isize + off) as usize..][..x_hi - x_lo];
-                        for (o, s) in out[x_lo..x_hi].iter_mut().zip(src) {
-                            *o += w * s;
-                        }
-                    }
-                }
-            }
-            if c.relu {
-                for v in out.iter_mut() {
-                    *v = v.max(0.0);
-                }
-            }
-        });
-    }
-    Tensor { k: c.m, h: oh, w: ow, data }
-}
-
-/// Fill `col[(ch*kh + i)*kw + j][(r - r0)*ow + x]` for output rows `r0..r1`.
-fn im2col(inp: &Tensor, c: &FusedConv, r0: usize, r1: usize, ow: usize, col: &mut [f32]) {
-    let n = (r1 - r0) * ow;
-    let plane = inp.h * inp.w;
-    for ch in 0..c.k {
-        let src = &inp.data[ch * plane..(ch + 1) * plane];
-        for i in 0..c.kh {
-            for j in 0..c.kw {
-                let row = &mut col[((ch * c.kh + i) * c.kw + j) * n..][..n];
-                for r in r0..r1 {
-                    let dst = &mut row[(r - r0) * ow..(r - r0 + 1) * ow];
-                    let iy = (r * c.sy + i) as isize - c.py as isize;
-                    if iy < 0 || iy >= inp.h as isize {
-                        dst.fill(0.0);
-                        continue;
-                    }
-                    let srow = &src[iy as usize * inp.w..(iy as usize + 1) * inp.w];
-                    if c.sx == 1 {
-                        // x + j - px in [0, w): contiguous copy with zero borders.
-                        let off = j as isize - c.px as isize;
-                        let x_lo = (-off).max(0) as usize;
-                        let x_hi = ((inp.w as isize - off).min(ow as isize)).max(0) as usize;
-                        dst[..x_lo.min(ow)].fill(0.0);
-                        if x_hi > x_lo {
-                            let s0 = (x_lo as isize + off) as usize;
-                            dst[x_lo..x_hi].copy_from_slice(&srow[s0..s0 + (x_hi - x_lo)]);
-                        }
-                        if x_hi < ow {
-                            dst[x_hi.max(x_lo)..].fill(0.0);
-                        }
-                    } else {
-                        for (x, d) in dst.iter_mut().enumerate() {
-                            let ix = (x * c.sx + j) as isize - c.px as isize;
-                            *d = if ix < 0 || ix >= inp.w as isize { 0.0 } else { srow[ix as usize] };
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -705,48 +543,6 @@ mod tests {
             assert!(all.contains(a.left, a.top) && all.contains(a.right, a.bottom));
             for b in &rects[i + 1..] {
                 assert!(!a.intersects(b));
-            }
-        }
-    }
-
-    #[test]
-    fn conv_matches_direct() {
-        let inp = Tensor { k: 2, h: 7, w: 9, data: (0..126).map(|i| ((i * 37) % 11) as f32 - 5.0).collect() };
-        for (s, p, m) in [(1usize, 2usize, 3usize), (2, 0, 3), (2, 1, 3), (1, 2, 1), (1, 4, 1)] {
-            let c = FusedConv {
-                m,
-                k: 2,
-                kh: 5,
-                kw: 5,
-                sy: s,
-                sx: s,
-                py: p,
-                px: p,
-                w: (0..m * 50).map(|i| ((i * 13) % 7) as f32 * 0.1 - 0.3).collect(),
-                b: vec![0.5, -0.25, 0.0],
-                relu: false,
-            };
-            let o = conv_forward(&inp, &c);
-            for m in 0..m {
-                for y in 0..o.h {
-                    for x in 0..o.w {
-                        let mut acc = c.b[m];
-                        for ch in 0..2 {
-                            for i in 0..5 {
-                                for j in 0..5 {
-                                    let iy = (y * s + i) as isize - p as isize;
-                                    let ix = (x * s + j) as isize - p as isize;
-                                    if iy >= 0 && ix >= 0 && iy < 7 && ix < 9 {
-                                        acc += c.w[((m * 2 + ch) * 5 + i) * 5 + j]
-                                            * inp.data[(ch * 7 + iy as usize) * 9 + ix as usize];
-                                    }
-                                }
-                            }
-                        }
-                        let got = o.data[(m * o.h + y) * o.w + x];
-                        assert!((got - acc).abs() < 1e-4, "{got} vs {acc}");
-                    }
-                }
             }
         }
     }

@@ -5,6 +5,8 @@
 //! * [`detect::FaceDetector`]: dlib's CNN (MMOD) face detector, same boxes as
 //!   `dlib.cnn_face_detection_model_v1(img, upsample)`.
 //! * [`shape::ShapePredictor`]: 68/5-point landmarks for a box, same points as dlib.
+//! * [`nn`]: the network kernels both CNNs run on (im2col + GEMM convolution, ReLU,
+//!   pooling), generic over `hifihead_core::Real`.
 //! * `descriptor`, `chip`, `pose`, `track`, `openness`: face descriptor (+ input
 //!   gradient), aligned chips, head pose, video tracking, eye/mouth state.
 //! * [`FaceError`]: the error type.
@@ -26,6 +28,7 @@ pub mod descriptor;
 pub mod detect;
 pub mod dlib;
 pub mod error;
+pub mod nn;
 pub mod openness;
 pub mod pose;
 pub mod shape;

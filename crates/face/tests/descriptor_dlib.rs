@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use hifihead_assets::{dlib_model_or_skip, DlibModel};
 use hifihead_core::Image;
-use hifihead_face::chip::{face_chip_map, ChipDetails};
+use hifihead_face::chip::ChipDetails;
+use hifihead_face::descriptor::face_chip_map;
 use hifihead_face::descriptor::{cosine, FaceDescriptor};
 
 fn dir() -> PathBuf {

@@ -2,9 +2,9 @@
 //! net using every layer kind and on the full 150×150 architecture with random weights.
 #![allow(clippy::unwrap_used)]
 
-use hifihead_face::descriptor::ops::{Conv, Window};
 use hifihead_face::descriptor::resnet::RandomParams;
 use hifihead_face::descriptor::{random_network, Layer, Network, Tensor, CHIP_SIZE, DESCRIPTOR_LEN};
+use hifihead_face::nn::{Conv, Window};
 
 fn rnd_vec(r: &mut RandomParams, n: usize, s: f64) -> Vec<f64> {
     (0..n).map(|_| s * r.uniform()).collect()
@@ -144,7 +144,7 @@ fn f32_matches_f64() {
 /// ‖f − t‖, against a central difference along a random image direction.
 #[test]
 fn image_gradient_through_chip_matches_central_difference() {
-    use hifihead_face::chip::face_chip_map;
+    use hifihead_face::descriptor::face_chip_map;
     let net = random_network::<f64>(21);
     let (w, h) = (160usize, 150usize);
     let mut r = RandomParams::new(8);

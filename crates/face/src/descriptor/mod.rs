@@ -4,8 +4,9 @@
 //! with its forward pass and the gradient of a descriptor distance with respect to the
 //! chip pixels — and, through [`crate::chip`], to the full image.
 //!
-//! Runs on a hand-written im2col + GEMM path ([`ops`]), generic over `f32` (used) and
-//! `f64` (finite-difference tests); the tensor-library comparison that chose it is in
+//! Runs on the crate's hand-written im2col + GEMM kernels ([`crate::nn`], shared with
+//! the detector) plus the backward ops of [`ops`], generic over `f32` (used) and `f64`
+//! (finite-difference tests); the tensor-library comparison that chose it is in
 //! `ARCHITECTURE.md` ("Decisions").
 //!
 //! Chips hold dlib's pixel units: interleaved RGB, 0..=255 (sRGB-encoded, as dlib reads
@@ -15,13 +16,22 @@ pub mod net;
 pub mod ops;
 pub mod resnet;
 
+use crate::chip::{ChipDetails, ChipMap};
 use crate::dlib::dnn::{self, DnnNet, InputLayer, LossLayer};
 use crate::error::{FaceError, Result};
+use crate::nn::{Conv, Window};
+pub use crate::nn::{Real, Tensor, Threads};
 use hifihead_core::Image;
 pub use net::{InputNorm, Layer, Network, ShapeMismatch, Trace};
-pub use ops::{Real, Tensor, Threads};
 pub use resnet::{random_network, CHIP_SIZE, DESCRIPTOR_LEN};
 use std::path::Path;
+
+/// The descriptor-ready chip of a face: dlib's `get_face_chip(img, shape, 150, 0.25)`
+/// ([`CHIP_SIZE`] pixels, padding 0.25) for 68 or 5 landmarks.
+pub fn face_chip_map(landmarks: &[[f64; 2]], image_width: usize, image_height: usize) -> Result<ChipMap> {
+    let details = ChipDetails::from_landmarks(landmarks, CHIP_SIZE, 0.25)?;
+    ChipMap::new(details, image_width, image_height)
+}
 
 /// A 128-D face descriptor.
 pub type Descriptor = Vec<f32>;
@@ -78,7 +88,7 @@ impl FaceDescriptor {
         };
         let mut layers = Vec::with_capacity(dnn.layers.len());
         for (i, l) in dnn.layers.iter().enumerate() {
-            let win = |p: &dnn::Pool| ops::Window {
+            let win = |p: &dnn::Pool| Window {
                 kh: p.nr,
                 kw: p.nc,
                 sy: p.stride_y,
@@ -87,10 +97,10 @@ impl FaceDescriptor {
                 px: p.padding_x,
             };
             layers.push(match l {
-                dnn::Layer::Conv(c) => Layer::Conv(ops::Conv {
+                dnn::Layer::Conv(c) => Layer::Conv(Conv {
                     cout: c.num_filters,
                     cin: c.k,
-                    win: ops::Window {
+                    win: Window {
                         kh: c.nr,
                         kw: c.nc,
                         sy: c.stride_y,
@@ -214,7 +224,7 @@ impl FaceDescriptor {
         landmarks: &[[f64; 2]],
         target: &[f32],
     ) -> Result<(f32, Image<f32>)> {
-        let map = crate::chip::face_chip_map(landmarks, image.width(), image.height())?;
+        let map = face_chip_map(landmarks, image.width(), image.height())?;
         let chip = map.extract(image)?;
         let (d, g_chip) = self.distance_gradient(&chip, target)?;
         Ok((d, map.backward(&g_chip)?))
@@ -223,7 +233,7 @@ impl FaceDescriptor {
     /// The descriptor of the face with these 68 or 5 landmarks in `image` (dlib's
     /// `compute_face_descriptor(img, shape, 0, 0.25)`).
     pub fn compute_from_image(&self, image: &Image<f32>, landmarks: &[[f64; 2]]) -> Result<Descriptor> {
-        let map = crate::chip::face_chip_map(landmarks, image.width(), image.height())?;
+        let map = face_chip_map(landmarks, image.width(), image.height())?;
         self.compute(&map.extract(image)?)
     }
 }

@@ -6,7 +6,8 @@
 //! continues from the most recent tensor tagged `id`, `AddPrev(id)` adds it (zero-padded
 //! to the larger size, dlib's `tt::add`).
 
-use super::ops::{self, Conv, Real, Tensor, Threads, Window};
+use super::ops;
+use crate::nn::{self, Activation, Conv, Real, Tensor, Threads, Window};
 
 /// One layer, as dlib defines it.
 #[derive(Clone, Debug, PartialEq)]
@@ -132,15 +133,17 @@ impl<T: Real> Network<T> {
             let mut tag_ix = None;
             let mut am = None;
             let y = match layer {
-                Layer::Conv(conv) => conv.forward(x, &mut scratch, self.threads).ok_or_else(|| bad("conv"))?,
+                Layer::Conv(conv) => {
+                    conv.forward(x, Activation::Identity, &mut scratch, self.threads).ok_or_else(|| bad("conv"))?
+                }
                 Layer::Affine { gamma, beta } => ops::affine_forward(x, gamma, beta).ok_or_else(|| bad("affine"))?,
-                Layer::Relu => ops::relu_forward(x),
+                Layer::Relu => nn::relu_forward(x),
                 Layer::MaxPool(win) => {
-                    let (y, a) = ops::max_pool_forward(x, win).ok_or_else(|| bad("max_pool"))?;
+                    let (y, a) = nn::max_pool_forward(x, win).ok_or_else(|| bad("max_pool"))?;
                     am = Some(a);
                     y
                 }
-                Layer::AvgPool(win) => ops::avg_pool_forward(x, win).ok_or_else(|| bad("avg_pool"))?,
+                Layer::AvgPool(win) => nn::avg_pool_forward(x, win).ok_or_else(|| bad("avg_pool"))?,
                 Layer::Tag(id) => {
                     tags.push((*id, acts.len()));
                     x.clone()

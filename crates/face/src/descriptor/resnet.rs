@@ -22,7 +22,7 @@
 //! → 1 / 2 → 2 → global average.
 
 use super::net::{Layer, Network};
-use super::ops::{Conv, Real, Window};
+use crate::nn::{Conv, Real, Window};
 
 /// Input chip size of the network.
 pub const CHIP_SIZE: usize = 150;
