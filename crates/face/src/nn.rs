@@ -276,10 +276,13 @@ impl<T: Real> Conv<T> {
                 use rayon::prelude::*;
                 let outs: Vec<Vec<T>> = tiles
                     .par_iter()
-                    .map(|&tile| {
-                        let mut col = Vec::new();
-                        let mut out = Vec::new();
-                        self.tile(x, act, tile, wo, &mut col, &mut out, Threads::One);
+                    .map(|&(r0, r1)| {
+                        // Fresh zeroed buffers come from the allocator as zero pages
+                        // (no fill pass): im2col and the GEMM overwrite every value.
+                        let n = (r1 - r0) * wo;
+                        let mut col = vec![T::zero(); k * n];
+                        let mut out = vec![T::zero(); self.cout * n];
+                        self.tile(x, act, (r0, r1), wo, &mut col, &mut out, Threads::One);
                         out
                     })
                     .collect();
