@@ -193,7 +193,10 @@ fn garbage_archives_fail_cleanly() {
 fn installed_cache_is_a_fast_no_op() {
     let store = AssetStore::open(None).unwrap();
     if !store.is_installed() {
-        eprintln!("skipping: assets not installed in {} (run `hifihead setup`)", store.home().display());
+        hifihead_assets::skip_or_fail(format_args!(
+            "assets not installed in {} (run `hifihead setup`)",
+            store.home().display()
+        ));
         return;
     }
     let t = std::time::Instant::now();

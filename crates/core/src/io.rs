@@ -268,7 +268,7 @@ mod tests {
         let p =
             Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/truedepth-depth-sample/depth_1233714.png");
         if !p.exists() {
-            eprintln!("skipping: {} not present", p.display());
+            hifihead_assets::skip_or_fail(format_args!("shared test data {} absent", p.display()));
             return;
         }
         // 0.1 mm units.

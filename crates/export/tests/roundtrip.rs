@@ -267,7 +267,7 @@ fn reads_lee_perry_smith() {
     let path =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lee-perry-smith/LeePerrySmith.glb");
     if !path.exists() {
-        eprintln!("skipping: {} not present", path.display());
+        hifihead_assets::skip_or_fail(format_args!("shared test data {} absent", path.display()));
         return;
     }
     let s = glb::read_gltf(&path).unwrap();
@@ -326,7 +326,7 @@ fn obj_normal_indices_without_vn_lines_are_ignored() {
 fn reads_the_hifi3d_topology() {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/hifi3d-topology/HIFI3D.obj");
     if !p.exists() {
-        eprintln!("skipping: {} not present", p.display());
+        hifihead_assets::skip_or_fail(format_args!("shared test data {} absent", p.display()));
         return;
     }
     let m = read_mesh(&p).unwrap();

@@ -11,14 +11,16 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use hifihead_core::Image;
 use hifihead_face::descriptor::{FaceDescriptor, Threads, CHIP_SIZE, DESCRIPTOR_LEN};
 
+/// The released network through the asset locator (installed when possible); without
+/// it the same architecture with random weights, which times the same (the kernels do
+/// not depend on the values), so the bench still measures what it says.
 fn model() -> FaceDescriptor {
-    let path = hifihead_assets::AssetStore::open(None)
-        .ok()
-        .map(|s| s.home().join("dlib/dlib_face_recognition_resnet_model_v1.dat"));
-    match path.filter(|p| p.exists()).map(FaceDescriptor::load) {
-        Some(Ok(m)) => m,
-        _ => {
-            eprintln!("descriptor bench: released model not installed, using random weights");
+    let path =
+        hifihead_assets::AssetStore::open(None).and_then(|s| s.dlib_model(hifihead_assets::DlibModel::FaceRecognition));
+    match path {
+        Ok(p) => FaceDescriptor::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+        Err(e) => {
+            eprintln!("descriptor bench: released model unavailable ({e}), using random weights");
             FaceDescriptor::random(1)
         }
     }

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use criterion::Criterion;
+use hifihead_assets::{dlib_model_or_skip, DlibModel};
 use hifihead_core::Image;
 use hifihead_face::detect::FaceDetector;
 use hifihead_face::shape::ShapePredictor;
@@ -17,13 +18,10 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn model(name: &str) -> Option<PathBuf> {
-    let p = hifihead_assets::AssetStore::open(None).ok()?.home().join("dlib").join(name);
-    p.is_file().then_some(p)
-}
-
-fn image() -> Option<Image<u8>> {
-    hifihead_core::io::read_rgb8(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/astronaut_640x480.png")).ok()
+/// The committed 640×480 test image (absent or undecodable is a failure).
+fn image() -> Image<u8> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/astronaut_640x480.png");
+    hifihead_core::io::read_rgb8(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
@@ -51,16 +49,20 @@ fn dlib_times() -> Option<serde_json::Value> {
 }
 
 fn main() {
-    let (Some(det_path), Some(sp_path), Some(img)) =
-        (model("mmod_human_face_detector.dat"), model("shape_predictor_68_face_landmarks.dat"), image())
+    // The models through the asset locator (installed when possible); missing models
+    // skip locally and fail under CI=true.
+    let (Some(det_path), Some(sp_path)) =
+        (dlib_model_or_skip(DlibModel::FaceDetector), dlib_model_or_skip(DlibModel::Landmarks68))
     else {
-        eprintln!("detect bench: dlib models or test image absent, skipping");
         return;
     };
+    let img = image();
     let det = FaceDetector::open(&det_path).expect("detector");
     let sp = ShapePredictor::open(&sp_path).expect("shape predictor");
     let faces = det.detect(&img, 0).expect("detect");
-    let bx = faces.first().map(|f| f.rect).unwrap_or([200, 60, 380, 240]);
+    // The astronaut's face: a bench of a detector that finds nothing measures nothing.
+    assert_eq!(faces.len(), 1, "the bench image has one face: {faces:?}");
+    let bx = faces[0].rect;
 
     // Side by side: dlib first, then ours, in the same process run.
     if let Some(d) = dlib_times() {

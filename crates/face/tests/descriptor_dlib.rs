@@ -1,6 +1,7 @@
 //! Agreement with dlib 20.0.1 (reference JSON + chips written by tools/dlib_reference.py):
 //! chip geometry, chip pixels, descriptors (cosine ≥ 0.9999).
 #![allow(clippy::unwrap_used)]
+mod common;
 
 use std::path::{Path, PathBuf};
 
@@ -26,23 +27,20 @@ struct Case {
     image: Image<f32>,
 }
 
+/// The reference faces whose image is here. The JSON files are committed (absent is a
+/// failure); the iPhone frame lives in the shared data and may be skipped
+/// (`skip_or_fail`). At least the committed astronaut is always compared.
 fn cases() -> Vec<Case> {
     let mut out = Vec::new();
     for name in ["astronaut", "iphone_frame"] {
-        let jp = dir().join("reference").join(format!("{name}.json"));
-        let Ok(text) = std::fs::read_to_string(&jp) else {
-            eprintln!("skipping {name}: {} absent (run tools/dlib_reference.sh)", jp.display());
+        let json = common::reference(name);
+        let Some(ip) = common::reference_image_path(&json) else {
             continue;
         };
-        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
-        // "image" is relative to the repository root.
-        let ip = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(json["image"].as_str().unwrap());
-        let Some(image) = read_rgb8(&ip) else {
-            eprintln!("skipping {name}: image {} absent", ip.display());
-            continue;
-        };
+        let image = read_rgb8(&ip).unwrap_or_else(|| panic!("cannot decode {}", ip.display()));
         out.push(Case { json, image });
     }
+    assert!(!out.is_empty(), "no reference case to compare");
     out
 }
 
@@ -129,12 +127,8 @@ fn descriptors_match_dlib() {
 /// (tools/dlib_descriptor_reference.py: astronaut.png with every pixel repeated 3×3).
 #[test]
 fn pyramid_chips_match_dlib() {
-    let jp = dir().join("reference/astronaut_x3.json");
-    let Ok(text) = std::fs::read_to_string(&jp) else {
-        eprintln!("skipping: {} absent (run tools/dlib_descriptor_reference.py)", jp.display());
-        return;
-    };
-    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    // Committed (tools/dlib_descriptor_reference.py wrote it): absent is a failure.
+    let json = common::reference("astronaut_x3");
     let small = read_rgb8(&dir().join("data/astronaut.png")).unwrap();
     let (w, h) = (small.width() * 3, small.height() * 3);
     let mut big = Image::new(w, h, 3, 0.0f32);

@@ -1,5 +1,6 @@
 //! The CNN detector against dlib's own output (tests/reference/*.json, written by
-//! tools/dlib_reference.sh): same count, IoU >= 0.9, for upsample 0 and 1.
+//! tools/dlib_reference.sh): same count, the same boxes (IoU >= 0.9 when our decoded
+//! pixels differ from the reference decoder's), scores within 0.02, for upsample 0 and 1.
 #![allow(clippy::unwrap_used)]
 mod common;
 
@@ -13,12 +14,13 @@ fn check(name: &str, upsamples: &[u32]) {
     let Some(model) = common::dlib_model("mmod_human_face_detector") else {
         return;
     };
-    let Some(reference) = common::reference(name) else {
-        return;
-    };
+    let reference = common::reference(name);
     let Some(img) = common::reference_image(&reference) else {
         return;
     };
+    // On the very pixels dlib saw the boxes are dlib's, exactly; after another JPEG
+    // decoder only the IoU and score bounds apply.
+    let strict = common::same_pixels(&reference, &img);
     let det = FaceDetector::open(&model).unwrap();
     for &up in upsamples {
         let t = std::time::Instant::now();
@@ -32,6 +34,9 @@ fn check(name: &str, upsamples: &[u32]) {
             let ts = t["score"].as_f64().unwrap();
             eprintln!("  ours {:?} {:.4} dlib {:?} {:.4} IoU {:.3}", o.rect, o.score, tb, ts, iou);
             assert!(iou >= 0.9, "{name} upsample {up}: IoU {iou}");
+            if strict {
+                assert_eq!(o.rect.to_vec(), tb, "{name} upsample {up}: box");
+            }
             assert!((o.score as f64 - ts).abs() < 0.02, "{name}: score {} vs {ts}", o.score);
         }
     }

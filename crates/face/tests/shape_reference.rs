@@ -15,9 +15,7 @@ fn check(model_name: &str, key: &str) {
     eprintln!("{model_name}: loaded in {:?}", t.elapsed());
     let mut failures = Vec::new();
     for name in ["astronaut", "iphone_frame", "astronaut_small", "astronaut_pair", "no_face"] {
-        let Some(reference) = common::reference(name) else {
-            continue;
-        };
+        let reference = common::reference(name);
         let Some(img) = common::reference_image(&reference) else {
             continue;
         };

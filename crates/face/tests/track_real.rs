@@ -2,8 +2,7 @@
 //! frame shifted by a few pixels per frame. One detection, then landmarks that follow
 //! the shift.
 #![allow(clippy::unwrap_used)]
-
-use std::path::Path;
+mod common;
 
 use hifihead_assets::{dlib_model_or_skip, DlibModel};
 use hifihead_core::Image;
@@ -13,11 +12,10 @@ use hifihead_face::track::{DetectorWithUpsample, Tracker, TrackerOptions};
 
 #[test]
 fn follows_a_shifting_face_with_one_detection() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/iphone-truedepth-frame/image_0.jpg");
-    let Ok(img) = image::open(&p) else {
-        eprintln!("skipping: {} absent", p.display());
+    let Some(p) = common::shared_data("iphone-truedepth-frame/image_0.jpg") else {
         return;
     };
+    let img = image::open(&p).unwrap_or_else(|e| panic!("cannot decode {}: {e}", p.display()));
     let (Some(dp), Some(sp)) =
         (dlib_model_or_skip(DlibModel::FaceDetector), dlib_model_or_skip(DlibModel::Landmarks68))
     else {
@@ -63,15 +61,12 @@ fn follows_a_shifting_face_with_one_detection() {
 /// mean face with a guessed camera: a fit with a small residual and a plausible pose.
 #[test]
 fn pose_of_real_landmarks_is_plausible() {
+    use hifihead_core::Camera;
     use hifihead_face::openness::{openness, OpennessThresholds};
-    use hifihead_face::pose::{default_camera, estimate_pose_68};
+    use hifihead_face::pose::estimate_pose_68;
+    // The landmarks are in the committed reference JSON: no image needed, nothing skips.
     for name in ["astronaut", "iphone_frame"] {
-        let jp = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference").join(format!("{name}.json"));
-        let Ok(text) = std::fs::read_to_string(&jp) else {
-            eprintln!("skipping {name}: no reference JSON");
-            continue;
-        };
-        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let json = common::reference(name);
         let (w, h) = (json["width"].as_u64().unwrap() as usize, json["height"].as_u64().unwrap() as usize);
         let lm: Vec<[f64; 2]> = json["landmarks"][0]["landmarks68"]
             .as_array()
@@ -79,7 +74,7 @@ fn pose_of_real_landmarks_is_plausible() {
             .iter()
             .map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()])
             .collect();
-        let pose = estimate_pose_68(&lm, &default_camera(w, h)).unwrap();
+        let pose = estimate_pose_68(&lm, &Camera::default_for_size(w, h)).unwrap();
         let o = openness(&lm, &OpennessThresholds::default()).unwrap();
         eprintln!("{name}: {pose:?}\n  {o:?}");
         // Outer eye corners are ≈ 40 px apart on these faces: a generic template fits
