@@ -300,7 +300,7 @@ pub fn pyramid_down2<T: Real>(src: &[T], w: usize, h: usize, ch: usize) -> (Vec<
             for q in 0..ch {
                 let mut acc = T::zero();
                 for (j, &kj) in k.iter().enumerate() {
-                    acc = acc + kj * src[(r * w + 2 * c + j) * ch + q];
+                    acc += kj * src[(r * w + 2 * c + j) * ch + q];
                 }
                 tmp[(r * ow + c) * ch + q] = acc;
             }
@@ -312,7 +312,7 @@ pub fn pyramid_down2<T: Real>(src: &[T], w: usize, h: usize, ch: usize) -> (Vec<
             for q in 0..ch {
                 let mut acc = T::zero();
                 for (i, &ki) in k.iter().enumerate() {
-                    acc = acc + ki * tmp[((2 * r + i) * ow + c) * ch + q];
+                    acc += ki * tmp[((2 * r + i) * ow + c) * ch + q];
                 }
                 out[(r * ow + c) * ch + q] = acc * norm;
             }
@@ -336,7 +336,7 @@ pub fn pyramid_down2_backward<T: Real>(d_out: &[T], w: usize, h: usize, ch: usiz
                 let g = d_out[(r * ow + c) * ch + q] * norm;
                 for (i, &ki) in k.iter().enumerate() {
                     let t = &mut tmp[((2 * r + i) * ow + c) * ch + q];
-                    *t = *t + ki * g;
+                    *t += ki * g;
                 }
             }
         }
@@ -347,7 +347,7 @@ pub fn pyramid_down2_backward<T: Real>(d_out: &[T], w: usize, h: usize, ch: usiz
                 let g = tmp[(r * ow + c) * ch + q];
                 for (j, &kj) in k.iter().enumerate() {
                     let d = &mut d_src[(r * w + 2 * c + j) * ch + q];
-                    *d = *d + kj * g;
+                    *d += kj * g;
                 }
             }
         }
@@ -485,7 +485,7 @@ impl ChipMap {
             let one = T::one();
             for k in 0..ch {
                 let g = d_chip[o * ch + k];
-                let add = |d: &mut T, v: T| *d = *d + v;
+                let add = |d: &mut T, v: T| *d += v;
                 add(&mut d[i * ch + k], (one - fy) * (one - fx) * g);
                 add(&mut d[(i + 1) * ch + k], (one - fy) * fx * g);
                 add(&mut d[(i + w) * ch + k], fy * (one - fx) * g);
@@ -493,7 +493,7 @@ impl ChipMap {
             }
         }
         if self.levels == 0 {
-            d_image.iter_mut().zip(&d).for_each(|(a, &b)| *a = *a + b);
+            d_image.iter_mut().zip(&d).for_each(|(a, &b)| *a += b);
             return;
         }
         for lv in (0..self.levels).rev() {
@@ -505,7 +505,7 @@ impl ChipMap {
         for y in 0..chh {
             for x in 0..cw * ch {
                 let di = &mut d_image[((y0 + y) * self.image_width + x0) * ch + x];
-                *di = *di + d[y * cw * ch + x];
+                *di += d[y * cw * ch + x];
             }
         }
     }

@@ -23,7 +23,7 @@ use hifihead_core::Image;
 
 use crate::dlib::dnn::{read_net, BoxOverlap, DnnNet, InputLayer, Layer, LossLayer};
 use crate::error::FaceError;
-use crate::nn::{Activation, Conv, Tensor, Threads, Window};
+use crate::nn::{Activation, Conv, Tensor, Threads};
 
 /// A rectangle with dlib's inclusive conventions: width = `right - left + 1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -141,23 +141,7 @@ impl FaceDetector {
         let mut convs: Vec<FusedConv> = Vec::new();
         for (i, l) in net.layers.iter().enumerate() {
             match l {
-                Layer::Conv(c) => convs.push(FusedConv {
-                    conv: Conv {
-                        cout: c.num_filters,
-                        cin: c.k,
-                        win: Window {
-                            kh: c.nr,
-                            kw: c.nc,
-                            sy: c.stride_y,
-                            sx: c.stride_x,
-                            py: c.padding_y,
-                            px: c.padding_x,
-                        },
-                        filters: c.weights.clone(),
-                        bias: if c.bias.is_empty() { vec![0.0; c.num_filters] } else { c.bias.clone() },
-                    },
-                    act: Activation::Identity,
-                }),
+                Layer::Conv(c) => convs.push(FusedConv { conv: Conv::from(c), act: Activation::Identity }),
                 Layer::Affine(a) => {
                     let Some(FusedConv { conv: c, .. }) = convs.last_mut().filter(|c| c.act == Activation::Identity)
                     else {

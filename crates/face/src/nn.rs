@@ -22,6 +22,8 @@
 
 pub use hifihead_core::Real;
 
+use crate::dlib::dnn;
+
 /// How many threads a layer uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Threads {
@@ -241,6 +243,26 @@ pub struct Conv<T> {
     pub filters: Vec<T>,
     /// `cout` (zeros when the layer has none).
     pub bias: Vec<T>,
+}
+
+/// A dlib `con_` layer as read from a model file (its bias, when the file has none, is 0).
+impl From<&dnn::Conv> for Conv<f32> {
+    fn from(c: &dnn::Conv) -> Self {
+        Conv {
+            cout: c.num_filters,
+            cin: c.k,
+            win: Window { kh: c.nr, kw: c.nc, sy: c.stride_y, sx: c.stride_x, py: c.padding_y, px: c.padding_x },
+            filters: c.weights.clone(),
+            bias: if c.bias.is_empty() { vec![0.0; c.num_filters] } else { c.bias.clone() },
+        }
+    }
+}
+
+/// The window of a dlib pooling layer (size 0 = the whole input).
+impl From<&dnn::Pool> for Window {
+    fn from(p: &dnn::Pool) -> Self {
+        Window { kh: p.nr, kw: p.nc, sy: p.stride_y, sx: p.stride_x, py: p.padding_y, px: p.padding_x }
+    }
 }
 
 impl<T: Real> Conv<T> {

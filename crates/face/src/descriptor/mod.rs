@@ -88,29 +88,8 @@ impl FaceDescriptor {
         };
         let mut layers = Vec::with_capacity(dnn.layers.len());
         for (i, l) in dnn.layers.iter().enumerate() {
-            let win = |p: &dnn::Pool| Window {
-                kh: p.nr,
-                kw: p.nc,
-                sy: p.stride_y,
-                sx: p.stride_x,
-                py: p.padding_y,
-                px: p.padding_x,
-            };
             layers.push(match l {
-                dnn::Layer::Conv(c) => Layer::Conv(Conv {
-                    cout: c.num_filters,
-                    cin: c.k,
-                    win: Window {
-                        kh: c.nr,
-                        kw: c.nc,
-                        sy: c.stride_y,
-                        sx: c.stride_x,
-                        py: c.padding_y,
-                        px: c.padding_x,
-                    },
-                    filters: c.weights.clone(),
-                    bias: if c.bias.is_empty() { vec![0.0; c.num_filters] } else { c.bias.clone() },
-                }),
+                dnn::Layer::Conv(c) => Layer::Conv(Conv::from(c)),
                 dnn::Layer::Fc(f) => {
                     if f.bias.is_some() {
                         return Err(format!("layer {i}: fc with bias (the descriptor uses fc_no_bias)"));
@@ -119,12 +98,12 @@ impl FaceDescriptor {
                 }
                 dnn::Layer::Affine(a) => Layer::Affine { gamma: a.gamma.clone(), beta: a.beta.clone() },
                 dnn::Layer::Relu => Layer::Relu,
-                dnn::Layer::MaxPool(p) => Layer::MaxPool(win(p)),
+                dnn::Layer::MaxPool(p) => Layer::MaxPool(Window::from(p)),
                 dnn::Layer::AvgPool(p) => {
                     if p.padding_y != 0 || p.padding_x != 0 {
                         return Err(format!("layer {i}: padded avg_pool is not supported"));
                     }
-                    Layer::AvgPool(win(p))
+                    Layer::AvgPool(Window::from(p))
                 }
                 dnn::Layer::Tag { id } => Layer::Tag(*id),
                 dnn::Layer::Skip { id } => Layer::Skip(*id),
