@@ -4,8 +4,9 @@
 //! with its forward pass and the gradient of a descriptor distance with respect to the
 //! chip pixels — and, through [`crate::chip`], to the full image.
 //!
-//! Runs on a hand-written im2col + GEMM path ([`ops`]), generic over `f32` (used) and
-//! `f64` (finite-difference tests); the tensor-library comparison that chose it is in
+//! Runs on the crate's hand-written im2col + GEMM kernels ([`crate::nn`], shared with
+//! the detector) plus the backward ops of [`ops`], generic over `f32` (used) and `f64`
+//! (finite-difference tests); the tensor-library comparison that chose it is in
 //! `ARCHITECTURE.md` ("Decisions").
 //!
 //! Chips hold dlib's pixel units: interleaved RGB, 0..=255 (sRGB-encoded, as dlib reads
@@ -15,13 +16,22 @@ pub mod net;
 pub mod ops;
 pub mod resnet;
 
+use crate::chip::{ChipDetails, ChipMap};
 use crate::dlib::dnn::{self, DnnNet, InputLayer, LossLayer};
 use crate::error::{FaceError, Result};
+use crate::nn::{Conv, Window};
+pub use crate::nn::{Real, Tensor, Threads};
 use hifihead_core::Image;
 pub use net::{InputNorm, Layer, Network, ShapeMismatch, Trace};
-pub use ops::{Real, Tensor, Threads};
 pub use resnet::{random_network, CHIP_SIZE, DESCRIPTOR_LEN};
 use std::path::Path;
+
+/// The descriptor-ready chip of a face: dlib's `get_face_chip(img, shape, 150, 0.25)`
+/// ([`CHIP_SIZE`] pixels, padding 0.25) for 68 or 5 landmarks.
+pub fn face_chip_map(landmarks: &[[f64; 2]], image_width: usize, image_height: usize) -> Result<ChipMap> {
+    let details = ChipDetails::from_landmarks(landmarks, CHIP_SIZE, 0.25)?;
+    ChipMap::new(details, image_width, image_height)
+}
 
 /// A 128-D face descriptor.
 pub type Descriptor = Vec<f32>;
@@ -78,29 +88,8 @@ impl FaceDescriptor {
         };
         let mut layers = Vec::with_capacity(dnn.layers.len());
         for (i, l) in dnn.layers.iter().enumerate() {
-            let win = |p: &dnn::Pool| ops::Window {
-                kh: p.nr,
-                kw: p.nc,
-                sy: p.stride_y,
-                sx: p.stride_x,
-                py: p.padding_y,
-                px: p.padding_x,
-            };
             layers.push(match l {
-                dnn::Layer::Conv(c) => Layer::Conv(ops::Conv {
-                    cout: c.num_filters,
-                    cin: c.k,
-                    win: ops::Window {
-                        kh: c.nr,
-                        kw: c.nc,
-                        sy: c.stride_y,
-                        sx: c.stride_x,
-                        py: c.padding_y,
-                        px: c.padding_x,
-                    },
-                    filters: c.weights.clone(),
-                    bias: if c.bias.is_empty() { vec![0.0; c.num_filters] } else { c.bias.clone() },
-                }),
+                dnn::Layer::Conv(c) => Layer::Conv(Conv::from(c)),
                 dnn::Layer::Fc(f) => {
                     if f.bias.is_some() {
                         return Err(format!("layer {i}: fc with bias (the descriptor uses fc_no_bias)"));
@@ -109,12 +98,12 @@ impl FaceDescriptor {
                 }
                 dnn::Layer::Affine(a) => Layer::Affine { gamma: a.gamma.clone(), beta: a.beta.clone() },
                 dnn::Layer::Relu => Layer::Relu,
-                dnn::Layer::MaxPool(p) => Layer::MaxPool(win(p)),
+                dnn::Layer::MaxPool(p) => Layer::MaxPool(Window::from(p)),
                 dnn::Layer::AvgPool(p) => {
                     if p.padding_y != 0 || p.padding_x != 0 {
                         return Err(format!("layer {i}: padded avg_pool is not supported"));
                     }
-                    Layer::AvgPool(win(p))
+                    Layer::AvgPool(Window::from(p))
                 }
                 dnn::Layer::Tag { id } => Layer::Tag(*id),
                 dnn::Layer::Skip { id } => Layer::Skip(*id),
@@ -214,7 +203,7 @@ impl FaceDescriptor {
         landmarks: &[[f64; 2]],
         target: &[f32],
     ) -> Result<(f32, Image<f32>)> {
-        let map = crate::chip::face_chip_map(landmarks, image.width(), image.height())?;
+        let map = face_chip_map(landmarks, image.width(), image.height())?;
         let chip = map.extract(image)?;
         let (d, g_chip) = self.distance_gradient(&chip, target)?;
         Ok((d, map.backward(&g_chip)?))
@@ -223,7 +212,7 @@ impl FaceDescriptor {
     /// The descriptor of the face with these 68 or 5 landmarks in `image` (dlib's
     /// `compute_face_descriptor(img, shape, 0, 0.25)`).
     pub fn compute_from_image(&self, image: &Image<f32>, landmarks: &[[f64; 2]]) -> Result<Descriptor> {
-        let map = crate::chip::face_chip_map(landmarks, image.width(), image.height())?;
+        let map = face_chip_map(landmarks, image.width(), image.height())?;
         self.compute(&map.extract(image)?)
     }
 }
