@@ -34,12 +34,14 @@
 //! # Ok::<(), hifihead_capture::CaptureError>(())
 //! ```
 
+pub mod depth_filter;
 pub mod error;
 pub mod folder;
 pub mod hifi3d;
 pub mod npy;
 pub mod r3d;
 pub mod register;
+pub mod select;
 pub mod single;
 
 use std::fs::File;
@@ -200,6 +202,31 @@ impl Capture {
         Ok(img)
     }
 
+    /// Decodes the colour of frame `i` as 8-bit sRGB codes (3 channels) — what the face
+    /// detector and the landmark predictor read — without the linear round trip of
+    /// [`Capture::load_color`].
+    pub fn load_rgb8(&self, i: usize) -> Result<Image<u8>> {
+        let fr = self.frame_ref(i)?;
+        let img = match &fr.color {
+            ColorSrc::File(p) => hifihead_core::io::read_rgb8(p)?,
+            ColorSrc::Zip(name) => {
+                let bytes = self.read_entry(name)?;
+                decode_rgb8_bytes(&bytes, &self.source.join(name))?
+            }
+        };
+        let (w, h) = img.dims();
+        if (w, h) != (self.intrinsics.width, self.intrinsics.height) {
+            return Err(CaptureError::invalid(
+                self.source.join(fr.color_name()),
+                format!(
+                    "colour is {w}×{h}, the capture's intrinsics are for {}×{}",
+                    self.intrinsics.width, self.intrinsics.height
+                ),
+            ));
+        }
+        Ok(img)
+    }
+
     /// Decodes the depth of frame `i` in metres (NaN invalid), registered to colour.
     pub fn load_depth(&self, i: usize) -> Result<DepthMap> {
         let fr = self.frame_ref(i)?;
@@ -250,6 +277,12 @@ pub(crate) fn read_zip_entry<R: std::io::Read + std::io::Seek>(
 
 /// Decodes JPEG/PNG bytes to linear RGB, with the image-size limit.
 pub(crate) fn decode_color_bytes(bytes: &[u8], path: &Path) -> Result<Image<f32>> {
+    let img = decode_rgb8_bytes(bytes, path)?;
+    Ok(hifihead_core::io::linear_from_rgb8(img.width(), img.height(), img.data()))
+}
+
+/// Decodes JPEG/PNG bytes to 8-bit sRGB (3 channels), with the image-size limit.
+pub(crate) fn decode_rgb8_bytes(bytes: &[u8], path: &Path) -> Result<Image<u8>> {
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| CaptureError::decode(path, e))?;
@@ -261,7 +294,8 @@ pub(crate) fn decode_color_bytes(bytes: &[u8], path: &Path) -> Result<Image<f32>
         .decode()
         .map_err(|e| CaptureError::decode(path, e))?
         .to_rgb8();
-    Ok(hifihead_core::io::linear_from_rgb8(img.width() as usize, img.height() as usize, img.as_raw()))
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    Ok(Image::from_vec(w, h, 3, img.into_raw())?)
 }
 
 /// Width and height of an image file without decoding it.

@@ -1,0 +1,1129 @@
+//! Frame selection (paper §4): four clean views — front, left, right, up — out of a
+//! selfie video, with everything the fitting stage needs about them ([`Selection`]).
+//!
+//! ## Stage 1: coarse screening (every frame)
+//! 1. **Landmarks**: the face tracker (`hifihead_face::track`: CNN detection on the
+//!    first frame and when the fit degrades, the 68-point ERT seeded from the previous
+//!    frame) on the 8-bit colour, decoded in parallel batches. Frames without a face:
+//!    `no_face`.
+//! 2. **Head pose** by PnP against the morphable model's own 3-D landmarks on its mean
+//!    shape ([`ModelPnp`]): EPnP + robust Gauss–Newton on the inner points 17–67, then
+//!    the jaw contour 0–16 slid to the silhouette of that pose
+//!    (`MorphableModel::landmark_points`) and a second solve on all 68 points.
+//! 3. **Screening** ([`ScreeningThresholds`]; defaults):
+//!    * `extreme_pose`: |yaw| > 65°, pitch > 45° up or > 30° down, |roll| > 35°, the
+//!      head nearer than 0.15 m or farther than 1.5 m, or a PnP RMS reprojection error
+//!      above 5 % of the inner-face box width (the landmarks are not a face seen from
+//!      that pose);
+//!    * `eyes_closed`: mean eye aspect ratio (EAR, `hifihead_face::openness`) below
+//!      0.2, or below 0.75 × the capture's median EAR (a subject's open-eye EAR varies
+//!      0.22–0.35, so the fixed threshold alone misses half-closed lids);
+//!    * `mouth_open`: inner-lip aspect ratio (MAR) above 0.3, or above the capture's
+//!      median MAR + 0.1;
+//!    * both expression screens also take the 2 frames on either side of a flagged
+//!      frame (blinks and mouth openings ramp in and out over several frames).
+//! 4. **Grouping** ([`GroupThresholds`]): `front` |yaw| ≤ 10° and |pitch| ≤ 10°;
+//!    `left` (the subject turned to their left, yaw > 0) 20° ≤ yaw ≤ 60° and
+//!    |pitch| ≤ 15°; `right` the mirror; `up` 12° ≤ pitch ≤ 40° and |yaw| ≤ 12°; other
+//!    poses `between_groups`. Each group keeps the [`SelectOptions::keep_per_group`]
+//!    (20) frames nearest its centre — (0°, 0°), (±35°, 0°), (0°, +22°) in
+//!    (yaw, pitch) — the rest are `far_from_centre`.
+//!
+//! ## Stage 2: selection (frames still in play only)
+//! 5. **Blur score** ([`blur`]): variance of the scale-normalised Laplacian-of-Gaussian
+//!    over the inner face (larger = sharper). Frames scoring below 0.6 × their group's
+//!    median are `blurred`.
+//! 6. **Depth**: only for the frames tried below — clipped to
+//!    [`crate::depth_filter::DepthClip`] (0.2–1.0 m) and bilateral-grid filtered
+//!    ([`crate::depth_filter::bilateral_grid`], edge-preserving).
+//! 7. **Front**: the sharpest front frame whose inner landmarks have depth (≥ 8 lifted
+//!    points, else `no_depth`). Landmarks are lifted to 3-D with the median of the
+//!    valid filtered depth in a 5 × 5 window; a lifted point more than 8 cm off the
+//!    median depth of the inner points (a silhouette landmark that hit the background)
+//!    is dropped.
+//! 8. **Rigidity**, for the other groups in order of decreasing blur score: the inner
+//!    landmarks 17–67 visible in both frames (for `left` the landmarks on the subject's
+//!    left half — model x > +1 cm — are dropped, for `right` the mirror; the jaw
+//!    contour slides with the pose and is never a rigid correspondence), RANSAC with
+//!    Arun/Kabsch ([`rigid`]; inlier < 1 cm, 200 draws, deterministic) for
+//!    `camera_from_front`; fewer than 60 % inliers (or fewer than 8 correspondences)
+//!    is `non_rigid` (resp. `no_depth`); the first (sharpest) survivor is the group's
+//!    pick. As the sharpest survivor is wanted, frames after it are not tested:
+//!    `non_rigid` counts the frames tested.
+//!
+//! A group without a usable frame is left out with a warning (fewer views); a capture
+//! without any face is [`SelectError::NoFace`]; without a usable front frame
+//! [`SelectError::NoFrontView`].
+
+pub mod blur;
+pub mod rigid;
+pub mod sheet;
+
+use std::time::Instant;
+
+use hifihead_core::{Camera, DepthMap, Image, Pose};
+use hifihead_face::detect::{Detection, FaceDetector};
+use hifihead_face::openness::{openness, OpennessThresholds};
+use hifihead_face::pose::{estimate_pose, HeadPose, PoseOptions};
+use hifihead_face::shape::{FaceBox, ShapePredictor};
+use hifihead_face::track::{Detect, Landmarks, Tracker, TrackerOptions};
+use hifihead_face::FaceError;
+use hifihead_morph::MorphableModel;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::depth_filter::{bilateral_grid, clip_depth, BilateralOptions, DepthClip};
+use crate::{Capture, CaptureError};
+pub use rigid::{kabsch, ransac_rigid, RansacOptions, RigidFit};
+
+/// Errors of [`select_frames`].
+#[derive(Debug, thiserror::Error)]
+pub enum SelectError {
+    /// The capture could not be read (every frame failed, or a selected frame's depth).
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    /// The face detector or landmark predictor failed on a frame.
+    #[error("selection: face analysis of frame {frame}: {source}")]
+    Face {
+        frame: usize,
+        #[source]
+        source: FaceError,
+    },
+    /// No frame has a face.
+    #[error("selection: no face in any of the {frames} frames ({tried})")]
+    NoFace { frames: usize, tried: String },
+    /// Faces were found, but no frontal frame is usable.
+    #[error("selection: no usable front view: {reason}")]
+    NoFrontView { reason: String },
+    /// The model or the camera cannot be used.
+    #[error("selection: {0}")]
+    Invalid(String),
+}
+
+/// A pose group.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Group {
+    Front,
+    /// The subject turned to their left (yaw > 0).
+    Left,
+    Right,
+    Up,
+}
+
+impl Group {
+    pub const ALL: [Group; 4] = [Group::Front, Group::Left, Group::Right, Group::Up];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Group::Front => "front",
+            Group::Left => "left",
+            Group::Right => "right",
+            Group::Up => "up",
+        }
+    }
+}
+
+impl std::fmt::Display for Group {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What became of a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameStatus {
+    /// Its colour could not be decoded.
+    Unreadable,
+    NoFace,
+    ExtremePose,
+    EyesClosed,
+    MouthOpen,
+    BetweenGroups,
+    FarFromCentre,
+    Blurred,
+    NoDepth,
+    NonRigid,
+    /// In a group, not needed (a sharper frame was picked) or not reached.
+    Candidate,
+    Selected,
+}
+
+impl FrameStatus {
+    pub fn name(self) -> &'static str {
+        match self {
+            FrameStatus::Unreadable => "unreadable",
+            FrameStatus::NoFace => "no_face",
+            FrameStatus::ExtremePose => "extreme_pose",
+            FrameStatus::EyesClosed => "eyes_closed",
+            FrameStatus::MouthOpen => "mouth_open",
+            FrameStatus::BetweenGroups => "between_groups",
+            FrameStatus::FarFromCentre => "far_from_centre",
+            FrameStatus::Blurred => "blurred",
+            FrameStatus::NoDepth => "no_depth",
+            FrameStatus::NonRigid => "non_rigid",
+            FrameStatus::Candidate => "candidate",
+            FrameStatus::Selected => "selected",
+        }
+    }
+}
+
+/// Coarse-screening thresholds (module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ScreeningThresholds {
+    pub max_abs_yaw_deg: f64,
+    pub max_pitch_up_deg: f64,
+    pub max_pitch_down_deg: f64,
+    pub max_abs_roll_deg: f64,
+    /// Head distance range (PnP translation z), metres.
+    pub distance_m: [f64; 2],
+    /// PnP RMS reprojection error above this fraction of the inner-face box width = invalid.
+    pub max_rms_per_face_width: f64,
+    pub eyes_closed_below: f64,
+    /// Eyes closed also below this fraction of the capture's median EAR.
+    pub eyes_closed_below_median: f64,
+    pub mouth_open_above: f64,
+    /// Mouth open also above the capture's median MAR plus this.
+    pub mouth_open_above_median: f64,
+    /// Frames on either side of an eyes-closed / mouth-open frame screened with it.
+    pub expression_margin_frames: usize,
+}
+
+impl Default for ScreeningThresholds {
+    fn default() -> Self {
+        let o = OpennessThresholds::default();
+        ScreeningThresholds {
+            max_abs_yaw_deg: 65.0,
+            max_pitch_up_deg: 45.0,
+            max_pitch_down_deg: 30.0,
+            max_abs_roll_deg: 35.0,
+            distance_m: [0.15, 1.5],
+            max_rms_per_face_width: 0.05,
+            eyes_closed_below: o.eyes_closed_below,
+            eyes_closed_below_median: 0.75,
+            mouth_open_above: o.mouth_open_above,
+            mouth_open_above_median: 0.1,
+            expression_margin_frames: 2,
+        }
+    }
+}
+
+/// Pose-group boundaries and centres, degrees (module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct GroupThresholds {
+    pub front_max_abs_yaw: f64,
+    pub front_max_abs_pitch: f64,
+    /// `left`: yaw in this range; `right`: its mirror.
+    pub side_yaw: [f64; 2],
+    pub side_max_abs_pitch: f64,
+    pub side_centre_yaw: f64,
+    pub up_pitch: [f64; 2],
+    pub up_max_abs_yaw: f64,
+    pub up_centre_pitch: f64,
+}
+
+impl Default for GroupThresholds {
+    fn default() -> Self {
+        GroupThresholds {
+            front_max_abs_yaw: 10.0,
+            front_max_abs_pitch: 10.0,
+            side_yaw: [20.0, 60.0],
+            side_max_abs_pitch: 15.0,
+            side_centre_yaw: 35.0,
+            up_pitch: [12.0, 40.0],
+            up_max_abs_yaw: 12.0,
+            up_centre_pitch: 22.0,
+        }
+    }
+}
+
+impl GroupThresholds {
+    /// The group of a head pose, if any.
+    pub fn group_of(&self, yaw_deg: f64, pitch_deg: f64) -> Option<Group> {
+        let (y, p) = (yaw_deg, pitch_deg);
+        if y.abs() <= self.front_max_abs_yaw && p.abs() <= self.front_max_abs_pitch {
+            Some(Group::Front)
+        } else if (self.side_yaw[0]..=self.side_yaw[1]).contains(&y) && p.abs() <= self.side_max_abs_pitch {
+            Some(Group::Left)
+        } else if (self.side_yaw[0]..=self.side_yaw[1]).contains(&-y) && p.abs() <= self.side_max_abs_pitch {
+            Some(Group::Right)
+        } else if (self.up_pitch[0]..=self.up_pitch[1]).contains(&p) && y.abs() <= self.up_max_abs_yaw {
+            Some(Group::Up)
+        } else {
+            None
+        }
+    }
+
+    /// A group's centre (yaw, pitch).
+    pub fn centre(&self, g: Group) -> (f64, f64) {
+        match g {
+            Group::Front => (0.0, 0.0),
+            Group::Left => (self.side_centre_yaw, 0.0),
+            Group::Right => (-self.side_centre_yaw, 0.0),
+            Group::Up => (0.0, self.up_centre_pitch),
+        }
+    }
+}
+
+/// Options of [`select_frames`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct SelectOptions {
+    pub screening: ScreeningThresholds,
+    pub groups: GroupThresholds,
+    /// Frames kept nearest each group's centre (the paper keeps 10–30).
+    pub keep_per_group: usize,
+    /// A frame scoring below this fraction of its group's median blur score is blurred.
+    pub blurred_below_median: f64,
+    /// Depth clip (None: keep all depth).
+    pub clip: Option<DepthClip>,
+    /// Bilateral grid (None: unfiltered depth).
+    pub bilateral: Option<BilateralOptions>,
+    pub ransac: RansacOptions,
+    /// A frame with fewer inliers than this fraction of its correspondences is non-rigid.
+    pub min_inlier_fraction: f64,
+    /// Fewest lifted correspondences for the front frame and the rigidity test.
+    pub min_correspondences: usize,
+    /// Detector upsampling (dlib's meaning); `None`: 1 for frames whose smaller side is
+    /// under 400 px, else 0.
+    pub detector_upsample: Option<u32>,
+    pub tracker: TrackerOptions,
+    /// Frames decoded in parallel per batch.
+    pub batch: usize,
+    /// Keep a thumbnail of every frame at most this wide (for [`sheet::contact_sheet`]).
+    pub thumbnail_width: Option<usize>,
+}
+
+impl Default for SelectOptions {
+    fn default() -> Self {
+        SelectOptions {
+            screening: ScreeningThresholds::default(),
+            groups: GroupThresholds::default(),
+            keep_per_group: 20,
+            blurred_below_median: 0.6,
+            clip: Some(DepthClip::default()),
+            bilateral: Some(BilateralOptions::default()),
+            ransac: RansacOptions::default(),
+            min_inlier_fraction: 0.6,
+            min_correspondences: 8,
+            detector_upsample: None,
+            tracker: TrackerOptions::default(),
+            batch: 8,
+            thumbnail_width: None,
+        }
+    }
+}
+
+/// The face detector and the 68-point predictor, loaded by the caller.
+#[derive(Clone, Copy, Debug)]
+pub struct FaceModels<'a> {
+    pub detector: &'a FaceDetector,
+    pub predictor: &'a ShapePredictor,
+}
+
+struct DetRef<'a>(&'a FaceDetector, u32);
+impl Detect for DetRef<'_> {
+    fn detect_faces(&self, frame: &Image<u8>) -> hifihead_face::error::Result<Vec<Detection>> {
+        self.0.detect(frame, self.1)
+    }
+}
+struct LmRef<'a>(&'a ShapePredictor);
+impl Landmarks for LmRef<'_> {
+    fn landmarks(&self, frame: &Image<u8>, rect: FaceBox) -> hifihead_face::error::Result<Vec<[f32; 2]>> {
+        self.0.predict(frame, rect)
+    }
+}
+
+/// Head pose by PnP against a morphable model's 68 landmarks on its mean shape (module
+/// documentation, step 2).
+#[derive(Debug)]
+pub struct ModelPnp<'a> {
+    model: &'a MorphableModel,
+    mean: Vec<[f32; 3]>,
+    /// The frontal 68 landmarks (head frame, metres).
+    pub frontal: Vec<[f64; 3]>,
+    pub options: PoseOptions,
+    /// Second solve with the jaw contour slid to the pose's silhouette (else inner points only).
+    pub use_jaw: bool,
+}
+
+impl<'a> ModelPnp<'a> {
+    pub fn new(model: &'a MorphableModel) -> Result<Self, SelectError> {
+        let mean: Vec<[f32; 3]> = model.mean.to_vec();
+        let lm = model.landmarks_3d(&mean, None);
+        if lm.len() != 68 || lm.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(SelectError::Invalid(format!(
+                "the morphable model has {} usable landmarks; PnP needs its 68-point embedding",
+                lm.len()
+            )));
+        }
+        let frontal: Vec<[f64; 3]> = lm.iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+        Ok(ModelPnp { model, mean, frontal, options: PoseOptions::default(), use_jaw: true })
+    }
+
+    /// `camera_from_head` of 68 image landmarks.
+    pub fn estimate(&self, landmarks: &[[f64; 2]], camera: &Camera) -> hifihead_face::error::Result<HeadPose> {
+        if landmarks.len() != 68 {
+            return Err(FaceError::InvalidInput {
+                what: "model PnP",
+                detail: format!("{} landmarks; need 68", landmarks.len()),
+            });
+        }
+        let inner = estimate_pose(&landmarks[17..], &self.frontal[17..], camera, &self.options)?;
+        if !self.use_jaw {
+            return Ok(inner);
+        }
+        let slid = self.model.landmarks_3d(&self.mean, Some(&inner.camera_from_head));
+        let template: Vec<[f64; 3]> = slid.iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+        match estimate_pose(landmarks, &template, camera, &self.options) {
+            Ok(p) => Ok(p),
+            Err(_) => Ok(inner),
+        }
+    }
+}
+
+/// The screening record of one frame.
+#[derive(Clone, Debug)]
+pub struct FrameRecord {
+    pub frame: usize,
+    pub status: FrameStatus,
+    pub group: Option<Group>,
+    /// The tracker's box the landmarks were fitted in.
+    pub rect: Option<FaceBox>,
+    pub landmarks: Option<Vec<[f64; 2]>>,
+    /// Whether this frame ran the detector.
+    pub detected: bool,
+    pub pose: Option<HeadPose>,
+    /// Mean eye aspect ratio and inner-lip aspect ratio (NaN without a face).
+    pub eye_ratio: f64,
+    pub mouth_ratio: f64,
+    /// LoG-variance blur score (NaN without a face).
+    pub blur: f64,
+    /// A small copy of the frame ([`SelectOptions::thumbnail_width`]) and its scale
+    /// (thumbnail pixels per frame pixel).
+    pub thumbnail: Option<(Image<u8>, f64)>,
+}
+
+impl FrameRecord {
+    fn new(frame: usize) -> Self {
+        FrameRecord {
+            frame,
+            status: FrameStatus::NoFace,
+            group: None,
+            rect: None,
+            landmarks: None,
+            detected: false,
+            pose: None,
+            eye_ratio: f64::NAN,
+            mouth_ratio: f64::NAN,
+            blur: f64::NAN,
+            thumbnail: None,
+        }
+    }
+}
+
+/// One selected view: what the fitting stage consumes.
+#[derive(Clone, Debug)]
+pub struct SelectedView {
+    pub frame: usize,
+    pub group: Group,
+    /// Linear RGB.
+    pub colour: Image<f32>,
+    /// Metres, clipped and bilateral-filtered, NaN invalid.
+    pub depth: DepthMap,
+    /// 255 inside the convex hull of the 68 landmarks where the depth is valid, else 0.
+    pub face_mask: Image<u8>,
+    pub landmarks_2d: Vec<[f64; 2]>,
+    /// Camera frame of this view, metres; NaN where there is no depth, where the lifted
+    /// depth is off the face, and on the occluded half of a side view.
+    pub landmarks_3d: Vec<[f64; 3]>,
+    /// The rough PnP pose against the model template.
+    pub head_pose: HeadPose,
+    /// Rigid transform from the front view's camera frame to this view's (identity for
+    /// the front view): `x_this = camera_from_front · x_front`.
+    pub camera_from_front: Pose,
+    pub blur: f64,
+    /// RANSAC inliers and correspondences (for the front view: its lifted inner points).
+    pub inliers: usize,
+    pub correspondences: usize,
+    /// RMS of the inliers after the refit, metres (0 for the front view).
+    pub rigid_rms_m: f64,
+}
+
+/// How many frames each screening step removed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct ScreenedCounts {
+    pub unreadable: usize,
+    pub no_face: usize,
+    pub extreme_pose: usize,
+    pub eyes_closed: usize,
+    pub mouth_open: usize,
+    pub between_groups: usize,
+    pub far_from_centre: usize,
+    pub blurred: usize,
+    pub no_depth: usize,
+    pub non_rigid: usize,
+}
+
+/// Wall-clock seconds per step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct SelectTimings {
+    /// Colour decoding (parallel batches).
+    pub decode: f64,
+    /// Tracker: detection + landmarks.
+    pub landmarks: f64,
+    /// PnP, openness, blur score, thumbnails.
+    pub analysis: f64,
+    /// Screening and grouping.
+    pub screening: f64,
+    /// Depth decoding, clipping and filtering of the frames tried.
+    pub depth: f64,
+    /// Lifting and RANSAC.
+    pub rigid: f64,
+    /// Loading the picks' colour, masks.
+    pub views: f64,
+    pub total: f64,
+    /// How many frames ran the CNN detector.
+    pub detector_runs: usize,
+    /// How many frames' depth was filtered.
+    pub depth_filtered: usize,
+}
+
+/// The result of [`select_frames`].
+#[derive(Clone, Debug)]
+pub struct Selection {
+    /// In group order (front first).
+    pub views: Vec<SelectedView>,
+    /// One record per frame of the capture.
+    pub frames: Vec<FrameRecord>,
+    pub screened: ScreenedCounts,
+    pub warnings: Vec<String>,
+    pub timings: SelectTimings,
+    pub camera: Camera,
+}
+
+impl Selection {
+    /// The view of a group, if selected.
+    pub fn view(&self, g: Group) -> Option<&SelectedView> {
+        self.views.iter().find(|v| v.group == g)
+    }
+
+    /// The JSON summary (`hifihead select --json`, DESIGN §7).
+    pub fn report(&self) -> SelectionReport {
+        let selected = self
+            .views
+            .iter()
+            .map(|v| SelectedReport {
+                frame: v.frame,
+                group: v.group,
+                yaw_deg: v.head_pose.yaw_deg,
+                pitch_deg: v.head_pose.pitch_deg,
+                roll_deg: v.head_pose.roll_deg,
+                blur: v.blur,
+                inliers: v.inliers,
+                correspondences: v.correspondences,
+                rigid_rms_mm: v.rigid_rms_m * 1000.0,
+            })
+            .collect();
+        let groups = Group::ALL
+            .iter()
+            .map(|&g| {
+                let in_group = self.frames.iter().filter(|f| f.group == Some(g)).count();
+                let kept = self
+                    .frames
+                    .iter()
+                    .filter(|f| f.group == Some(g) && f.status != FrameStatus::FarFromCentre)
+                    .count();
+                (g.name().to_string(), GroupReport { frames: in_group, kept })
+            })
+            .collect();
+        SelectionReport {
+            frames: self.frames.len(),
+            selected,
+            screened: self.screened,
+            groups,
+            warnings: self.warnings.clone(),
+            timings_s: self.timings,
+        }
+    }
+}
+
+/// One entry of [`SelectionReport::selected`].
+#[derive(Clone, Debug, Serialize)]
+pub struct SelectedReport {
+    pub frame: usize,
+    pub group: Group,
+    pub yaw_deg: f64,
+    pub pitch_deg: f64,
+    pub roll_deg: f64,
+    pub blur: f64,
+    pub inliers: usize,
+    pub correspondences: usize,
+    pub rigid_rms_mm: f64,
+}
+
+/// Frames per group before and after keeping those nearest the centre.
+#[derive(Clone, Debug, Serialize)]
+pub struct GroupReport {
+    pub frames: usize,
+    pub kept: usize,
+}
+
+/// The JSON document of `hifihead select --json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct SelectionReport {
+    pub frames: usize,
+    pub selected: Vec<SelectedReport>,
+    pub screened: ScreenedCounts,
+    pub groups: std::collections::BTreeMap<String, GroupReport>,
+    pub warnings: Vec<String>,
+    pub timings_s: SelectTimings,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+/// Box-averaged thumbnail at most `max_w` wide, and its scale.
+fn thumbnail(img: &Image<u8>, max_w: usize) -> (Image<u8>, f64) {
+    let (w, h) = img.dims();
+    let f = w.div_ceil(max_w.max(1)).max(1);
+    let (tw, th) = ((w / f).max(1), (h / f).max(1));
+    let c = img.channels();
+    let mut t = Image::new(tw, th, c, 0u8);
+    for y in 0..th {
+        for x in 0..tw {
+            for k in 0..c {
+                let mut s = 0u32;
+                for dy in 0..f {
+                    for dx in 0..f {
+                        s += img.get((x * f + dx).min(w - 1), (y * f + dy).min(h - 1), k) as u32;
+                    }
+                }
+                t.set(x, y, k, (s / (f * f) as u32) as u8);
+            }
+        }
+    }
+    (t, 1.0 / f as f64)
+}
+
+/// Lifts 2-D landmarks to the camera frame with the median valid depth in a 5 × 5
+/// window; NaN without depth and for points more than `max_off_m` off the median depth
+/// of the lifted inner points (17–67).
+pub fn lift_landmarks(depth: &DepthMap, camera: &Camera, landmarks: &[[f64; 2]], max_off_m: f64) -> Vec<[f64; 3]> {
+    let (w, h) = depth.dims();
+    let nan = [f64::NAN; 3];
+    let mut out: Vec<[f64; 3]> = landmarks
+        .iter()
+        .map(|p| {
+            if !(p[0].is_finite() && p[1].is_finite()) {
+                return nan;
+            }
+            let (u, v) = (p[0].round() as i64, p[1].round() as i64);
+            let mut zs = Vec::with_capacity(25);
+            for dy in -2..=2i64 {
+                for dx in -2..=2i64 {
+                    let (x, y) = (u + dx, v + dy);
+                    if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                        let z = depth.get(x as usize, y as usize, 0);
+                        if z.is_finite() && z > 0.0 {
+                            zs.push(z as f64);
+                        }
+                    }
+                }
+            }
+            if zs.len() < 3 {
+                return nan;
+            }
+            let z = median(zs);
+            camera.unproject(p[0], p[1], z)
+        })
+        .collect();
+    let zmed = median(out.iter().skip(17).map(|p| p[2]).collect());
+    if zmed.is_finite() {
+        for p in &mut out {
+            if (p[2] - zmed).abs() > max_off_m {
+                *p = nan;
+            }
+        }
+    }
+    out
+}
+
+/// Whether landmark `l` (with frontal model position `frontal`) is on the visible side
+/// for a view of group `g`.
+fn visible_in(g: Group, frontal: &[f64; 3]) -> bool {
+    const SIDE_M: f64 = 0.01;
+    match g {
+        Group::Left => frontal[0] <= SIDE_M,
+        Group::Right => frontal[0] >= -SIDE_M,
+        Group::Front | Group::Up => true,
+    }
+}
+
+/// Convex hull of points (Andrew's monotone chain), counter-clockwise in image axes.
+fn convex_hull(pts: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut p: Vec<[f64; 2]> = pts.iter().copied().filter(|q| q[0].is_finite() && q[1].is_finite()).collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(2 * p.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> =
+            if pass == 0 { Box::new(p.iter()) } else { Box::new(p.iter().rev()) };
+        for &q in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], q) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(q);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// 255 inside the landmarks' convex hull where `depth` is valid.
+fn face_mask(landmarks: &[[f64; 2]], depth: &DepthMap) -> Image<u8> {
+    let (w, h) = depth.dims();
+    let mut m = Image::new(w, h, 1, 0u8);
+    let hull = convex_hull(landmarks);
+    if hull.len() < 3 {
+        return m;
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for q in &hull {
+        x0 = x0.min(q[0]);
+        y0 = y0.min(q[1]);
+        x1 = x1.max(q[0]);
+        y1 = y1.max(q[1]);
+    }
+    let c = |v: f64, hi: usize| v.clamp(0.0, hi.saturating_sub(1) as f64) as usize;
+    let n = hull.len();
+    for y in c(y0.floor(), h)..=c(y1.ceil(), h) {
+        for x in c(x0.floor(), w)..=c(x1.ceil(), w) {
+            let (px, py) = (x as f64, y as f64);
+            let inside = (0..n).all(|i| {
+                let (a, b) = (hull[i], hull[(i + 1) % n]);
+                (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]) >= 0.0
+            });
+            if inside && depth.get(x, y, 0).is_finite() {
+                m.set(x, y, 0, 255);
+            }
+        }
+    }
+    m
+}
+
+/// Picks the views of a capture (module documentation). `camera` must be at the
+/// capture's colour resolution (usually `capture.intrinsics`); `faces` are the
+/// detector and predictor; `model` gives the PnP template.
+pub fn select_frames(
+    capture: &Capture,
+    camera: &Camera,
+    faces: &FaceModels,
+    model: &MorphableModel,
+    opts: &SelectOptions,
+) -> Result<Selection, SelectError> {
+    let t_total = Instant::now();
+    let mut timings = SelectTimings::default();
+    let mut warnings: Vec<String> = Vec::new();
+    if (camera.width, camera.height) != (capture.intrinsics.width, capture.intrinsics.height) {
+        return Err(SelectError::Invalid(format!(
+            "the camera is for {}×{}, the capture's frames are {}×{}",
+            camera.width, camera.height, capture.intrinsics.width, capture.intrinsics.height
+        )));
+    }
+    let pnp = ModelPnp::new(model)?;
+    let n = capture.len();
+    let upsample = opts.detector_upsample.unwrap_or(if camera.width.min(camera.height) < 400 { 1 } else { 0 });
+    let mut tracker = Tracker::new(DetRef(faces.detector, upsample), LmRef(faces.predictor), opts.tracker);
+    let mut records: Vec<FrameRecord> = (0..n).map(FrameRecord::new).collect();
+    let mut first_error: Option<CaptureError> = None;
+
+    // Stage 1: landmarks, pose, openness, blur on every frame.
+    let all: Vec<usize> = (0..n).collect();
+    for chunk in all.chunks(opts.batch.max(1)) {
+        let t = Instant::now();
+        let decoded: Vec<crate::Result<Image<u8>>> = chunk.par_iter().map(|&i| capture.load_rgb8(i)).collect();
+        timings.decode += t.elapsed().as_secs_f64();
+        for (&i, img) in chunk.iter().zip(decoded) {
+            let rec = &mut records[i];
+            let img = match img {
+                Ok(img) => img,
+                Err(e) => {
+                    rec.status = FrameStatus::Unreadable;
+                    tracing::warn!("selection: frame {i}: {e}");
+                    first_error.get_or_insert(e);
+                    tracker.reset();
+                    continue;
+                }
+            };
+            let t = Instant::now();
+            let face = tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
+            timings.landmarks += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            if let Some(w) = opts.thumbnail_width {
+                rec.thumbnail = Some(thumbnail(&img, w));
+            }
+            if let Some(face) = face {
+                let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+                rec.detected = face.detected.is_some();
+                rec.rect = Some(face.rect);
+                rec.status = FrameStatus::Candidate;
+                rec.pose = pnp.estimate(&lm, camera).ok();
+                if let Ok(o) = openness(&lm, &OpennessThresholds::default()) {
+                    rec.eye_ratio = 0.5 * (o.left_eye + o.right_eye);
+                    rec.mouth_ratio = o.mouth;
+                }
+                if let Some(b) = blur::inner_face_box(&lm, img.width(), img.height()) {
+                    rec.blur = blur::log_variance(&img, b);
+                }
+                rec.landmarks = Some(lm);
+            }
+            timings.analysis += t.elapsed().as_secs_f64();
+        }
+    }
+    timings.detector_runs = tracker.detections();
+    let unreadable = records.iter().filter(|r| r.status == FrameStatus::Unreadable).count();
+    if unreadable == n {
+        if let Some(e) = first_error {
+            return Err(SelectError::Capture(e));
+        }
+    }
+    if unreadable > 0 {
+        warnings.push(format!(
+            "{unreadable} of {n} frames could not be decoded and were skipped (first: {})",
+            first_error.as_ref().map(|e| e.to_string()).unwrap_or_default()
+        ));
+    }
+    if records.iter().all(|r| r.landmarks.is_none()) {
+        return Err(SelectError::NoFace {
+            frames: n,
+            tried: format!(
+                "CNN face detector (upsample {upsample}) on {} decoded frames, {} detector runs",
+                n - unreadable,
+                timings.detector_runs
+            ),
+        });
+    }
+
+    // Screening and grouping.
+    let t = Instant::now();
+    screen(&mut records, opts);
+    timings.screening = t.elapsed().as_secs_f64();
+
+    // Stage 2: front, then the other groups.
+    let members = |records: &[FrameRecord], g: Group| -> Vec<usize> {
+        let mut v: Vec<usize> = records
+            .iter()
+            .filter(|r| r.group == Some(g) && r.status == FrameStatus::Candidate)
+            .map(|r| r.frame)
+            .collect();
+        // Sharpest first (NaN last), then by frame.
+        v.sort_by(|&a, &b| records[b].blur.total_cmp(&records[a].blur).then(a.cmp(&b)));
+        v
+    };
+    let load_depth = |i: usize, timings: &mut SelectTimings| -> Result<DepthMap, SelectError> {
+        let t = Instant::now();
+        let mut d = capture.load_depth(i)?;
+        if let Some(c) = &opts.clip {
+            clip_depth(&mut d, c);
+        }
+        if let Some(b) = &opts.bilateral {
+            d = bilateral_grid(&d, b);
+        }
+        timings.depth += t.elapsed().as_secs_f64();
+        timings.depth_filtered += 1;
+        Ok(d)
+    };
+    const MAX_OFF_FACE_M: f64 = 0.08;
+    let mut views: Vec<SelectedView> = Vec::new();
+    let mut front: Option<(usize, DepthMap, Vec<[f64; 3]>)> = None;
+    for i in members(&records, Group::Front) {
+        let d = match load_depth(i, &mut timings) {
+            Ok(d) => d,
+            Err(e) => {
+                warnings.push(format!("front candidate frame {i}: {e}"));
+                records[i].status = FrameStatus::NoDepth;
+                continue;
+            }
+        };
+        let t = Instant::now();
+        let lm = records[i].landmarks.clone().unwrap_or_default();
+        let l3 = lift_landmarks(&d, camera, &lm, MAX_OFF_FACE_M);
+        timings.rigid += t.elapsed().as_secs_f64();
+        let lifted = l3[17..].iter().filter(|p| p[2].is_finite()).count();
+        if lifted < opts.min_correspondences {
+            records[i].status = FrameStatus::NoDepth;
+            continue;
+        }
+        records[i].status = FrameStatus::Selected;
+        front = Some((i, d, l3));
+        break;
+    }
+    let Some((fi, fdepth, f3d)) = front else {
+        let counts = group_counts(&records, Group::Front);
+        return Err(SelectError::NoFrontView { reason: counts });
+    };
+    let front_pose = records[fi].pose.ok_or_else(|| SelectError::Invalid("front frame without a pose".into()))?;
+    views.push(make_view(
+        capture,
+        &records[fi],
+        Group::Front,
+        fdepth,
+        f3d.clone(),
+        front_pose,
+        Pose::default(),
+        (f3d[17..].iter().filter(|p| p[2].is_finite()).count(), 0.0),
+        &mut timings,
+    )?);
+    if let Some(v) = views.last_mut() {
+        v.inliers = v.correspondences;
+    }
+
+    let mut missing: Vec<(Group, String)> = Vec::new();
+    for g in [Group::Left, Group::Right, Group::Up] {
+        let cands = members(&records, g);
+        let mut picked = false;
+        for i in cands {
+            let d = match load_depth(i, &mut timings) {
+                Ok(d) => d,
+                Err(e) => {
+                    warnings.push(format!("{g} candidate frame {i}: {e}"));
+                    records[i].status = FrameStatus::NoDepth;
+                    continue;
+                }
+            };
+            let t = Instant::now();
+            let lm = records[i].landmarks.clone().unwrap_or_default();
+            let mut l3 = lift_landmarks(&d, camera, &lm, MAX_OFF_FACE_M);
+            for (l, p) in l3.iter_mut().enumerate() {
+                if !visible_in(g, &pnp.frontal[l]) {
+                    *p = [f64::NAN; 3];
+                }
+            }
+            let pairs: Vec<usize> =
+                (17..68).filter(|&l| f3d[l][2].is_finite() && l3[l][2].is_finite()).collect();
+            let a: Vec<[f64; 3]> = pairs.iter().map(|&l| f3d[l]).collect();
+            let b: Vec<[f64; 3]> = pairs.iter().map(|&l| l3[l]).collect();
+            let fit = if pairs.len() >= opts.min_correspondences.max(3) {
+                ransac_rigid(&a, &b, &opts.ransac)
+            } else {
+                None
+            };
+            timings.rigid += t.elapsed().as_secs_f64();
+            let Some(fit) = fit else {
+                records[i].status = FrameStatus::NoDepth;
+                continue;
+            };
+            if (fit.inliers.len() as f64) < opts.min_inlier_fraction * pairs.len() as f64 {
+                records[i].status = FrameStatus::NonRigid;
+                continue;
+            }
+            let Some(pose) = records[i].pose else { continue };
+            records[i].status = FrameStatus::Selected;
+            let mut v = make_view(
+                capture,
+                &records[i],
+                g,
+                d,
+                l3,
+                pose,
+                fit.b_from_a,
+                (pairs.len(), fit.rms_m),
+                &mut timings,
+            )?;
+            v.inliers = fit.inliers.len();
+            views.push(v);
+            picked = true;
+            break;
+        }
+        if !picked {
+            missing.push((g, group_counts(&records, g)));
+        }
+    }
+    for (g, why) in missing {
+        warnings.push(format!("no usable {g} view ({why}); {} views instead of 4", views.len()));
+    }
+    if n == 1 {
+        warnings.push("a one-frame capture: only a front view is possible".into());
+    }
+
+    let mut screened = ScreenedCounts { unreadable, ..Default::default() };
+    for r in &records {
+        match r.status {
+            FrameStatus::NoFace => screened.no_face += 1,
+            FrameStatus::ExtremePose => screened.extreme_pose += 1,
+            FrameStatus::EyesClosed => screened.eyes_closed += 1,
+            FrameStatus::MouthOpen => screened.mouth_open += 1,
+            FrameStatus::BetweenGroups => screened.between_groups += 1,
+            FrameStatus::FarFromCentre => screened.far_from_centre += 1,
+            FrameStatus::Blurred => screened.blurred += 1,
+            FrameStatus::NoDepth => screened.no_depth += 1,
+            FrameStatus::NonRigid => screened.non_rigid += 1,
+            _ => {}
+        }
+    }
+    timings.total = t_total.elapsed().as_secs_f64();
+    Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
+}
+
+/// "N frames in the group: k eyes_closed, …" for messages.
+fn group_counts(records: &[FrameRecord], g: Group) -> String {
+    let in_group: Vec<&FrameRecord> = records.iter().filter(|r| r.group == Some(g)).collect();
+    if in_group.is_empty() {
+        return format!("no frame with a {g} pose passed the screening");
+    }
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    for r in &in_group {
+        let name = r.status.name();
+        match counts.iter_mut().find(|c| c.0 == name) {
+            Some(c) => c.1 += 1,
+            None => counts.push((name, 1)),
+        }
+    }
+    let parts: Vec<String> = counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+    format!("{} frames in the group: {}", in_group.len(), parts.join(", "))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn make_view(
+    capture: &Capture,
+    rec: &FrameRecord,
+    group: Group,
+    depth: DepthMap,
+    landmarks_3d: Vec<[f64; 3]>,
+    head_pose: HeadPose,
+    camera_from_front: Pose,
+    (correspondences, rms): (usize, f64),
+    timings: &mut SelectTimings,
+) -> Result<SelectedView, SelectError> {
+    let t = Instant::now();
+    let colour = capture.load_color(rec.frame)?;
+    let landmarks_2d = rec.landmarks.clone().unwrap_or_default();
+    let face_mask = face_mask(&landmarks_2d, &depth);
+    timings.views += t.elapsed().as_secs_f64();
+    Ok(SelectedView {
+        frame: rec.frame,
+        group,
+        colour,
+        depth,
+        face_mask,
+        landmarks_2d,
+        landmarks_3d,
+        head_pose,
+        camera_from_front,
+        blur: rec.blur,
+        inliers: 0,
+        correspondences,
+        rigid_rms_m: rms,
+    })
+}
+
+/// Screening and grouping of the records with a face (module documentation, steps 3–5).
+fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
+    let s = &opts.screening;
+    // Pose validity.
+    for r in records.iter_mut() {
+        if r.status != FrameStatus::Candidate {
+            continue;
+        }
+        let Some(p) = r.pose else {
+            r.status = FrameStatus::ExtremePose;
+            continue;
+        };
+        let width = r
+            .landmarks
+            .as_ref()
+            .and_then(|lm| blur::inner_face_box(lm, usize::MAX / 4, usize::MAX / 4))
+            .map(|b| (b[2] - b[0]) as f64)
+            .unwrap_or(f64::NAN);
+        let z = p.camera_from_head.translation[2];
+        let ok = p.yaw_deg.abs() <= s.max_abs_yaw_deg
+            && p.pitch_deg <= s.max_pitch_up_deg
+            && -p.pitch_deg <= s.max_pitch_down_deg
+            && p.roll_deg.abs() <= s.max_abs_roll_deg
+            && z >= s.distance_m[0]
+            && z <= s.distance_m[1]
+            && p.rms_px <= s.max_rms_per_face_width * width;
+        if !ok {
+            r.status = FrameStatus::ExtremePose;
+        }
+    }
+    // Expressions, relative to the capture's medians over the valid-pose frames.
+    let valid = |r: &FrameRecord| r.status == FrameStatus::Candidate;
+    let ear_med = median(records.iter().filter(|r| valid(r)).map(|r| r.eye_ratio).collect());
+    let mar_med = median(records.iter().filter(|r| valid(r)).map(|r| r.mouth_ratio).collect());
+    let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
+    let mouth_thr = if mar_med.is_finite() { s.mouth_open_above.min(mar_med + s.mouth_open_above_median) } else { s.mouth_open_above };
+    let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
+    for r in records.iter_mut() {
+        if r.status != FrameStatus::Candidate {
+            continue;
+        }
+        if !(r.eye_ratio >= eye_thr) {
+            r.status = FrameStatus::EyesClosed;
+            flagged.push((r.frame, FrameStatus::EyesClosed));
+        } else if !(r.mouth_ratio <= mouth_thr) {
+            r.status = FrameStatus::MouthOpen;
+            flagged.push((r.frame, FrameStatus::MouthOpen));
+        }
+    }
+    let m = s.expression_margin_frames;
+    for (f, status) in flagged {
+        let lo = f.saturating_sub(m);
+        let hi = (f + m).min(records.len().saturating_sub(1));
+        for r in &mut records[lo..=hi] {
+            if r.status == FrameStatus::Candidate {
+                r.status = status;
+            }
+        }
+    }
+    // Groups.
+    let gt = &opts.groups;
+    for r in records.iter_mut() {
+        if let Some(p) = r.pose {
+            if r.status != FrameStatus::NoFace {
+                r.group = gt.group_of(p.yaw_deg, p.pitch_deg);
+            }
+        }
+        if r.status == FrameStatus::Candidate && r.group.is_none() {
+            r.status = FrameStatus::BetweenGroups;
+        }
+    }
+    // Keep the frames nearest each group's centre, then screen the blurred.
+    for g in Group::ALL {
+        let (cy, cp) = gt.centre(g);
+        let mut idx: Vec<usize> = records
+            .iter()
+            .filter(|r| r.group == Some(g) && r.status == FrameStatus::Candidate)
+            .map(|r| r.frame)
+            .collect();
+        let d = |r: &FrameRecord| r.pose.map(|p| (p.yaw_deg - cy).hypot(p.pitch_deg - cp)).unwrap_or(f64::MAX);
+        idx.sort_by(|&a, &b| d(&records[a]).total_cmp(&d(&records[b])).then(a.cmp(&b)));
+        for &i in idx.iter().skip(opts.keep_per_group.max(1)) {
+            records[i].status = FrameStatus::FarFromCentre;
+        }
+        idx.truncate(opts.keep_per_group.max(1));
+        let med = median(idx.iter().map(|&i| records[i].blur).collect());
+        for &i in &idx {
+            if !(records[i].blur >= opts.blurred_below_median * med) {
+                records[i].status = FrameStatus::Blurred;
+            }
+        }
+    }
+}

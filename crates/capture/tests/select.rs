@@ -1,0 +1,200 @@
+//! Frame selection (paper §4) on synthetic captures with ground truth, the project's
+//! real one-frame iPhone capture, and a capture without a face; the bilateral filter on
+//! a depth step. Tests needing the assets or shared data skip (fail under CI=true)
+//! when they are absent.
+#![allow(clippy::unwrap_used)]
+
+mod support;
+
+use std::path::PathBuf;
+
+use hifihead_capture::depth_filter::{bilateral_grid, BilateralOptions};
+use hifihead_capture::select::{select_frames, FrameStatus, Group, SelectError, SelectOptions, Selection};
+use hifihead_capture::{open_capture, CaptureWriter};
+use hifihead_core::{Camera, DepthMap, Image, Pose};
+
+/// Frames of the shortened synthetic captures (the trajectory is time-based: every
+/// group is still visited).
+const FRAMES: usize = 100;
+
+fn rotation_angle_deg(p: &Pose) -> f64 {
+    let r = p.rotation;
+    (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt().to_degrees()
+}
+
+/// Checks one selection against the ground truth; returns the mean PnP errors.
+fn check_against_truth(sel: &Selection, truth: &[hifihead_synth::FrameTruth], seed: u64) -> (f64, f64) {
+    let gates = SelectOptions::default().groups;
+    let front = sel.view(Group::Front).unwrap();
+    let tf = &truth[front.frame];
+    for v in &sel.views {
+        let t = &truth[v.frame];
+        // Never a frame the truth flags.
+        assert!(
+            t.blink == 0.0 && t.mouth_open < 0.05 && t.blur == 0.0,
+            "seed {seed}: {} pick {} is flagged: blink {} mouth {} blur {}",
+            v.group,
+            v.frame,
+            t.blink,
+            t.mouth_open,
+            t.blur
+        );
+        // The true pose lies in the group.
+        assert_eq!(gates.group_of(t.yaw_deg, t.pitch_deg), Some(v.group), "seed {seed}: {} pick {} gt {t:?}", v.group, v.frame);
+        // Blur score in the top 10 % of the group's kept frames.
+        let group: Vec<f64> = sel
+            .frames
+            .iter()
+            .filter(|r| r.group == Some(v.group) && r.status != FrameStatus::FarFromCentre)
+            .map(|r| r.blur)
+            .collect();
+        let above = group.iter().filter(|&&b| b > v.blur).count();
+        let top = (group.len() as f64 * 0.1).ceil().max(1.0) as usize;
+        assert!(above < top, "seed {seed}: {} pick {} has {above} sharper of {}", v.group, v.frame, group.len());
+        // The relative pose agrees with the truth: camera_from_front = T_v · T_f⁻¹.
+        let want = t.camera_from_head.compose(&tf.camera_from_head.inverse());
+        let diff = v.camera_from_front.compose(&want.inverse());
+        let dt = diff.translation;
+        assert!(rotation_angle_deg(&diff) < 3.0, "seed {seed}: {} rotation off by {:.2}°", v.group, rotation_angle_deg(&diff));
+        assert!((dt[0] * dt[0] + dt[1] * dt[1] + dt[2] * dt[2]).sqrt() < 0.02, "seed {seed}: {} translation off {dt:?}", v.group);
+        // 3-D landmarks: the lifted points lie within 2 cm of the truth's landmark depth.
+        assert_eq!(v.landmarks_3d.len(), 68);
+        let lifted = v.landmarks_3d[17..].iter().filter(|p| p[2].is_finite()).count();
+        assert!(lifted >= 20, "seed {seed}: {} only {lifted} inner landmarks lifted", v.group);
+        assert_eq!(v.depth.dims(), v.colour.dims());
+        assert!(v.face_mask.data().iter().any(|&m| m == 255));
+    }
+    // PnP error over every frame with landmarks.
+    let (mut ey, mut ep, mut n) = (0.0, 0.0, 0.0);
+    for r in &sel.frames {
+        if let (Some(p), Some(t)) = (r.pose, truth.get(r.frame)) {
+            ey += (p.yaw_deg - t.yaw_deg).abs();
+            ep += (p.pitch_deg - t.pitch_deg).abs();
+            n += 1.0;
+        }
+    }
+    (ey / n, ep / n)
+}
+
+#[test]
+fn synthetic_captures_give_four_clean_rigid_views() {
+    let Some(a) = support::assets() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let mut report = Vec::new();
+    for seed in [1u64, 2, 3] {
+        let dir = tmp.path().join(format!("s{seed}"));
+        support::synth(&a, seed, FRAMES, &dir);
+        let truth = support::ground_truth(&dir);
+        let cap = open_capture(&dir, &Default::default()).unwrap();
+        let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()).unwrap();
+        let groups: Vec<Group> = sel.views.iter().map(|v| v.group).collect();
+        assert_eq!(groups, Group::ALL.to_vec(), "seed {seed}: {:?}", sel.warnings);
+        assert!(sel.warnings.is_empty(), "seed {seed}: {:?}", sel.warnings);
+        let (ey, ep) = check_against_truth(&sel, &truth, seed);
+        report.push((seed, ey, ep));
+        eprintln!("seed {seed}: PnP mean |yaw err| {ey:.2}°, |pitch err| {ep:.2}°; {:?}", sel.report().selected);
+    }
+    let (my, mp) = report.iter().fold((0.0, 0.0), |s, r| (s.0 + r.1, s.1 + r.2));
+    let k = report.len() as f64;
+    assert!(my / k <= 3.0 && mp / k <= 3.0, "PnP error yaw {:.2}° pitch {:.2}° (goal ≤ 3°)", my / k, mp / k);
+}
+
+#[test]
+fn a_capture_without_an_upward_turn_gives_three_views_and_a_warning() {
+    let Some(a) = support::assets() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("noup");
+    support::synth(&a, 5, FRAMES, &dir);
+    // The trajectory turns up after 70 % of the capture: keep the frames before.
+    let cut = (FRAMES as f64 * 0.7) as usize;
+    support::keep_frames(&dir, |i| i < cut);
+    let cap = open_capture(&dir, &Default::default()).unwrap();
+    assert_eq!(cap.len(), cut);
+    let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()).unwrap();
+    let groups: Vec<Group> = sel.views.iter().map(|v| v.group).collect();
+    assert_eq!(groups, vec![Group::Front, Group::Left, Group::Right]);
+    assert!(sel.warnings.iter().any(|w| w.contains("no usable up view") && w.contains("3 views")), "{:?}", sel.warnings);
+}
+
+#[test]
+fn the_iphone_frame_gives_one_front_view_with_a_warning() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/iphone-truedepth-frame");
+    if !dir.exists() {
+        hifihead_assets::skip_or_fail(format_args!("{} absent", dir.display()));
+        return;
+    }
+    let Some(a) = support::assets() else { return };
+    let cap = open_capture(&dir, &Default::default()).unwrap();
+    let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()).unwrap();
+    assert_eq!(sel.views.len(), 1, "{:?}", sel.frames[0]);
+    let v = &sel.views[0];
+    assert_eq!((v.group, v.frame), (Group::Front, 0));
+    assert!(!sel.warnings.is_empty());
+    // The face is at 0.31–0.38 m: the lifted inner landmarks are there.
+    let z: Vec<f64> = v.landmarks_3d[17..].iter().map(|p| p[2]).filter(|z| z.is_finite()).collect();
+    assert!(z.len() >= 30, "{} lifted", z.len());
+    assert!(z.iter().all(|&z| (0.25..0.45).contains(&z)), "{z:?}");
+}
+
+#[test]
+fn a_capture_without_a_face_is_a_typed_error() {
+    let Some(a) = support::assets() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("blank");
+    let cam = Camera::new(300.0, 300.0, 159.5, 119.5, 320, 240);
+    let w = CaptureWriter::create(&dir, cam, 0.001, Some(90)).unwrap();
+    let mut entries = Vec::new();
+    for i in 0..3 {
+        let mut rgb = Image::new(320, 240, 3, 90u8);
+        for y in 0..240 {
+            for x in 0..320 {
+                rgb.set(x, y, 0, ((x * 7 + y * 3 + i * 11) % 200) as u8);
+            }
+        }
+        entries.push(w.write_frame(i, &rgb, &DepthMap::new(320, 240, 1, 0.5), i as f64 / 30.0).unwrap());
+    }
+    w.finish(entries).unwrap();
+    let cap = open_capture(&dir, &Default::default()).unwrap();
+    match select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()) {
+        Err(e @ SelectError::NoFace { frames: 3, .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("detector") && msg.contains("3 decoded frames"), "{msg}");
+        }
+        other => panic!("expected NoFace, got {:?}", other.map(|s| s.views.len())),
+    }
+}
+
+#[test]
+fn the_bilateral_grid_does_not_blur_across_a_depth_step() {
+    // A face-like plane at 0.45 m in front of a shoulder at 0.55 m, split at x = 40,
+    // with ±1.5 mm noise; holes stay holes.
+    let (w, h) = (80, 60);
+    let mut d = DepthMap::new(w, h, 1, 0.0);
+    let mut state = 12345u32;
+    let truth = |x: usize| if x < 40 { 0.45f32 } else { 0.55 };
+    for y in 0..h {
+        for x in 0..w {
+            state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+            let n = ((state >> 16) % 1000) as f32 / 1000.0 - 0.5;
+            d.set(x, y, 0, truth(x) + 0.003 * n);
+        }
+    }
+    d.set(10, 10, 0, f32::NAN);
+    let f = bilateral_grid(&d, &BilateralOptions::default());
+    assert!(f.get(10, 10, 0).is_nan());
+    let (mut err_in, mut err_out) = (0f64, 0f64);
+    for y in 5..h - 5 {
+        for x in 0..w {
+            if x == 10 && y == 10 {
+                continue;
+            }
+            let z = f.get(x, y, 0);
+            // Right at the step, each side keeps its own depth (no mixing).
+            assert!((z - truth(x)).abs() < 0.002, "({x}, {y}): {z} vs {}", truth(x));
+            err_in += ((d.get(x, y, 0) - truth(x)) as f64).powi(2);
+            err_out += ((z - truth(x)) as f64).powi(2);
+        }
+    }
+    // And the noise is reduced.
+    assert!(err_out < 0.3 * err_in, "noise energy {err_out} vs {err_in}");
+}
