@@ -25,12 +25,15 @@ fn main() {
     }
     let truth = support::ground_truth(&dir);
     let cap = hifihead_capture::open_capture(&dir, &Default::default()).unwrap();
-    let opts = SelectOptions { thumbnail_width: Some(96), ..Default::default() };
+    let mut opts = SelectOptions { thumbnail_width: Some(96), ..Default::default() };
+    if let Some(k) = std::env::var("SELECT_REDETECT").ok().and_then(|s| s.parse().ok()) {
+        opts.tracker.redetect_every = k;
+    }
     let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &opts).unwrap();
 
     // PnP error over every frame with landmarks.
     let mut pnp = ModelPnp::new(&a.model).unwrap();
-    let mut errs = [[0.0f64; 2]; 3];
+    let mut errs = [[0.0f64; 2]; 4];
     let mut cnt = 0usize;
     for r in &sel.frames {
         let Some(lm) = &r.landmarks else { continue };
@@ -41,14 +44,50 @@ fn main() {
         pnp.use_jaw = false;
         let p_inner = pnp.estimate(lm, &cap.intrinsics).unwrap();
         let p_old = hifihead_face::pose::estimate_pose_68(lm, &cap.intrinsics).unwrap();
-        for (k, p) in [p_jaw, p_inner, p_old].iter().enumerate() {
+        let p_used = r.pose.unwrap_or(p_jaw);
+        for (k, p) in [p_jaw, p_inner, p_old, p_used].iter().enumerate() {
             errs[k][0] += (p.yaw_deg - t.yaw_deg).abs();
             errs[k][1] += (p.pitch_deg - t.pitch_deg).abs();
         }
     }
     let c = cnt.max(1) as f64;
+    if let Ok(list) = std::env::var("SELECT_DRAW") {
+        for f in list.split(',').filter_map(|s| s.parse::<usize>().ok()) {
+            let mut img = cap.load_rgb8(f).unwrap();
+            let mut dot = |p: [f64; 2], c: [u8; 3]| {
+                for d in [[0i64, 0], [1, 0], [0, 1], [-1, 0], [0, -1]] {
+                    let (x, y) = (p[0].round() as i64 + d[0], p[1].round() as i64 + d[1]);
+                    if x >= 0 && y >= 0 && (x as usize) < img.width() && (y as usize) < img.height() {
+                        img.pixel_mut(x as usize, y as usize).copy_from_slice(&c);
+                    }
+                }
+            };
+            if let Some(gl) = &truth[f].landmarks {
+                gl.iter().for_each(|p| dot(*p, [255, 0, 0]));
+            }
+            if let Some(lm) = &sel.frames[f].landmarks {
+                lm.iter().for_each(|p| dot(*p, [255, 255, 0]));
+            }
+            hifihead_core::io::write_u8(format!("/tmp/frame{f}.png"), &img).unwrap();
+        }
+    }
+    if std::env::var("SELECT_DEBUG").is_ok() {
+        for r in sel.frames.iter().step_by(std::env::var("SELECT_STEP").ok().and_then(|s| s.parse().ok()).unwrap_or(10)) {
+            let t = &truth[r.frame];
+            let Some(lm) = &r.landmarks else { continue };
+            let gl = t.landmarks.clone().unwrap();
+            pnp.use_jaw = true;
+            let pg = pnp.estimate(&gl, &cap.intrinsics).unwrap();
+            let pd = pnp.estimate(lm, &cap.intrinsics).unwrap();
+            let d: f64 = (17..68).map(|k| ((lm[k][0] - gl[k][0]).powi(2) + (lm[k][1] - gl[k][1]).powi(2)).sqrt()).sum::<f64>() / 51.0;
+            println!(
+                "  frame {:>3} gt y{:+6.1} p{:+6.1} | pnp(gt lm) y{:+6.1} p{:+6.1} rms {:.1} | pnp(dlib) y{:+6.1} p{:+6.1} rms {:.1} | lm err {d:.1}px | used y{:+6.1} p{:+6.1} icp {:.1}mm | ear {:.3} eyec {:.3} mar {:.3} blink {:.1} blur {:.5} gtblur {:.0}",
+                r.frame, t.yaw_deg, t.pitch_deg, pg.yaw_deg, pg.pitch_deg, pg.rms_px, pd.yaw_deg, pd.pitch_deg, pd.rms_px, r.pose.map_or(f64::NAN, |p| p.yaw_deg), r.pose.map_or(f64::NAN, |p| p.pitch_deg), r.icp_rms_m * 1000.0, r.eye_ratio, r.eye_contrast, r.mouth_ratio, t.blink, r.blur, t.blur
+            );
+        }
+    }
     println!("seed {seed}, {frames} frames: landmarks on {cnt} frames");
-    for (k, name) in ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68"].iter().enumerate() {
+    for (k, name) in ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68", "used (PnP + depth ICP)"].iter().enumerate() {
         println!("  PnP {name:<20} mean |yaw err| {:.2}°  mean |pitch err| {:.2}°", errs[k][0] / c, errs[k][1] / c);
     }
     // Picks against the truth.
@@ -57,7 +96,7 @@ fn main() {
         let group: Vec<&hifihead_capture::select::FrameRecord> = sel
             .frames
             .iter()
-            .filter(|r| r.group == Some(v.group) && r.status != FrameStatus::FarFromCentre)
+            .filter(|r| r.group == Some(v.group) && matches!(r.status, FrameStatus::Candidate | FrameStatus::Selected | FrameStatus::Blurred | FrameStatus::NonRigid | FrameStatus::NoDepth))
             .collect();
         let rank = group.iter().filter(|r| r.blur > v.blur).count() + 1;
         println!(

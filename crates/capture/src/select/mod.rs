@@ -56,6 +56,7 @@
 //! [`SelectError::NoFrontView`].
 
 pub mod blur;
+pub mod icp;
 pub mod rigid;
 pub mod sheet;
 
@@ -183,6 +184,9 @@ pub struct ScreeningThresholds {
     pub eyes_closed_below: f64,
     /// Eyes closed also below this fraction of the capture's median EAR.
     pub eyes_closed_below_median: f64,
+    /// Eyes closed also when the eye contrast ([`eye_contrast`]) is below this fraction
+    /// of the capture's median.
+    pub eye_contrast_below_median: f64,
     pub mouth_open_above: f64,
     /// Mouth open also above the capture's median MAR plus this.
     pub mouth_open_above_median: f64,
@@ -202,6 +206,7 @@ impl Default for ScreeningThresholds {
             max_rms_per_face_width: 0.05,
             eyes_closed_below: o.eyes_closed_below,
             eyes_closed_below_median: 0.75,
+            eye_contrast_below_median: 0.6,
             mouth_open_above: o.mouth_open_above,
             mouth_open_above_median: 0.1,
             expression_margin_frames: 2,
@@ -288,6 +293,9 @@ pub struct SelectOptions {
     /// under 400 px, else 0.
     pub detector_upsample: Option<u32>,
     pub tracker: TrackerOptions,
+    /// Refine each frame's PnP pose by ICP of its depth against the model's mean face
+    /// ([`icp`]); the PnP pose is kept in [`FrameRecord::pnp_pose`].
+    pub refine_pose_on_depth: bool,
     /// Frames decoded in parallel per batch.
     pub batch: usize,
     /// Keep a thumbnail of every frame at most this wide (for [`sheet::contact_sheet`]).
@@ -308,6 +316,7 @@ impl Default for SelectOptions {
             min_correspondences: 8,
             detector_upsample: None,
             tracker: TrackerOptions::default(),
+            refine_pose_on_depth: true,
             batch: 8,
             thumbnail_width: None,
         }
@@ -342,6 +351,8 @@ pub struct ModelPnp<'a> {
     mean: Vec<[f32; 3]>,
     /// The frontal 68 landmarks (head frame, metres).
     pub frontal: Vec<[f64; 3]>,
+    /// Their centroid.
+    pub centre: nalgebra::Vector3<f64>,
     pub options: PoseOptions,
     /// Second solve with the jaw contour slid to the pose's silhouette (else inner points only).
     pub use_jaw: bool,
@@ -358,7 +369,8 @@ impl<'a> ModelPnp<'a> {
             )));
         }
         let frontal: Vec<[f64; 3]> = lm.iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
-        Ok(ModelPnp { model, mean, frontal, options: PoseOptions::default(), use_jaw: true })
+        let centre = frontal.iter().fold(nalgebra::Vector3::zeros(), |s, p| s + nalgebra::Vector3::from(*p)) / 68.0;
+        Ok(ModelPnp { model, mean, frontal, centre, options: PoseOptions::default(), use_jaw: true })
     }
 
     /// `camera_from_head` of 68 image landmarks.
@@ -393,9 +405,16 @@ pub struct FrameRecord {
     pub landmarks: Option<Vec<[f64; 2]>>,
     /// Whether this frame ran the detector.
     pub detected: bool,
+    /// The head pose used: PnP refined on depth (or PnP alone, see `pnp_pose`).
     pub pose: Option<HeadPose>,
+    /// The PnP pose against the model's landmarks.
+    pub pnp_pose: Option<HeadPose>,
+    /// RMS point-to-plane distance of the depth refinement (NaN when not refined).
+    pub icp_rms_m: f64,
     /// Mean eye aspect ratio and inner-lip aspect ratio (NaN without a face).
     pub eye_ratio: f64,
+    /// [`eye_contrast`] (NaN without a face).
+    pub eye_contrast: f64,
     pub mouth_ratio: f64,
     /// LoG-variance blur score (NaN without a face).
     pub blur: f64,
@@ -414,7 +433,10 @@ impl FrameRecord {
             landmarks: None,
             detected: false,
             pose: None,
+            pnp_pose: None,
+            icp_rms_m: f64::NAN,
             eye_ratio: f64::NAN,
+            eye_contrast: f64::NAN,
             mouth_ratio: f64::NAN,
             blur: f64::NAN,
             thumbnail: None,
@@ -754,13 +776,23 @@ pub fn select_frames(
     let mut records: Vec<FrameRecord> = (0..n).map(FrameRecord::new).collect();
     let mut first_error: Option<CaptureError> = None;
 
+    let icp = if opts.refine_pose_on_depth { icp::FaceIcp::new(model, &pnp.frontal) } else { None };
+    if opts.refine_pose_on_depth && icp.is_none() {
+        warnings.push("the model has no usable face region: head poses are PnP only".into());
+    }
+    let mut depth_failures = 0usize;
+
     // Stage 1: landmarks, pose, openness, blur on every frame.
     let all: Vec<usize> = (0..n).collect();
     for chunk in all.chunks(opts.batch.max(1)) {
         let t = Instant::now();
-        let decoded: Vec<crate::Result<Image<u8>>> = chunk.par_iter().map(|&i| capture.load_rgb8(i)).collect();
+        let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> = chunk
+            .par_iter()
+            .map(|&i| (capture.load_rgb8(i), icp.as_ref().map(|_| capture.load_depth(i))))
+            .collect();
         timings.decode += t.elapsed().as_secs_f64();
-        for (&i, img) in chunk.iter().zip(decoded) {
+        let mut work: Vec<(usize, Image<u8>, Option<DepthMap>, Vec<[f64; 2]>)> = Vec::new();
+        for (&i, (img, depth)) in chunk.iter().zip(decoded) {
             let rec = &mut records[i];
             let img = match img {
                 Ok(img) => img,
@@ -772,30 +804,54 @@ pub fn select_frames(
                     continue;
                 }
             };
+            let depth = match depth {
+                Some(Ok(mut d)) => {
+                    if let Some(c) = &opts.clip {
+                        clip_depth(&mut d, c);
+                    }
+                    Some(d)
+                }
+                Some(Err(e)) => {
+                    tracing::warn!("selection: frame {i} depth: {e}");
+                    depth_failures += 1;
+                    None
+                }
+                None => None,
+            };
             let t = Instant::now();
             let face = tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
             timings.landmarks += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            if let Some(w) = opts.thumbnail_width {
-                rec.thumbnail = Some(thumbnail(&img, w));
-            }
             if let Some(face) = face {
-                let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
                 rec.detected = face.detected.is_some();
                 rec.rect = Some(face.rect);
                 rec.status = FrameStatus::Candidate;
-                rec.pose = pnp.estimate(&lm, camera).ok();
-                if let Ok(o) = openness(&lm, &OpennessThresholds::default()) {
-                    rec.eye_ratio = 0.5 * (o.left_eye + o.right_eye);
-                    rec.mouth_ratio = o.mouth;
-                }
-                if let Some(b) = blur::inner_face_box(&lm, img.width(), img.height()) {
-                    rec.blur = blur::log_variance(&img, b);
-                }
-                rec.landmarks = Some(lm);
+                let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+                work.push((i, img, depth, lm));
+            } else if let Some(w) = opts.thumbnail_width {
+                rec.thumbnail = Some(thumbnail(&img, w));
             }
-            timings.analysis += t.elapsed().as_secs_f64();
         }
+        let t = Instant::now();
+        let results: Vec<(usize, Analysis)> = work
+            .par_iter()
+            .map(|(i, img, depth, lm)| (*i, analyse(img, depth.as_ref(), lm, camera, &pnp, icp.as_ref(), opts)))
+            .collect();
+        for ((i, r), (_, _, _, lm)) in results.into_iter().zip(work) {
+            let rec = &mut records[i];
+            rec.pose = r.pose;
+            rec.pnp_pose = r.pnp_pose;
+            rec.icp_rms_m = r.icp_rms_m;
+            rec.eye_ratio = r.eye_ratio;
+            rec.mouth_ratio = r.mouth_ratio;
+            rec.eye_contrast = r.eye_contrast;
+            rec.blur = r.blur;
+            rec.thumbnail = r.thumbnail;
+            rec.landmarks = Some(lm);
+        }
+        timings.analysis += t.elapsed().as_secs_f64();
+    }
+    if depth_failures > 0 {
+        warnings.push(format!("{depth_failures} frames' depth could not be decoded: their poses are PnP only"));
     }
     timings.detector_runs = tracker.detections();
     let unreadable = records.iter().filter(|r| r.status == FrameStatus::Unreadable).count();
@@ -982,6 +1038,156 @@ pub fn select_frames(
     Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
 }
 
+/// Per-frame measurements of stage 1 (run in parallel).
+struct Analysis {
+    pose: Option<HeadPose>,
+    pnp_pose: Option<HeadPose>,
+    icp_rms_m: f64,
+    eye_ratio: f64,
+    mouth_ratio: f64,
+    eye_contrast: f64,
+    blur: f64,
+    thumbnail: Option<(Image<u8>, f64)>,
+}
+
+fn analyse(
+    img: &Image<u8>,
+    depth: Option<&DepthMap>,
+    lm: &[[f64; 2]],
+    camera: &Camera,
+    pnp: &ModelPnp,
+    icp: Option<&icp::FaceIcp>,
+    opts: &SelectOptions,
+) -> Analysis {
+    let (w, h) = img.dims();
+    let pnp_pose = pnp.estimate(lm, camera).ok();
+    let mut pose = pnp_pose;
+    let mut icp_rms_m = f64::NAN;
+    if let (Some(p), Some(icp), Some(d)) = (pnp_pose, icp, depth) {
+        if let Some(b) = landmark_box(lm, 0..68, 0.1, w, h) {
+            // PnP is biased towards frontal on turned faces: also start from the PnP
+            // pose turned by ±20° and ±40° of yaw about the face centre, and keep the
+            // best fit.
+            let c = pnp.centre;
+            let r0 = p.camera_from_head.rotation_matrix();
+            let t0 = nalgebra::Vector3::from(p.camera_from_head.translation);
+            // The face centre: where PnP puts it, or better on the depth (PnP's distance
+            // follows the landmarks' spread, which shrinks when they collapse).
+            let anchor = icp::depth_anchor(d, camera, b).unwrap_or(r0 * c + t0);
+            let mut best: Option<icp::IcpFit> = None;
+            let mut fits: Vec<icp::IcpFit> = Vec::new();
+            for dyaw in [0.0f64, 20.0, -20.0, 40.0, -40.0] {
+                let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
+                let r = r0 * ry.into_inner();
+                let t = anchor - r * c;
+                let init = Pose::from_rt(&r, [t[0], t[1], t[2]]);
+                if let Some(fit) = icp.refine(d, camera, b, &init) {
+                    fits.push(fit);
+                }
+            }
+            // A wrong rotation pairs fewer samples, or as many at a worse distance: among
+            // the fits that pair at least 70 % of the most, the lowest RMS.
+            let most = fits.iter().map(|f| f.pairs).max().unwrap_or(0);
+            for fit in fits.into_iter().filter(|f| f.pairs * 10 >= most * 7) {
+                if best.is_none_or(|bf| fit.rms_m < bf.rms_m) {
+                    best = Some(fit);
+                }
+            }
+            if let Some(fit) = best {
+                let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
+                pose = Some(HeadPose { camera_from_head: fit.camera_from_head, yaw_deg, pitch_deg, roll_deg, rms_px: p.rms_px });
+                icp_rms_m = fit.rms_m;
+            }
+        }
+    }
+    let (mut eye_ratio, mut mouth_ratio) = (f64::NAN, f64::NAN);
+    if let Ok(o) = openness(lm, &OpennessThresholds::default()) {
+        eye_ratio = 0.5 * (o.left_eye + o.right_eye);
+        mouth_ratio = o.mouth;
+    }
+    let blur = blur::inner_face_box(lm, w, h).map(|b| blur::log_variance(img, b)).unwrap_or(f64::NAN);
+    Analysis {
+        pose,
+        pnp_pose,
+        icp_rms_m,
+        eye_ratio,
+        mouth_ratio,
+        eye_contrast: eye_contrast(img, lm),
+        blur,
+        thumbnail: opts.thumbnail_width.map(|tw| thumbnail(img, tw)),
+    }
+}
+
+/// The box of landmarks `range` grown by `grow` (fraction of its size) and clipped.
+fn landmark_box(lm: &[[f64; 2]], range: std::ops::Range<usize>, grow: f64, w: usize, h: usize) -> Option<[usize; 4]> {
+    let pts = lm.get(range)?;
+    if pts.is_empty() || pts.iter().flatten().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in pts {
+        x0 = x0.min(p[0]);
+        y0 = y0.min(p[1]);
+        x1 = x1.max(p[0]);
+        y1 = y1.max(p[1]);
+    }
+    let (gw, gh) = (grow * (x1 - x0), grow * (y1 - y0));
+    let c = |v: f64, hi: usize| v.clamp(0.0, hi as f64) as usize;
+    let b = [c(x0 - gw, w), c(y0 - gh, h), c(x1 + gw + 1.0, w), c(y1 + gh + 1.0, h)];
+    (b[2] > b[0] && b[3] > b[1]).then_some(b)
+}
+
+/// How dark the eyes are against the face: 1 − (10th percentile of luma over an eye's
+/// box, grown to cover the lids) / (median luma of the inner face), the larger of the
+/// two eyes. Open eyes show dark iris, pupil and lashes (≈ 0.4–0.7); closed lids are
+/// skin (≈ 0.1–0.3). A blink the landmarks miss (the predictor tends to keep the eye
+/// outline) still shows here.
+pub fn eye_contrast(img: &Image<u8>, lm: &[[f64; 2]]) -> f64 {
+    let (w, h) = img.dims();
+    let luma = |x: usize, y: usize| {
+        let p = img.pixel(x, y);
+        if p.len() >= 3 {
+            0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
+        } else {
+            p[0] as f64
+        }
+    };
+    let Some(face) = landmark_box(lm, 17..68, 0.0, w, h) else { return f64::NAN };
+    let mut skin: Vec<f64> = Vec::new();
+    for y in (face[1]..face[3]).step_by(2) {
+        for x in (face[0]..face[2]).step_by(2) {
+            skin.push(luma(x, y));
+        }
+    }
+    let reference = median(skin);
+    if !(reference > 1.0) {
+        return f64::NAN;
+    }
+    let mut best = f64::NAN;
+    for eye in [36..42, 42..48] {
+        let Some(b) = landmark_box(lm, eye, 0.0, w, h) else { continue };
+        let ew = (b[2] - b[0]) as f64;
+        let cy = 0.5 * (b[1] + b[3]) as f64;
+        let (y0, y1) = ((cy - 0.3 * ew).max(0.0) as usize, ((cy + 0.3 * ew) as usize + 1).min(h));
+        let mut v: Vec<f64> = Vec::new();
+        for y in y0..y1 {
+            for x in b[0]..b[2] {
+                v.push(luma(x, y));
+            }
+        }
+        if v.len() < 6 {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
+        let p10 = v[v.len() / 10];
+        let c = 1.0 - p10 / reference;
+        if !(best >= c) {
+            best = c;
+        }
+    }
+    best
+}
+
 /// "N frames in the group: k eyes_closed, …" for messages.
 fn group_counts(records: &[FrameRecord], g: Group) -> String {
     let in_group: Vec<&FrameRecord> = records.iter().filter(|r| r.group == Some(g)).collect();
@@ -1069,13 +1275,15 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
     let ear_med = median(records.iter().filter(|r| valid(r)).map(|r| r.eye_ratio).collect());
     let mar_med = median(records.iter().filter(|r| valid(r)).map(|r| r.mouth_ratio).collect());
     let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
+    let contrast_med = median(records.iter().filter(|r| valid(r)).map(|r| r.eye_contrast).collect());
+    let contrast_thr = s.eye_contrast_below_median * contrast_med;
     let mouth_thr = if mar_med.is_finite() { s.mouth_open_above.min(mar_med + s.mouth_open_above_median) } else { s.mouth_open_above };
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
     for r in records.iter_mut() {
         if r.status != FrameStatus::Candidate {
             continue;
         }
-        if !(r.eye_ratio >= eye_thr) {
+        if !(r.eye_ratio >= eye_thr) || r.eye_contrast < contrast_thr {
             r.status = FrameStatus::EyesClosed;
             flagged.push((r.frame, FrameStatus::EyesClosed));
         } else if !(r.mouth_ratio <= mouth_thr) {

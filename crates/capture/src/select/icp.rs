@@ -1,0 +1,199 @@
+//! Head-pose refinement on depth: rigid point-to-plane ICP of a frame's depth (inside
+//! the landmark box) against the morphable model's mean face, started from the PnP
+//! pose.
+//!
+//! Why: PnP is only as good as the 2-D landmarks, and dlib's 68-point predictor drifts
+//! towards a frontal shape on strongly turned faces (on the synthetic captures its inner
+//! points are off by 20–30 px at 40° yaw, and PnP then says 10–25°). The depth of the
+//! face does not care: the nose, brows and cheeks pin the rotation. Each iteration
+//! takes the depth samples (at most [`MAX_SAMPLES`], a regular grid over the box) into
+//! the head frame, pairs each with its nearest mean-face vertex (a hashed 1-cm grid),
+//! keeps pairs closer than a threshold shrinking from 4 cm to 1 cm, and solves the
+//! linearised point-to-plane problem for a small rigid motion. The mean face is not the
+//! subject's, so a few millimetres of residual remain; the rotation is what matters.
+
+use std::collections::HashMap;
+
+use hifihead_core::{Camera, DepthMap, Pose};
+use hifihead_morph::MorphableModel;
+use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
+
+/// Most depth samples per frame.
+pub const MAX_SAMPLES: usize = 900;
+const CELL_M: f64 = 0.01;
+
+/// The mean face, indexed for nearest-vertex queries.
+#[derive(Debug)]
+pub struct FaceIcp {
+    points: Vec<Vector3<f64>>,
+    normals: Vec<Vector3<f64>>,
+    grid: HashMap<(i32, i32, i32), Vec<u32>>,
+}
+
+/// The outcome of [`FaceIcp::refine`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IcpFit {
+    pub camera_from_head: Pose,
+    /// RMS point-to-plane distance of the final pairs (metres).
+    pub rms_m: f64,
+    /// Pairs used in the last iteration.
+    pub pairs: usize,
+}
+
+fn cell(p: &Vector3<f64>) -> (i32, i32, i32) {
+    ((p[0] / CELL_M).floor() as i32, (p[1] / CELL_M).floor() as i32, (p[2] / CELL_M).floor() as i32)
+}
+
+impl FaceIcp {
+    /// The model's `face` region of the mean shape (or, without one, the vertices in
+    /// front of the ears between the chin and 3 cm above the brows), with normals.
+    pub fn new(model: &MorphableModel, frontal_landmarks: &[[f64; 3]]) -> Option<Self> {
+        let mean: Vec<[f32; 3]> = model.mean.to_vec();
+        let mesh = model.to_trimesh(&mean);
+        let (mut x_max, mut y_lo, mut y_hi, mut z_lo) = (0f64, f64::MAX, f64::MIN, f64::MAX);
+        for p in frontal_landmarks {
+            x_max = x_max.max(p[0].abs());
+            y_lo = y_lo.min(p[1]);
+            y_hi = y_hi.max(p[1]);
+            z_lo = z_lo.min(p[2]);
+        }
+        let in_box = |p: &[f32; 3]| {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            x.abs() <= x_max && y >= y_lo - 0.01 && y <= y_hi + 0.03 && z >= z_lo - 0.01
+        };
+        let chosen: Vec<u32> = match model.regions.vertices("face") {
+            Some(v) if v.len() > 200 => v.into_iter().filter(|&i| mean.get(i as usize).is_some_and(in_box)).collect(),
+            _ => (0..mean.len() as u32).filter(|&i| in_box(&mean[i as usize])).collect(),
+        };
+        if chosen.len() < 100 || mesh.normals.len() != mean.len() {
+            return None;
+        }
+        let mut points = Vec::with_capacity(chosen.len());
+        let mut normals = Vec::with_capacity(chosen.len());
+        let mut grid: HashMap<(i32, i32, i32), Vec<u32>> = HashMap::new();
+        for &i in &chosen {
+            let p = mean[i as usize];
+            let n = mesh.normals[i as usize];
+            let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            if !(n.norm() > 0.5) {
+                continue;
+            }
+            grid.entry(cell(&p)).or_default().push(points.len() as u32);
+            points.push(p);
+            normals.push(n.normalize());
+        }
+        Some(FaceIcp { points, normals, grid })
+    }
+
+    fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f64)> {
+        let c = cell(p);
+        let mut best: Option<(usize, f64)> = None;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let Some(list) = self.grid.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) else { continue };
+                    for &i in list {
+                        let d = (self.points[i as usize] - p).norm_squared();
+                        if best.is_none_or(|b| d < b.1) {
+                            best = Some((i as usize, d));
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|(i, d)| (i, d.sqrt()))
+    }
+
+    /// Refines `init` (`camera_from_head`) on the depth inside `rect` (`[x0, y0, x1,
+    /// y1]`, pixels); `None` when too few samples pair up.
+    pub fn refine(&self, depth: &DepthMap, camera: &Camera, rect: [usize; 4], init: &Pose) -> Option<IcpFit> {
+        let (w, h) = depth.dims();
+        let [x0, y0, x1, y1] = [rect[0].min(w), rect[1].min(h), rect[2].min(w), rect[3].min(h)];
+        if x1 <= x0 + 4 || y1 <= y0 + 4 {
+            return None;
+        }
+        let area = ((x1 - x0) * (y1 - y0)) as f64;
+        let step = ((area / MAX_SAMPLES as f64).sqrt().ceil() as usize).max(1);
+        let mut samples: Vec<Vector3<f64>> = Vec::new();
+        for y in (y0..y1).step_by(step) {
+            for x in (x0..x1).step_by(step) {
+                let z = depth.get(x, y, 0);
+                if z.is_finite() && z > 0.1 && z < 1.5 {
+                    let p = camera.unproject(x as f64, y as f64, z as f64);
+                    samples.push(Vector3::new(p[0], p[1], p[2]));
+                }
+            }
+        }
+        if samples.len() < 30 {
+            return None;
+        }
+        // head_from_camera as (R, t).
+        let hc = init.inverse();
+        let mut r = hc.rotation_matrix();
+        let mut t = Vector3::from(hc.translation);
+        let schedule = [0.04, 0.03, 0.02, 0.015, 0.012, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01];
+        let mut last = (f64::NAN, 0usize);
+        for &thr in &schedule {
+            let mut a = Matrix6::<f64>::zeros();
+            let mut b = Vector6::<f64>::zeros();
+            let (mut n, mut sse) = (0usize, 0.0);
+            for s in &samples {
+                let p = r * s + t;
+                let Some((i, d)) = self.nearest(&p) else { continue };
+                if d > thr {
+                    continue;
+                }
+                let nn = self.normals[i];
+                let res = (p - self.points[i]).dot(&nn);
+                let jr = p.cross(&nn);
+                let j = Vector6::new(jr[0], jr[1], jr[2], nn[0], nn[1], nn[2]);
+                a += j * j.transpose();
+                b += j * res;
+                n += 1;
+                sse += res * res;
+            }
+            if n < 30 {
+                return None;
+            }
+            last = ((sse / n as f64).sqrt(), n);
+            for k in 0..6 {
+                a[(k, k)] += 1e-9;
+            }
+            let delta = a.cholesky()?.solve(&(-b));
+            let dr = Rotation3::new(Vector3::new(delta[0], delta[1], delta[2])).into_inner();
+            r = dr * r;
+            t = dr * t + Vector3::new(delta[3], delta[4], delta[5]);
+        }
+        let head_from_camera = Pose::from_rt(&r, [t[0], t[1], t[2]]);
+        let camera_from_head = head_from_camera.inverse();
+        camera_from_head.rotation.iter().chain(camera_from_head.translation.iter()).all(|v| v.is_finite()).then_some(
+            IcpFit { camera_from_head, rms_m: last.0, pairs: last.1 },
+        )
+    }
+}
+
+/// The face centre on the depth: the median depth of the middle half of `rect`, on the
+/// ray through its centre, 1.5 cm behind the surface (where the landmarks' centroid
+/// lies behind the skin).
+pub fn depth_anchor(depth: &DepthMap, camera: &Camera, rect: [usize; 4]) -> Option<Vector3<f64>> {
+    let (w, h) = depth.dims();
+    let [x0, y0, x1, y1] = rect;
+    let (qx, qy) = ((x1.saturating_sub(x0)) / 4, (y1.saturating_sub(y0)) / 4);
+    let mut zs: Vec<f32> = Vec::new();
+    for y in (y0 + qy..(y1 - qy).min(h)).step_by(2) {
+        for x in (x0 + qx..(x1 - qx).min(w)).step_by(2) {
+            let z = depth.get(x, y, 0);
+            if z.is_finite() && z > 0.1 {
+                zs.push(z);
+            }
+        }
+    }
+    if zs.len() < 10 {
+        return None;
+    }
+    zs.sort_by(f32::total_cmp);
+    let z = zs[zs.len() / 2] as f64 + 0.015;
+    let p = camera.unproject(0.5 * (x0 + x1) as f64, 0.5 * (y0 + y1) as f64, z);
+    Some(Vector3::new(p[0], p[1], p[2]))
+}
