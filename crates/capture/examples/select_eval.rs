@@ -72,14 +72,17 @@ fn main() {
         }
     }
     if std::env::var("SELECT_DEBUG").is_ok() {
-        for r in sel.frames.iter().step_by(std::env::var("SELECT_STEP").ok().and_then(|s| s.parse().ok()).unwrap_or(10)) {
+        for r in sel.frames.iter().step_by(std::env::var("SELECT_STEP").ok().and_then(|s| s.parse().ok()).unwrap_or(10))
+        {
             let t = &truth[r.frame];
             let Some(lm) = &r.landmarks else { continue };
             let gl = t.landmarks.clone().unwrap();
             pnp.use_jaw = true;
             let pg = pnp.estimate(&gl, &cap.intrinsics).unwrap();
             let pd = pnp.estimate(lm, &cap.intrinsics).unwrap();
-            let d: f64 = (17..68).map(|k| ((lm[k][0] - gl[k][0]).powi(2) + (lm[k][1] - gl[k][1]).powi(2)).sqrt()).sum::<f64>() / 51.0;
+            let d: f64 =
+                (17..68).map(|k| ((lm[k][0] - gl[k][0]).powi(2) + (lm[k][1] - gl[k][1]).powi(2)).sqrt()).sum::<f64>()
+                    / 51.0;
             println!(
                 "  frame {:>3} gt y{:+6.1} p{:+6.1} | pnp(gt lm) y{:+6.1} p{:+6.1} rms {:.1} | pnp(dlib) y{:+6.1} p{:+6.1} rms {:.1} | lm err {d:.1}px | used y{:+6.1} p{:+6.1} icp {:.1}mm | ear {:.3} eyec {:.3} mar {:.3} blink {:.1} blur {:.5} gtblur {:.0}",
                 r.frame, t.yaw_deg, t.pitch_deg, pg.yaw_deg, pg.pitch_deg, pg.rms_px, pd.yaw_deg, pd.pitch_deg, pd.rms_px, r.pose.map_or(f64::NAN, |p| p.yaw_deg), r.pose.map_or(f64::NAN, |p| p.pitch_deg), r.icp_rms_m * 1000.0, r.eye_ratio, r.eye_contrast, r.mouth_ratio, t.blink, r.blur, t.blur
@@ -87,7 +90,9 @@ fn main() {
         }
     }
     println!("seed {seed}, {frames} frames: landmarks on {cnt} frames");
-    for (k, name) in ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68", "used (PnP + depth ICP)"].iter().enumerate() {
+    for (k, name) in
+        ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68", "used (PnP + depth ICP)"].iter().enumerate()
+    {
         println!("  PnP {name:<20} mean |yaw err| {:.2}°  mean |pitch err| {:.2}°", errs[k][0] / c, errs[k][1] / c);
     }
     // Picks against the truth.
@@ -96,7 +101,17 @@ fn main() {
         let group: Vec<&hifihead_capture::select::FrameRecord> = sel
             .frames
             .iter()
-            .filter(|r| r.group == Some(v.group) && matches!(r.status, FrameStatus::Candidate | FrameStatus::Selected | FrameStatus::Blurred | FrameStatus::NonRigid | FrameStatus::NoDepth))
+            .filter(|r| {
+                r.group == Some(v.group)
+                    && matches!(
+                        r.status,
+                        FrameStatus::Candidate
+                            | FrameStatus::Selected
+                            | FrameStatus::Blurred
+                            | FrameStatus::NonRigid
+                            | FrameStatus::NoDepth
+                    )
+            })
             .collect();
         let rank = group.iter().filter(|r| r.blur > v.blur).count() + 1;
         println!(
@@ -106,7 +121,8 @@ fn main() {
         );
     }
     // Expression screening against the truth.
-    let flagged = |f: &dyn Fn(&hifihead_capture::select::FrameRecord) -> bool| sel.frames.iter().filter(|r| f(r)).count();
+    let flagged =
+        |f: &dyn Fn(&hifihead_capture::select::FrameRecord) -> bool| sel.frames.iter().filter(|r| f(r)).count();
     println!(
         "  gt blink≥0.5 frames {} (screened eyes_closed: {}), gt mouth≥0.2 {} (screened mouth_open: {}), gt blurred {} (screened blurred: {})",
         flagged(&|r| truth[r.frame].blink >= 0.5),

@@ -196,7 +196,8 @@ mod tests {
 
     #[test]
     fn clip_removes_out_of_range() {
-        let mut d = DepthMap::from_vec(4, 1, 1, vec![0.1, 0.5, 1.2, f32::NAN]).unwrap_or_else(|_| DepthMap::new(1, 1, 1, 0.0));
+        let mut d =
+            DepthMap::from_vec(4, 1, 1, vec![0.1, 0.5, 1.2, f32::NAN]).unwrap_or_else(|_| DepthMap::new(1, 1, 1, 0.0));
         clip_depth(&mut d, &DepthClip::default());
         assert!(d.data()[0].is_nan() && d.data()[1] == 0.5 && d.data()[2].is_nan() && d.data()[3].is_nan());
     }

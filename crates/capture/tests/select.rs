@@ -40,7 +40,13 @@ fn check_against_truth(sel: &Selection, truth: &[hifihead_synth::FrameTruth], se
             t.blur
         );
         // The true pose lies in the group.
-        assert_eq!(gates.group_of(t.yaw_deg, t.pitch_deg), Some(v.group), "seed {seed}: {} pick {} gt {t:?}", v.group, v.frame);
+        assert_eq!(
+            gates.group_of(t.yaw_deg, t.pitch_deg),
+            Some(v.group),
+            "seed {seed}: {} pick {} gt {t:?}",
+            v.group,
+            v.frame
+        );
         // Blur score in the top 10 % of the group's kept frames.
         let group: Vec<f64> = sel
             .frames
@@ -55,8 +61,17 @@ fn check_against_truth(sel: &Selection, truth: &[hifihead_synth::FrameTruth], se
         let want = t.camera_from_head.compose(&tf.camera_from_head.inverse());
         let diff = v.camera_from_front.compose(&want.inverse());
         let dt = diff.translation;
-        assert!(rotation_angle_deg(&diff) < 3.0, "seed {seed}: {} rotation off by {:.2}°", v.group, rotation_angle_deg(&diff));
-        assert!((dt[0] * dt[0] + dt[1] * dt[1] + dt[2] * dt[2]).sqrt() < 0.02, "seed {seed}: {} translation off {dt:?}", v.group);
+        assert!(
+            rotation_angle_deg(&diff) < 3.0,
+            "seed {seed}: {} rotation off by {:.2}°",
+            v.group,
+            rotation_angle_deg(&diff)
+        );
+        assert!(
+            (dt[0] * dt[0] + dt[1] * dt[1] + dt[2] * dt[2]).sqrt() < 0.02,
+            "seed {seed}: {} translation off {dt:?}",
+            v.group
+        );
         // 3-D landmarks: the lifted points lie within 2 cm of the truth's landmark depth.
         assert_eq!(v.landmarks_3d.len(), 68);
         let lifted = v.landmarks_3d[17..].iter().filter(|p| p[2].is_finite()).count();
@@ -113,7 +128,11 @@ fn a_capture_without_an_upward_turn_gives_three_views_and_a_warning() {
     let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()).unwrap();
     let groups: Vec<Group> = sel.views.iter().map(|v| v.group).collect();
     assert_eq!(groups, vec![Group::Front, Group::Left, Group::Right]);
-    assert!(sel.warnings.iter().any(|w| w.contains("no usable up view") && w.contains("3 views")), "{:?}", sel.warnings);
+    assert!(
+        sel.warnings.iter().any(|w| w.contains("no usable up view") && w.contains("3 views")),
+        "{:?}",
+        sel.warnings
+    );
 }
 
 #[test]

@@ -84,9 +84,7 @@ fn unbuilt_stages_exit_1_and_say_so() {
     let dir = tempfile::tempdir().unwrap();
     let cap = dir.path().to_str().unwrap();
     let out = dir.path().join("out");
-    for args in
-        [&["--json", "bench"][..], &["--json", "select", cap], &["--json", "build", cap, "-o", out.to_str().unwrap()]]
-    {
+    for args in [&["--json", "bench"][..], &["--json", "build", cap, "-o", out.to_str().unwrap()]] {
         let o = hifihead(args);
         let c = code(&o);
         if c == 1 {

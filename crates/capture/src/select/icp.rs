@@ -167,9 +167,12 @@ impl FaceIcp {
         }
         let head_from_camera = Pose::from_rt(&r, [t[0], t[1], t[2]]);
         let camera_from_head = head_from_camera.inverse();
-        camera_from_head.rotation.iter().chain(camera_from_head.translation.iter()).all(|v| v.is_finite()).then_some(
-            IcpFit { camera_from_head, rms_m: last.0, pairs: last.1 },
-        )
+        camera_from_head
+            .rotation
+            .iter()
+            .chain(camera_from_head.translation.iter())
+            .all(|v| v.is_finite())
+            .then_some(IcpFit { camera_from_head, rms_m: last.0, pairs: last.1 })
     }
 }
 

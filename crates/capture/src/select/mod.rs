@@ -551,11 +551,8 @@ impl Selection {
             .iter()
             .map(|&g| {
                 let in_group = self.frames.iter().filter(|f| f.group == Some(g)).count();
-                let kept = self
-                    .frames
-                    .iter()
-                    .filter(|f| f.group == Some(g) && f.status != FrameStatus::FarFromCentre)
-                    .count();
+                let kept =
+                    self.frames.iter().filter(|f| f.group == Some(g) && f.status != FrameStatus::FarFromCentre).count();
                 (g.name().to_string(), GroupReport { frames: in_group, kept })
             })
             .collect();
@@ -786,10 +783,8 @@ pub fn select_frames(
     let all: Vec<usize> = (0..n).collect();
     for chunk in all.chunks(opts.batch.max(1)) {
         let t = Instant::now();
-        let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> = chunk
-            .par_iter()
-            .map(|&i| (capture.load_rgb8(i), icp.as_ref().map(|_| capture.load_depth(i))))
-            .collect();
+        let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> =
+            chunk.par_iter().map(|&i| (capture.load_rgb8(i), icp.as_ref().map(|_| capture.load_depth(i)))).collect();
         timings.decode += t.elapsed().as_secs_f64();
         let mut work: Vec<(usize, Image<u8>, Option<DepthMap>, Vec<[f64; 2]>)> = Vec::new();
         for (&i, (img, depth)) in chunk.iter().zip(decoded) {
@@ -972,15 +967,11 @@ pub fn select_frames(
                     *p = [f64::NAN; 3];
                 }
             }
-            let pairs: Vec<usize> =
-                (17..68).filter(|&l| f3d[l][2].is_finite() && l3[l][2].is_finite()).collect();
+            let pairs: Vec<usize> = (17..68).filter(|&l| f3d[l][2].is_finite() && l3[l][2].is_finite()).collect();
             let a: Vec<[f64; 3]> = pairs.iter().map(|&l| f3d[l]).collect();
             let b: Vec<[f64; 3]> = pairs.iter().map(|&l| l3[l]).collect();
-            let fit = if pairs.len() >= opts.min_correspondences.max(3) {
-                ransac_rigid(&a, &b, &opts.ransac)
-            } else {
-                None
-            };
+            let fit =
+                if pairs.len() >= opts.min_correspondences.max(3) { ransac_rigid(&a, &b, &opts.ransac) } else { None };
             timings.rigid += t.elapsed().as_secs_f64();
             let Some(fit) = fit else {
                 records[i].status = FrameStatus::NoDepth;
@@ -992,17 +983,8 @@ pub fn select_frames(
             }
             let Some(pose) = records[i].pose else { continue };
             records[i].status = FrameStatus::Selected;
-            let mut v = make_view(
-                capture,
-                &records[i],
-                g,
-                d,
-                l3,
-                pose,
-                fit.b_from_a,
-                (pairs.len(), fit.rms_m),
-                &mut timings,
-            )?;
+            let mut v =
+                make_view(capture, &records[i], g, d, l3, pose, fit.b_from_a, (pairs.len(), fit.rms_m), &mut timings)?;
             v.inliers = fit.inliers.len();
             views.push(v);
             picked = true;
@@ -1037,6 +1019,10 @@ pub fn select_frames(
     timings.total = t_total.elapsed().as_secs_f64();
     Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
 }
+
+/// An ICP fit from the PnP start with an RMS below this is accepted without trying the
+/// turned starts (right fits leave ≈ 2 mm against the mean face, wrong ones ≈ 4 mm).
+const ICP_GOOD_RMS_M: f64 = 0.0026;
 
 /// Per-frame measurements of stage 1 (run in parallel).
 struct Analysis {
@@ -1082,7 +1068,12 @@ fn analyse(
                 let t = anchor - r * c;
                 let init = Pose::from_rt(&r, [t[0], t[1], t[2]]);
                 if let Some(fit) = icp.refine(d, camera, b, &init) {
+                    // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
+                    let done = dyaw == 0.0 && fit.rms_m < ICP_GOOD_RMS_M;
                     fits.push(fit);
+                    if done {
+                        break;
+                    }
                 }
             }
             // A wrong rotation pairs fewer samples, or as many at a worse distance: among
@@ -1095,7 +1086,13 @@ fn analyse(
             }
             if let Some(fit) = best {
                 let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
-                pose = Some(HeadPose { camera_from_head: fit.camera_from_head, yaw_deg, pitch_deg, roll_deg, rms_px: p.rms_px });
+                pose = Some(HeadPose {
+                    camera_from_head: fit.camera_from_head,
+                    yaw_deg,
+                    pitch_deg,
+                    roll_deg,
+                    rms_px: p.rms_px,
+                });
                 icp_rms_m = fit.rms_m;
             }
         }
@@ -1277,7 +1274,11 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
     let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
     let contrast_med = median(records.iter().filter(|r| valid(r)).map(|r| r.eye_contrast).collect());
     let contrast_thr = s.eye_contrast_below_median * contrast_med;
-    let mouth_thr = if mar_med.is_finite() { s.mouth_open_above.min(mar_med + s.mouth_open_above_median) } else { s.mouth_open_above };
+    let mouth_thr = if mar_med.is_finite() {
+        s.mouth_open_above.min(mar_med + s.mouth_open_above_median)
+    } else {
+        s.mouth_open_above
+    };
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
     for r in records.iter_mut() {
         if r.status != FrameStatus::Candidate {

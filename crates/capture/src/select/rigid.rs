@@ -156,10 +156,12 @@ mod tests {
     use super::*;
 
     fn points() -> Vec<[f64; 3]> {
-        (0..40).map(|i| {
-            let f = i as f64;
-            [0.05 * (f * 0.7).sin(), 0.06 * (f * 1.3).cos(), 0.45 + 0.02 * (f * 0.37).sin()]
-        }).collect()
+        (0..40)
+            .map(|i| {
+                let f = i as f64;
+                [0.05 * (f * 0.7).sin(), 0.06 * (f * 1.3).cos(), 0.45 + 0.02 * (f * 0.37).sin()]
+            })
+            .collect()
     }
 
     #[test]

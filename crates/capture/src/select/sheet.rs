@@ -170,7 +170,8 @@ pub fn contact_sheet(sel: &Selection) -> Option<Image<u8>> {
     let mut img = Image::new(width, height, 3, 48u8);
     // Title and legend.
     let picks: Vec<String> = sel.views.iter().map(|v| format!("{} {}", v.group.name(), v.frame)).collect();
-    let title = format!("SELECT: {} FRAMES, PICKS: {}", n, if picks.is_empty() { "NONE".into() } else { picks.join(", ") });
+    let title =
+        format!("SELECT: {} FRAMES, PICKS: {}", n, if picks.is_empty() { "NONE".into() } else { picks.join(", ") });
     draw_text(&mut img, 4, 4, &title, [255, 255, 255], 1);
     let legend = [
         FrameStatus::Selected,

@@ -68,14 +68,8 @@ pub fn ground_truth(dir: &Path) -> Vec<hifihead_synth::FrameTruth> {
 pub fn keep_frames(dir: &Path, keep: impl Fn(usize) -> bool) {
     let p = dir.join("capture.json");
     let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
-    let frames: Vec<serde_json::Value> = m["frames"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| keep(*i))
-        .map(|(_, f)| f.clone())
-        .collect();
+    let frames: Vec<serde_json::Value> =
+        m["frames"].as_array().unwrap().iter().enumerate().filter(|(i, _)| keep(*i)).map(|(_, f)| f.clone()).collect();
     m["frames"] = serde_json::Value::Array(frames);
     std::fs::write(&p, serde_json::to_vec_pretty(&m).unwrap()).unwrap();
 }
