@@ -76,7 +76,7 @@ pub fn bilateral_grid(depth: &DepthMap, options: &BilateralOptions) -> DepthMap 
             zmax = zmax.max(z);
         }
     }
-    if !(zmin <= zmax) || w == 0 || h == 0 {
+    if zmin > zmax || w == 0 || h == 0 {
         return out;
     }
     let def = BilateralOptions::default();

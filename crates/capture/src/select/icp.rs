@@ -76,7 +76,7 @@ impl FaceIcp {
             let n = mesh.normals[i as usize];
             let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
             let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            if !(n.norm() > 0.5) {
+            if n.norm().is_nan() || n.norm() <= 0.5 {
                 continue;
             }
             grid.entry(cell(&p)).or_default().push(points.len() as u32);

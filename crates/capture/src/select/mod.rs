@@ -9,18 +9,26 @@
 //! 2. **Head pose** by PnP against the morphable model's own 3-D landmarks on its mean
 //!    shape ([`ModelPnp`]): EPnP + robust Gauss–Newton on the inner points 17–67, then
 //!    the jaw contour 0–16 slid to the silhouette of that pose
-//!    (`MorphableModel::landmark_points`) and a second solve on all 68 points.
+//!    (`MorphableModel::landmark_points`) and a second solve on all 68 points; then
+//!    refined on the frame's depth by point-to-plane ICP against the model's mean face
+//!    ([`icp`]; from the PnP pose and, unless that fit is already within 2.6 mm RMS,
+//!    from it turned by ±20° and ±40° of yaw about the depth's face centre, keeping the
+//!    lowest-RMS fit among those pairing ≥ 70 % of the most samples). On the synthetic
+//!    captures dlib's landmarks collapse towards frontal at 40° yaw and PnP alone is
+//!    off by ≈ 10° yaw on average; with the depth refinement ≈ 1° yaw, ≈ 3° pitch.
 //! 3. **Screening** ([`ScreeningThresholds`]; defaults):
 //!    * `extreme_pose`: |yaw| > 65°, pitch > 45° up or > 30° down, |roll| > 35°, the
 //!      head nearer than 0.15 m or farther than 1.5 m, or a PnP RMS reprojection error
 //!      above 5 % of the inner-face box width (the landmarks are not a face seen from
 //!      that pose);
 //!    * `eyes_closed`: mean eye aspect ratio (EAR, `hifihead_face::openness`) below
-//!      0.2, or below 0.75 × the capture's median EAR (a subject's open-eye EAR varies
-//!      0.22–0.35, so the fixed threshold alone misses half-closed lids);
-//!    * `mouth_open`: inner-lip aspect ratio (MAR) above 0.3, or above the capture's
-//!      median MAR + 0.1;
-//!    * both expression screens also take the 2 frames on either side of a flagged
+//!      0.2, or below 0.75 × the median EAR (a subject's open-eye EAR varies
+//!      0.22–0.35, so the fixed threshold alone misses half-closed lids), or an eye
+//!      contrast ([`eye_contrast`]) below 0.6 × the median;
+//!    * `mouth_open`: inner-lip aspect ratio (MAR) above 0.3, or above the median
+//!      MAR + 0.1; the medians are over the valid-pose frames of the frame's pose group
+//!      (all of them for frames between groups), as the ratios change with the pose;
+//!    * both expression screens also take the frame on either side of a flagged
 //!      frame (blinks and mouth openings ramp in and out over several frames).
 //! 4. **Grouping** ([`GroupThresholds`]): `front` |yaw| ≤ 10° and |pitch| ≤ 10°;
 //!    `left` (the subject turned to their left, yaw > 0) 20° ≤ yaw ≤ 60° and
@@ -48,7 +56,9 @@
 //!    Arun/Kabsch ([`rigid`]; inlier < 1 cm, 200 draws, deterministic) for
 //!    `camera_from_front`; fewer than 60 % inliers (or fewer than 8 correspondences)
 //!    is `non_rigid` (resp. `no_depth`); the first (sharpest) survivor is the group's
-//!    pick. As the sharpest survivor is wanted, frames after it are not tested:
+//!    pick. Its `camera_from_front` is the composition of the two depth-refined head
+//!    poses when both exist (the landmarks of turned faces are a few millimetres off
+//!    in 3-D, which tilts the RANSAC transform by degrees), else RANSAC's. As the sharpest survivor is wanted, frames after it are not tested:
 //!    `non_rigid` counts the frames tested.
 //!
 //! A group without a usable frame is left out with a warning (fewer views); a capture
@@ -182,13 +192,13 @@ pub struct ScreeningThresholds {
     /// PnP RMS reprojection error above this fraction of the inner-face box width = invalid.
     pub max_rms_per_face_width: f64,
     pub eyes_closed_below: f64,
-    /// Eyes closed also below this fraction of the capture's median EAR.
+    /// Eyes closed also below this fraction of the median EAR of the frame's pose group.
     pub eyes_closed_below_median: f64,
     /// Eyes closed also when the eye contrast ([`eye_contrast`]) is below this fraction
-    /// of the capture's median.
+    /// of the median of the frame's pose group.
     pub eye_contrast_below_median: f64,
     pub mouth_open_above: f64,
-    /// Mouth open also above the capture's median MAR plus this.
+    /// Mouth open also above the median MAR of the frame's pose group plus this.
     pub mouth_open_above_median: f64,
     /// Frames on either side of an eyes-closed / mouth-open frame screened with it.
     pub expression_margin_frames: usize,
@@ -209,7 +219,7 @@ impl Default for ScreeningThresholds {
             eye_contrast_below_median: 0.6,
             mouth_open_above: o.mouth_open_above,
             mouth_open_above_median: 0.1,
-            expression_margin_frames: 2,
+            expression_margin_frames: 1,
         }
     }
 }
@@ -983,8 +993,25 @@ pub fn select_frames(
             }
             let Some(pose) = records[i].pose else { continue };
             records[i].status = FrameStatus::Selected;
-            let mut v =
-                make_view(capture, &records[i], g, d, l3, pose, fit.b_from_a, (pairs.len(), fit.rms_m), &mut timings)?;
+            // The landmarks pass the rigidity test, but on turned faces they are a few
+            // millimetres off in 3-D, which tilts the RANSAC transform by degrees; the
+            // two depth-refined head poses give the relative pose far better.
+            let camera_from_front = if records[i].icp_rms_m.is_finite() && records[fi].icp_rms_m.is_finite() {
+                pose.camera_from_head.compose(&front_pose.camera_from_head.inverse())
+            } else {
+                fit.b_from_a
+            };
+            let mut v = make_view(
+                capture,
+                &records[i],
+                g,
+                d,
+                l3,
+                pose,
+                camera_from_front,
+                (pairs.len(), fit.rms_m),
+                &mut timings,
+            )?;
             v.inliers = fit.inliers.len();
             views.push(v);
             picked = true;
@@ -1157,7 +1184,7 @@ pub fn eye_contrast(img: &Image<u8>, lm: &[[f64; 2]]) -> f64 {
         }
     }
     let reference = median(skin);
-    if !(reference > 1.0) {
+    if reference.is_nan() || reference <= 1.0 {
         return f64::NAN;
     }
     let mut best = f64::NAN;
@@ -1178,7 +1205,7 @@ pub fn eye_contrast(img: &Image<u8>, lm: &[[f64; 2]]) -> f64 {
         v.sort_by(f64::total_cmp);
         let p10 = v[v.len() / 10];
         let c = 1.0 - p10 / reference;
-        if !(best >= c) {
+        if best.is_nan() || best < c {
             best = c;
         }
     }
@@ -1267,27 +1294,47 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
             r.status = FrameStatus::ExtremePose;
         }
     }
-    // Expressions, relative to the capture's medians over the valid-pose frames.
+    // Groups of every frame with a pose (the expression medians are per group: eye
+    // contrast and aspect ratios change with the pose).
+    let gt = &opts.groups;
+    for r in records.iter_mut() {
+        if let Some(p) = r.pose {
+            if r.status != FrameStatus::NoFace {
+                r.group = gt.group_of(p.yaw_deg, p.pitch_deg);
+            }
+        }
+    }
+    // Expressions, relative to the medians over the valid-pose frames of the same group
+    // (of all valid-pose frames for those between groups).
     let valid = |r: &FrameRecord| r.status == FrameStatus::Candidate;
-    let ear_med = median(records.iter().filter(|r| valid(r)).map(|r| r.eye_ratio).collect());
-    let mar_med = median(records.iter().filter(|r| valid(r)).map(|r| r.mouth_ratio).collect());
-    let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
-    let contrast_med = median(records.iter().filter(|r| valid(r)).map(|r| r.eye_contrast).collect());
-    let contrast_thr = s.eye_contrast_below_median * contrast_med;
-    let mouth_thr = if mar_med.is_finite() {
-        s.mouth_open_above.min(mar_med + s.mouth_open_above_median)
-    } else {
-        s.mouth_open_above
+    let medians = |g: Option<Group>, f: &dyn Fn(&FrameRecord) -> f64| -> f64 {
+        let v: Vec<f64> = records.iter().filter(|r| valid(r) && (g.is_none() || r.group == g)).map(f).collect();
+        median(v)
     };
+    let mut thresholds: Vec<(Option<Group>, f64, f64, f64)> = Vec::new();
+    for g in [None, Some(Group::Front), Some(Group::Left), Some(Group::Right), Some(Group::Up)] {
+        let ear_med = medians(g, &|r| r.eye_ratio);
+        let mar_med = medians(g, &|r| r.mouth_ratio);
+        let contrast_med = medians(g, &|r| r.eye_contrast);
+        let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
+        let mouth_thr = if mar_med.is_finite() {
+            s.mouth_open_above.min(mar_med + s.mouth_open_above_median)
+        } else {
+            s.mouth_open_above
+        };
+        thresholds.push((g, eye_thr, mouth_thr, s.eye_contrast_below_median * contrast_med));
+    }
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
     for r in records.iter_mut() {
         if r.status != FrameStatus::Candidate {
             continue;
         }
-        if !(r.eye_ratio >= eye_thr) || r.eye_contrast < contrast_thr {
+        let th = thresholds.iter().find(|t| t.0 == r.group).unwrap_or(&thresholds[0]);
+        let (eye_thr, mouth_thr, contrast_thr) = (th.1, th.2, th.3);
+        if r.eye_ratio.is_nan() || r.eye_ratio < eye_thr || r.eye_contrast < contrast_thr {
             r.status = FrameStatus::EyesClosed;
             flagged.push((r.frame, FrameStatus::EyesClosed));
-        } else if !(r.mouth_ratio <= mouth_thr) {
+        } else if r.mouth_ratio.is_nan() || r.mouth_ratio > mouth_thr {
             r.status = FrameStatus::MouthOpen;
             flagged.push((r.frame, FrameStatus::MouthOpen));
         }
@@ -1302,14 +1349,7 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
             }
         }
     }
-    // Groups.
-    let gt = &opts.groups;
     for r in records.iter_mut() {
-        if let Some(p) = r.pose {
-            if r.status != FrameStatus::NoFace {
-                r.group = gt.group_of(p.yaw_deg, p.pitch_deg);
-            }
-        }
         if r.status == FrameStatus::Candidate && r.group.is_none() {
             r.status = FrameStatus::BetweenGroups;
         }
@@ -1330,7 +1370,7 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
         idx.truncate(opts.keep_per_group.max(1));
         let med = median(idx.iter().map(|&i| records[i].blur).collect());
         for &i in &idx {
-            if !(records[i].blur >= opts.blurred_below_median * med) {
+            if records[i].blur.is_nan() || records[i].blur < opts.blurred_below_median * med {
                 records[i].status = FrameStatus::Blurred;
             }
         }

@@ -23,7 +23,7 @@ pub fn kabsch(a: &[[f64; 3]], b: &[[f64; 3]]) -> Option<Pose> {
     // A rank < 2 cross-covariance (collinear points) has no unique rotation.
     let mut sv: Vec<f64> = svd.singular_values.iter().copied().collect();
     sv.sort_by(|x, y| y.total_cmp(x));
-    if !(sv[0] > 0.0) || sv[1] < 1e-9 * sv[0] {
+    if sv[0].is_nan() || sv[0] <= 0.0 || sv[1] < 1e-9 * sv[0] {
         return None;
     }
     let (u, vt) = (svd.u?, svd.v_t?);
@@ -47,7 +47,7 @@ pub struct RansacOptions {
 
 impl Default for RansacOptions {
     fn default() -> Self {
-        RansacOptions { inlier_m: 0.01, iterations: 200, seed: 0x5E1E_C7 }
+        RansacOptions { inlier_m: 0.01, iterations: 200, seed: 0x005E_1EC7 }
     }
 }
 
