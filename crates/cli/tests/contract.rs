@@ -154,9 +154,7 @@ fn unbuilt_stages_exit_1_and_say_so() {
     let cap = dir.path().to_str().unwrap();
     let out = dir.path().join("out");
     // When one of these stages lands, its line moves to a test of what it does.
-    for args in
-        [&["--json", "bench"][..], &["--json", "select", cap], &["--json", "build", cap, "-o", out.to_str().unwrap()]]
-    {
+    for args in [&["--json", "bench"][..], &["--json", "build", cap, "-o", out.to_str().unwrap()]] {
         let o = hifihead(args);
         assert_eq!(code(&o), 1, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
         let doc = json(&o);
