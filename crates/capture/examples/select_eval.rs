@@ -98,21 +98,7 @@ fn main() {
     // Picks against the truth.
     for v in &sel.views {
         let t = &truth[v.frame];
-        let group: Vec<&hifihead_capture::select::FrameRecord> = sel
-            .frames
-            .iter()
-            .filter(|r| {
-                r.group == Some(v.group)
-                    && matches!(
-                        r.status,
-                        FrameStatus::Candidate
-                            | FrameStatus::Selected
-                            | FrameStatus::Blurred
-                            | FrameStatus::NonRigid
-                            | FrameStatus::NoDepth
-                    )
-            })
-            .collect();
+        let group: Vec<&hifihead_capture::select::FrameRecord> = sel.kept(v.group).collect();
         let rank = group.iter().filter(|r| r.blur > v.blur).count() + 1;
         println!(
             "  pick {:<5} frame {:>3}: est yaw {:+6.1} pitch {:+6.1} | gt yaw {:+6.1} pitch {:+6.1} | gt blink {:.2} mouth {:.2} blur {:.1} | blur rank {rank}/{} | inliers {}/{} rms {:.1} mm",

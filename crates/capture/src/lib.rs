@@ -185,37 +185,31 @@ impl Capture {
 
     /// Decodes the colour of frame `i` as linear RGB at the capture's resolution.
     pub fn load_color(&self, i: usize) -> Result<Image<f32>> {
-        let fr = self.frame_ref(i)?;
-        let img = match &fr.color {
-            ColorSrc::File(p) => hifihead_core::io::read_rgb_linear(p)?,
-            ColorSrc::Zip(name) => {
-                let bytes = self.read_entry(name)?;
-                decode_color_bytes(&bytes, &self.source.join(name))?
-            }
-        };
-        let (w, h) = img.dims();
-        if (w, h) != (self.intrinsics.width, self.intrinsics.height) {
-            return Err(CaptureError::invalid(
-                self.source.join(fr.color_name()),
-                format!(
-                    "colour is {w}×{h}, the capture's intrinsics are for {}×{}",
-                    self.intrinsics.width, self.intrinsics.height
-                ),
-            ));
-        }
-        Ok(img)
+        self.load_colour_with(i, |p| Ok(hifihead_core::io::read_rgb_linear(p)?), decode_color_bytes)
     }
 
     /// Decodes the colour of frame `i` as 8-bit sRGB codes (3 channels) — what the face
     /// detector and the landmark predictor read — without the linear round trip of
     /// [`Capture::load_color`].
     pub fn load_rgb8(&self, i: usize) -> Result<Image<u8>> {
+        self.load_colour_with(i, |p| Ok(hifihead_core::io::read_rgb8(p)?), decode_rgb8_bytes)
+    }
+
+    /// The one colour loader behind [`Capture::load_color`] and [`Capture::load_rgb8`]:
+    /// reads frame `i` from its file or archive entry with the given decoder and checks
+    /// its size against the intrinsics.
+    fn load_colour_with<T: Copy>(
+        &self,
+        i: usize,
+        read_file: impl Fn(&Path) -> Result<Image<T>>,
+        decode_bytes: impl Fn(&[u8], &Path) -> Result<Image<T>>,
+    ) -> Result<Image<T>> {
         let fr = self.frame_ref(i)?;
         let img = match &fr.color {
-            ColorSrc::File(p) => hifihead_core::io::read_rgb8(p)?,
+            ColorSrc::File(p) => read_file(p)?,
             ColorSrc::Zip(name) => {
                 let bytes = self.read_entry(name)?;
-                decode_rgb8_bytes(&bytes, &self.source.join(name))?
+                decode_bytes(&bytes, &self.source.join(name))?
             }
         };
         let (w, h) = img.dims();

@@ -9,7 +9,7 @@ mod support;
 use std::path::PathBuf;
 
 use hifihead_capture::depth_filter::{bilateral_grid, BilateralOptions};
-use hifihead_capture::select::{select_frames, FrameStatus, Group, SelectError, SelectOptions, Selection};
+use hifihead_capture::select::{select_frames, Group, SelectError, SelectOptions, Selection};
 use hifihead_capture::{open_capture, CaptureWriter};
 use hifihead_core::{Camera, DepthMap, Image, Pose};
 
@@ -48,23 +48,7 @@ fn check_against_truth(sel: &Selection, truth: &[hifihead_capture::gt::FrameTrut
             v.frame
         );
         // Blur score in the top 10 % of the group's kept frames.
-        let group: Vec<f64> = sel
-            .frames
-            .iter()
-            .filter(|r| {
-                // The frames kept nearest the group's centre after screening.
-                r.group == Some(v.group)
-                    && matches!(
-                        r.status,
-                        FrameStatus::Candidate
-                            | FrameStatus::Selected
-                            | FrameStatus::Blurred
-                            | FrameStatus::NonRigid
-                            | FrameStatus::NoDepth
-                    )
-            })
-            .map(|r| r.blur)
-            .collect();
+        let group: Vec<f64> = sel.kept(v.group).map(|r| r.blur).collect();
         let above = group.iter().filter(|&&b| b > v.blur).count();
         let top = (group.len() as f64 * 0.1).ceil().max(1.0) as usize;
         assert!(above < top, "seed {seed}: {} pick {} has {above} sharper of {}", v.group, v.frame, group.len());

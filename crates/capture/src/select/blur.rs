@@ -15,9 +15,24 @@ use hifihead_core::Image;
 pub const SIGMA_PER_FACE_WIDTH: f64 = 0.01;
 
 /// The box of points 17–67 grown by 10 % and clipped to the image: `[x0, y0, x1, y1]`
-/// (inclusive-exclusive), `None` when it is empty or the points are not finite.
+/// (inclusive-exclusive), `None` when it is empty, the points are not finite, or the box
+/// is 8 px or less on a side (too small to score). Fewer than 68 points: all of them.
 pub fn inner_face_box(landmarks: &[[f64; 2]], width: usize, height: usize) -> Option<[usize; 4]> {
-    let pts = landmarks.get(17..68).unwrap_or(landmarks);
+    let range = if landmarks.len() >= 68 { 17..68 } else { 0..landmarks.len() };
+    landmark_box(landmarks, range, 0.1, width, height).filter(|b| b[2] > b[0] + 8 && b[3] > b[1] + 8)
+}
+
+/// The box of landmarks `range` grown by `grow` (a fraction of its size on each side)
+/// and clipped to `w`×`h`: `[x0, y0, x1, y1]` (inclusive-exclusive), `None` when the
+/// range is empty or out of bounds, a point is not finite, or the clipped box is empty.
+pub fn landmark_box(
+    lm: &[[f64; 2]],
+    range: std::ops::Range<usize>,
+    grow: f64,
+    w: usize,
+    h: usize,
+) -> Option<[usize; 4]> {
+    let pts = lm.get(range)?;
     if pts.is_empty() || pts.iter().flatten().any(|v| !v.is_finite()) {
         return None;
     }
@@ -28,10 +43,10 @@ pub fn inner_face_box(landmarks: &[[f64; 2]], width: usize, height: usize) -> Op
         x1 = x1.max(p[0]);
         y1 = y1.max(p[1]);
     }
-    let (gw, gh) = (0.1 * (x1 - x0), 0.1 * (y1 - y0));
+    let (gw, gh) = (grow * (x1 - x0), grow * (y1 - y0));
     let c = |v: f64, hi: usize| v.clamp(0.0, hi as f64) as usize;
-    let b = [c(x0 - gw, width), c(y0 - gh, height), c(x1 + gw + 1.0, width), c(y1 + gh + 1.0, height)];
-    (b[2] > b[0] + 8 && b[3] > b[1] + 8).then_some(b)
+    let b = [c(x0 - gw, w), c(y0 - gh, h), c(x1 + gw + 1.0, w), c(y1 + gh + 1.0, h)];
+    (b[2] > b[0] && b[3] > b[1]).then_some(b)
 }
 
 /// Gaussian taps of σ (radius ⌈3σ⌉), normalised.

@@ -535,6 +535,22 @@ pub struct Selection {
 }
 
 impl Selection {
+    /// The frames of group `g` that were kept near its centre and survived screening
+    /// (the pool the pick is taken from, whatever happened to each in selection).
+    pub fn kept(&self, g: Group) -> impl Iterator<Item = &FrameRecord> {
+        self.frames.iter().filter(move |r| {
+            r.group == Some(g)
+                && matches!(
+                    r.status,
+                    FrameStatus::Candidate
+                        | FrameStatus::Selected
+                        | FrameStatus::Blurred
+                        | FrameStatus::NonRigid
+                        | FrameStatus::NoDepth
+                )
+        })
+    }
+
     /// The view of a group, if selected.
     pub fn view(&self, g: Group) -> Option<&SelectedView> {
         self.views.iter().find(|v| v.group == g)
@@ -1077,7 +1093,7 @@ fn analyse(
     let mut pose = pnp_pose;
     let mut icp_rms_m = f64::NAN;
     if let (Some(p), Some(icp), Some(d)) = (pnp_pose, icp, depth) {
-        if let Some(b) = landmark_box(lm, 0..68, 0.1, w, h) {
+        if let Some(b) = blur::landmark_box(lm, 0..68, 0.1, w, h) {
             // PnP is biased towards frontal on turned faces: also start from the PnP
             // pose turned by ±20° and ±40° of yaw about the face centre, and keep the
             // best fit.
@@ -1142,25 +1158,6 @@ fn analyse(
     }
 }
 
-/// The box of landmarks `range` grown by `grow` (fraction of its size) and clipped.
-fn landmark_box(lm: &[[f64; 2]], range: std::ops::Range<usize>, grow: f64, w: usize, h: usize) -> Option<[usize; 4]> {
-    let pts = lm.get(range)?;
-    if pts.is_empty() || pts.iter().flatten().any(|v| !v.is_finite()) {
-        return None;
-    }
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in pts {
-        x0 = x0.min(p[0]);
-        y0 = y0.min(p[1]);
-        x1 = x1.max(p[0]);
-        y1 = y1.max(p[1]);
-    }
-    let (gw, gh) = (grow * (x1 - x0), grow * (y1 - y0));
-    let c = |v: f64, hi: usize| v.clamp(0.0, hi as f64) as usize;
-    let b = [c(x0 - gw, w), c(y0 - gh, h), c(x1 + gw + 1.0, w), c(y1 + gh + 1.0, h)];
-    (b[2] > b[0] && b[3] > b[1]).then_some(b)
-}
-
 /// How dark the eyes are against the face: 1 − (10th percentile of luma over an eye's
 /// box, grown to cover the lids) / (median luma of the inner face), the larger of the
 /// two eyes. Open eyes show dark iris, pupil and lashes (≈ 0.4–0.7); closed lids are
@@ -1176,7 +1173,7 @@ pub fn eye_contrast(img: &Image<u8>, lm: &[[f64; 2]]) -> f64 {
             p[0] as f64
         }
     };
-    let Some(face) = landmark_box(lm, 17..68, 0.0, w, h) else { return f64::NAN };
+    let Some(face) = blur::landmark_box(lm, 17..68, 0.0, w, h) else { return f64::NAN };
     let mut skin: Vec<f64> = Vec::new();
     for y in (face[1]..face[3]).step_by(2) {
         for x in (face[0]..face[2]).step_by(2) {
@@ -1189,7 +1186,7 @@ pub fn eye_contrast(img: &Image<u8>, lm: &[[f64; 2]]) -> f64 {
     }
     let mut best = f64::NAN;
     for eye in [36..42, 42..48] {
-        let Some(b) = landmark_box(lm, eye, 0.0, w, h) else { continue };
+        let Some(b) = blur::landmark_box(lm, eye, 0.0, w, h) else { continue };
         let ew = (b[2] - b[0]) as f64;
         let cy = 0.5 * (b[1] + b[3]) as f64;
         let (y0, y1) = ((cy - 0.3 * ew).max(0.0) as usize, ((cy + 0.3 * ew) as usize + 1).min(h));
