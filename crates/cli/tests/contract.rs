@@ -121,7 +121,32 @@ fn eval_exit_codes() {
     let doc = json(&o);
     assert!(doc["geometry"]["mean_mm"].as_f64().unwrap() < 1e-3, "{doc}");
     assert_eq!(doc["geometry"]["points"], 3);
+    assert!(doc["geometry"]["area_weighted_mean_mm"].as_f64().unwrap() < 1e-3, "{doc}");
+    assert!(doc["geometry"]["reverse"]["mean_mm"].as_f64().unwrap() < 1e-3, "{doc}");
+    assert_eq!(doc["geometry"]["reverse"]["points"], 3);
     assert!(doc["heatmap"].as_str().is_some_and(|p| std::path::Path::new(p).is_file()), "{doc}");
+}
+
+#[test]
+fn eval_refuses_a_capture_as_the_result() {
+    // Today's trap: the capture itself as RESULT would score its own ground truth (0 mm).
+    let dir = tempfile::tempdir().unwrap();
+    let cap = dir.path().join("cap");
+    let w = hifihead_capture::gt::GroundTruthWriter::create(&cap).unwrap();
+    let tri = hifihead_core::TriMesh::new(vec![[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0]], vec![[0, 1, 2]]);
+    w.write_mesh(&tri).unwrap();
+    w.write_face_mask(&[0, 1, 2]).unwrap();
+    std::fs::write(cap.join("capture.json"), b"{}").unwrap();
+    let c = cap.to_str().unwrap();
+    let o = hifihead(&["--json", "eval", c, "--gt", c]);
+    assert_eq!(code(&o), 2, "{}", String::from_utf8_lossy(&o.stderr));
+    let msg = json(&o)["error"].as_str().unwrap().to_string();
+    assert!(msg.contains(c) && msg.contains("capture folder") && msg.contains("a result is"), "{msg}");
+    assert!(!cap.join("eval_heatmap.png").exists(), "nothing is written");
+    // Text mode: the same exit code, the message on stderr.
+    let o = hifihead(&["eval", c, "--gt", c]);
+    assert_eq!(code(&o), 2);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("capture folder"));
 }
 
 #[test]

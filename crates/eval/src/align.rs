@@ -103,8 +103,13 @@ impl Default for IcpOptions {
     }
 }
 
-/// Point-to-point ICP moving `points` onto the surface in `target`, starting from
-/// `init`. Returns the transform applied to the points.
+/// ICP moving `points` onto the surface in `target`, starting from `init`: each
+/// iteration pairs every point with its closest surface point, leaves out pairs
+/// farther than `reject_factor` × the median distance (at least 0.1 mm), and takes a
+/// point-to-plane step ([`IcpOptions::point_to_plane`], rigid only) or a
+/// point-to-point Umeyama step (with scale, or when point-to-plane is off). Stops
+/// after `iterations` or when the points move less than `tolerance_m` (RMS).
+/// Returns the transform applied to the points.
 pub fn icp(points: &[[f64; 3]], target: &MeshBvh, init: Similarity, opts: &IcpOptions) -> Similarity {
     use rayon::prelude::*;
     let mut cur = init;

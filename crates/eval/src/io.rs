@@ -1,6 +1,21 @@
 //! Loading what `hifihead eval` compares: the ground truth of a synthetic capture
-//! (`gt/`, see `hifihead_capture::gt`) and a result (a build output folder holding
-//! `avatar.obj`, or a mesh file), plus the JSON document of `eval --json`.
+//! (`gt/`, see `hifihead_capture::gt`) and a result, plus the JSON document of
+//! `eval --json`.
+//!
+//! **What a result is** ([`RESULT_IS`]): a build output folder holding `avatar.obj`
+//! (or, without it, `avatar.glb`), or a mesh file (OBJ, PLY, GLB, glTF). Beside the
+//! result mesh (in the result folder, or the mesh file's folder) the result may carry
+//! - `albedo.png`: its albedo map in the mesh's UV layout;
+//! - `landmarks3d.json` ([`RESULT_LANDMARKS_FILE`]): its 68 iBUG landmarks
+//!   `[[x, y, z], ...]` in the result mesh's frame (metres), or `null` — the same
+//!   format as a capture's `gt/landmarks3d.json` (`hifihead_capture::gt`). When both
+//!   the result and the ground truth carry them, the alignment starts from them
+//!   (crate doc).
+//!
+//! A folder is refused ([`EvalError::CaptureAsResult`]) when it is a capture — it holds
+//! `capture.json` or `gt/mesh.obj` — since a capture's own ground truth would score
+//! 0 mm against itself; a folder without `avatar.obj` / `avatar.glb` is refused too
+//! ([`EvalError::NoResult`]). Both are bad input (exit 2 in the CLI).
 
 use std::path::{Path, PathBuf};
 
@@ -18,10 +33,30 @@ pub fn load_ground_truth(capture: &Path) -> Result<GroundTruth> {
     Ok(GroundTruth { mesh: g.mesh, face, landmarks: g.landmarks3d, albedo: g.albedo })
 }
 
-/// The mesh file of a result: the path itself, or `avatar.obj` in a folder.
+/// What `eval` accepts as a result (module doc); error messages end with it.
+pub const RESULT_IS: &str = "a result is a build output folder holding avatar.obj or avatar.glb \
+(optionally albedo.png and landmarks3d.json beside it), or a mesh file (OBJ, PLY, GLB, glTF)";
+
+/// The result's 3D landmarks beside its mesh (module doc).
+pub const RESULT_LANDMARKS_FILE: &str = "landmarks3d.json";
+
+/// The result meshes looked for in a result folder, in order.
+pub const RESULT_MESH_FILES: [&str; 2] = ["avatar.obj", "avatar.glb"];
+
+/// Whether `dir` is a capture folder (`capture.json`, or a `gt/` with the ground-truth mesh).
+pub fn is_capture_folder(dir: &Path) -> bool {
+    dir.join("capture.json").is_file()
+        || dir.join(hifihead_capture::gt::GT_DIR).join(hifihead_capture::gt::MESH_FILE).is_file()
+}
+
+/// The mesh file of a result: the path itself, or `avatar.obj` / `avatar.glb` in a
+/// result folder. A capture folder and a folder without a result mesh are refused.
 pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
     if result.is_dir() {
-        for name in ["avatar.obj", "avatar.glb", "mesh.obj", "gt/mesh.obj"] {
+        if is_capture_folder(result) {
+            return Err(EvalError::CaptureAsResult { path: result.to_path_buf() });
+        }
+        for name in RESULT_MESH_FILES {
             let p = result.join(name);
             if p.is_file() {
                 return Ok(p);
@@ -29,7 +64,7 @@ pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
         }
         return Err(EvalError::NoResult {
             path: result.to_path_buf(),
-            reason: "no avatar.obj, avatar.glb, mesh.obj or gt/mesh.obj in this folder",
+            reason: "no avatar.obj or avatar.glb in this folder",
         });
     }
     if result.is_file() {
@@ -38,7 +73,28 @@ pub fn result_mesh_path(result: &Path) -> Result<PathBuf> {
     Err(EvalError::NoResult { path: result.to_path_buf(), reason: "no such file or folder" })
 }
 
-/// Loads a result: its mesh (OBJ, PLY, GLB, glTF) and, beside it, `albedo.png` when present.
+/// Reads a result's `landmarks3d.json` (module doc): `None` when absent or `null`;
+/// an error naming the file when it is unreadable, malformed, not 68 points or not finite.
+pub fn read_result_landmarks(path: &Path) -> Result<Option<Vec<[f64; 3]>>> {
+    let bad = |reason: String| EvalError::ResultLandmarks { path: path.to_path_buf(), reason };
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(bad(e.to_string())),
+    };
+    let pts: Option<Vec<[f64; 3]>> = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+    let Some(pts) = pts else { return Ok(None) };
+    if pts.len() != 68 {
+        return Err(bad(format!("{} points, expected the 68 iBUG landmarks", pts.len())));
+    }
+    if pts.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(bad("a coordinate is not finite".into()));
+    }
+    Ok(Some(pts))
+}
+
+/// Loads a result (module doc): its mesh (OBJ, PLY, GLB, glTF) and, beside it,
+/// `albedo.png` and `landmarks3d.json` when present.
 pub fn load_prediction(result: &Path) -> Result<Prediction> {
     let mp = result_mesh_path(result)?;
     let mesh = hifihead_capture::gt::read_mesh(&mp).map_err(EvalError::ResultMesh)?;
@@ -49,10 +105,15 @@ pub fn load_prediction(result: &Path) -> Result<Prediction> {
     } else {
         None
     };
-    Ok(Prediction { mesh, landmarks: None, albedo })
+    let landmarks = read_result_landmarks(&dir.join(RESULT_LANDMARKS_FILE))?;
+    Ok(Prediction { mesh, landmarks, albedo })
 }
 
 /// The `eval --json` document: `{"geometry": {...}, "albedo": {"psnr_db"}?, "heatmap"?}`.
+/// `geometry` holds `mean_mm`, `median_mm`, `std_mm`, `regions` (ground truth →
+/// result, per ground-truth face vertex), `area_weighted_mean_mm`, `reverse`
+/// (`{mean_mm, median_mm, std_mm, points}`: result → ground truth), `points`,
+/// `alignment`, `scale` ([`crate::GeometryReport`]); non-finite numbers are `null`.
 pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&Path>) -> serde_json::Value {
     let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
     let r = &geo.report;
@@ -66,6 +127,13 @@ pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&
                 "mouth": num(r.regions.mouth),
                 "forehead": num(r.regions.forehead),
                 "cheek": num(r.regions.cheek),
+            },
+            "area_weighted_mean_mm": num(r.area_weighted_mean_mm),
+            "reverse": {
+                "mean_mm": num(r.reverse.mean_mm),
+                "median_mm": num(r.reverse.median_mm),
+                "std_mm": num(r.reverse.std_mm),
+                "points": r.reverse.count,
             },
             "points": r.points,
             "alignment": r.alignment,

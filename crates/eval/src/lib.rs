@@ -1,15 +1,35 @@
 //! hifihead-eval: geometry and texture metrics against ground truth (DESIGN §8).
 //!
 //! The geometry protocol follows NoW (Sanyal et al. 2019):
-//! 1. **rigid alignment** of the ground truth to the prediction from landmarks when
-//!    both sides have the 68 iBUG points (Umeyama on points 17–67; the jaw contour
-//!    0–16 slides with the pose and is left out), optionally with scale;
-//! 2. **ICP** refinement (point-to-point, trimmed at 3× the median distance) of the
-//!    ground-truth face points onto the predicted surface;
-//! 3. **scan-to-mesh distance**: for every ground-truth vertex of the face region,
-//!    the exact distance to the closest point on the predicted triangles ([`bvh`]);
-//!    mean / median / std in millimetres, and the same per REALY-style region
-//!    (nose, mouth, forehead, cheek, [`regions`]).
+//! 1. **rigid alignment** of the ground truth to the prediction: Umeyama on landmarks
+//!    17–67 when both sides carry the 68 iBUG points (the jaw contour 0–16 slides with
+//!    the pose and is left out), with scale when [`IcpOptions::with_scale`] is set. The
+//!    ground truth's come from `gt/landmarks3d.json`, the result's from
+//!    `landmarks3d.json` beside the result mesh ([`io`]). Without landmarks on both
+//!    sides the start is the translation between the nose tips ([`regions::nose_tip`]:
+//!    both meshes are taken to be in the head frame, +Z out of the face);
+//! 2. **ICP** refinement of (at most [`EvalOptions::icp_points`], evenly strided)
+//!    ground-truth face points onto the predicted surface ([`icp`]): point-to-plane
+//!    steps (linearised rotation) for a rigid alignment, point-to-point (Umeyama)
+//!    steps with scale; pairs farther than 3× the median distance (at least 0.1 mm)
+//!    are left out of each step (trimmed); up to 40 iterations;
+//! 3. **scan-to-mesh distance** (forward, ground truth → result): for every
+//!    ground-truth vertex of the face region, the exact distance to the closest point
+//!    on the predicted triangles ([`bvh`]); mean / median / std in millimetres, the
+//!    same per REALY-style region (nose, mouth, forehead, cheek, [`regions`]), and the
+//!    **area-weighted mean**: each vertex weighted by a third of the area of the
+//!    face-region triangles around it (triangles whose three vertices are in the face
+//!    region), so that a densely meshed part does not count more than its area — the
+//!    exact surface mean of the piecewise-linear error;
+//! 4. **reverse distance** (result → ground truth), which shows spurious geometry the
+//!    forward distance cannot see (a blob in front of the face, a doubled surface):
+//!    every result vertex is brought into the ground-truth frame (the inverse of the
+//!    alignment) and measured to the closest point of the whole ground-truth mesh; it
+//!    counts when that point lies on a face-region triangle and not on an open
+//!    boundary edge of the ground-truth mesh (a cropped scan's edge would otherwise
+//!    collect the rest of the result's head) — unless the vertex is within 0.1 mm
+//!    ([`OPEN_EDGE_TOLERANCE_M`]) of it. Distances in the result's frame, mm;
+//!    mean / median / std over result vertices (not area-weighted).
 //!
 //! The face region is the model's face mask for model subjects, or the NoW-like crop
 //! ([`regions::external_face_region`]: within 95 mm of the nose tip, in front of the
@@ -20,7 +40,9 @@
 //! [`evaluate`] is the one evaluation routine of a result folder (or mesh file)
 //! against a capture's ground truth: geometry, albedo PSNR when both albedos exist in
 //! one UV layout, the heat-map, the `eval --json` document. `hifihead eval` and the
-//! demo both call it. The ground truth is read from the capture format
+//! demo both call it. A capture folder given as the result, or a folder without a
+//! result mesh, is refused ([`EvalError::CaptureAsResult`], [`EvalError::NoResult`];
+//! what a result is: [`io`]). The ground truth is read from the capture format
 //! (`hifihead_capture::gt`); this crate does not depend on the generator.
 //!
 //! ```
@@ -59,8 +81,19 @@ pub enum EvalError {
     #[error("eval: ground truth: {0}")]
     GroundTruth(#[source] hifihead_capture::CaptureError),
     /// The result to evaluate does not exist, or its folder holds no result mesh.
-    #[error("eval: {}: {reason}", path.display())]
+    #[error("eval: {}: {reason}; {}", path.display(), io::RESULT_IS)]
     NoResult { path: PathBuf, reason: &'static str },
+    /// The folder given as the result is a capture (it holds `capture.json` or
+    /// `gt/mesh.obj`): its ground truth would be scored against itself.
+    #[error(
+        "eval: {} is a capture folder, not a result (pass a capture with --gt); {}",
+        path.display(),
+        io::RESULT_IS
+    )]
+    CaptureAsResult { path: PathBuf },
+    /// The result's `landmarks3d.json` is unreadable or malformed.
+    #[error("eval: result landmarks: {}: {reason}", path.display())]
+    ResultLandmarks { path: PathBuf, reason: String },
     /// The result mesh could not be read or is not a valid mesh (the error names the file).
     #[error("eval: result mesh: {0}")]
     ResultMesh(#[source] hifihead_capture::CaptureError),
@@ -84,6 +117,8 @@ impl EvalError {
             self,
             EvalError::GroundTruth(_)
                 | EvalError::NoResult { .. }
+                | EvalError::CaptureAsResult { .. }
+                | EvalError::ResultLandmarks { .. }
                 | EvalError::ResultMesh(_)
                 | EvalError::ResultAlbedo(_)
         )
@@ -162,10 +197,17 @@ pub struct RegionErrors {
 /// The `geometry` object of `eval --json`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct GeometryReport {
+    /// Forward (ground truth → result) distance over the ground-truth face vertices.
     pub mean_mm: f64,
     pub median_mm: f64,
     pub std_mm: f64,
     pub regions: RegionErrors,
+    /// The forward mean with each vertex weighted by its share of the face-region
+    /// triangle area (crate doc); NaN when the face region holds no triangle.
+    pub area_weighted_mean_mm: f64,
+    /// Reverse (result → ground truth) distances of the result vertices whose closest
+    /// ground-truth point is on the face region (crate doc); `count` result vertices.
+    pub reverse: Stats,
     /// Ground-truth face points measured.
     pub points: usize,
     /// How the ground truth was aligned: "landmarks+icp", "icp", "landmarks" or "none".
@@ -234,6 +276,16 @@ pub fn evaluate_geometry(gt: &GroundTruth, pred: &Prediction, opts: &EvalOptions
         Stats::of(&v).mean_mm
     };
     let s = Stats::of(&dists);
+    let in_face = {
+        let mut f = vec![false; nv];
+        for &v in &face {
+            f[v as usize] = true;
+        }
+        f
+    };
+    let is_face_tri = |t: &[u32; 3]| t.iter().all(|&i| in_face.get(i as usize).copied().unwrap_or(false));
+    let area_weighted_mean_mm = area_weighted_mean(&gt.mesh, &is_face_tri, &errors_mm);
+    let reverse = reverse_distances(gt, pred, &xf, &is_face_tri);
     let report = GeometryReport {
         mean_mm: s.mean_mm,
         median_mm: s.median_mm,
@@ -244,11 +296,114 @@ pub fn evaluate_geometry(gt: &GroundTruth, pred: &Prediction, opts: &EvalOptions
             forehead: region_mean(&regions.forehead),
             cheek: region_mean(&regions.cheek),
         },
+        area_weighted_mean_mm,
+        reverse: Stats::of(&reverse),
         points: s.count,
         alignment: if alignment.is_empty() { "none".into() } else { alignment.join("+") },
         scale: xf.scale,
     };
     Ok(GeometryResult { report, errors_mm, regions, gt_to_pred: xf })
+}
+
+fn tri_area(m: &TriMesh, t: &[u32; 3]) -> f64 {
+    let p = |k: usize| to_f64(m.positions[t[k] as usize]);
+    let (a, b, c) = (p(0), p(1), p(2));
+    let u = nalgebra::Vector3::new(b[0] - a[0], b[1] - a[1], b[2] - a[2]);
+    let v = nalgebra::Vector3::new(c[0] - a[0], c[1] - a[1], c[2] - a[2]);
+    0.5 * u.cross(&v).norm()
+}
+
+fn valid_tri(m: &TriMesh, t: &[u32; 3]) -> bool {
+    t.iter().all(|&i| (i as usize) < m.positions.len())
+}
+
+/// The area-weighted mean of per-vertex errors (crate doc): vertex `v` weighs a third
+/// of the area of the face-region triangles around it; vertices with a non-finite
+/// error are left out. NaN when no weight remains.
+fn area_weighted_mean(mesh: &TriMesh, is_face_tri: &dyn Fn(&[u32; 3]) -> bool, errors_mm: &[f64]) -> f64 {
+    let mut w = vec![0.0f64; mesh.positions.len()];
+    for t in mesh.triangles.iter().filter(|t| valid_tri(mesh, t) && is_face_tri(t)) {
+        let a = tri_area(mesh, t) / 3.0;
+        for &i in t {
+            w[i as usize] += a;
+        }
+    }
+    let (mut num, mut den) = (0.0, 0.0);
+    for (wi, e) in w.iter().zip(errors_mm) {
+        if *wi > 0.0 && e.is_finite() {
+            num += wi * e;
+            den += wi;
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        f64::NAN
+    }
+}
+
+/// A result vertex whose closest ground-truth point is on an open boundary edge
+/// counts in the reverse direction only when it is within this distance (crate doc).
+pub const OPEN_EDGE_TOLERANCE_M: f64 = 1e-4;
+
+/// Distance from `p` to the segment `a`–`b`.
+fn point_segment_distance(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let (p, a, b) = (nalgebra::Vector3::from(p), nalgebra::Vector3::from(a), nalgebra::Vector3::from(b));
+    let ab = b - a;
+    let t = if ab.norm_squared() > 0.0 { ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0) } else { 0.0 };
+    (p - (a + ab * t)).norm()
+}
+
+/// The reverse distances (mm, result frame) of the result vertices whose closest
+/// ground-truth point is on a face-region triangle and not on an open boundary edge
+/// of the ground-truth mesh farther than [`OPEN_EDGE_TOLERANCE_M`] (crate doc).
+fn reverse_distances(
+    gt: &GroundTruth,
+    pred: &Prediction,
+    xf: &Similarity,
+    is_face_tri: &(dyn Fn(&[u32; 3]) -> bool + Sync),
+) -> Vec<f64> {
+    use std::collections::HashMap;
+    let m = &gt.mesh;
+    if !(xf.scale.is_finite() && xf.scale > 0.0) {
+        return vec![];
+    }
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
+    for t in m.triangles.iter().filter(|t| valid_tri(m, t)) {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *edges.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let bvh = MeshBvh::new(&m.positions, &m.triangles);
+    // The inverse of y = s R x + t: x = Rᵀ (y − t) / s.
+    let rt = xf.rotation.transpose();
+    pred.mesh
+        .positions
+        .par_iter()
+        .filter_map(|&q| {
+            let y = nalgebra::Vector3::from(to_f64(q));
+            let x = rt * (y - xf.translation) / xf.scale;
+            let c = bvh.closest([x[0], x[1], x[2]])?;
+            let t = m.triangles.get(c.triangle as usize)?;
+            if !is_face_tri(t) {
+                return None;
+            }
+            // Beyond a cropped ground truth's edge: left out (a point within 0.1 mm of
+            // the edge itself is not beyond it).
+            let on_open_edge = c.distance > OPEN_EDGE_TOLERANCE_M
+                && (0..3).any(|k| {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    edges.get(&(a.min(b), a.max(b))).copied() == Some(1)
+                        && point_segment_distance(
+                            c.point,
+                            to_f64(m.positions[a as usize]),
+                            to_f64(m.positions[b as usize]),
+                        ) < 1e-7
+                });
+            (!on_open_edge && c.distance.is_finite()).then_some(c.distance * xf.scale * 1000.0)
+        })
+        .collect()
 }
 
 /// Whether two meshes share one UV layout (same wedge UVs and UV triangles).

@@ -10,7 +10,7 @@
 //! above it.
 //!
 //! **REALY-style regions** (nose, mouth, forehead, cheek), defined in a face frame
-//! centred on the nose tip. With 68 iBUG landmarks (0-based, `L[i]`) the frame's x
+//! centred on the nose tip (L30 with landmarks, else [`nose_tip`]). With 68 iBUG landmarks (0-based, `L[i]`) the frame's x
 //! axis runs from L36 to L45 (outer eye corners), y up from the mouth to the eyes,
 //! and with `iod = |L45 − L36|`:
 //! - nose: y from L33 − 0.04·iod up to L27; |x| ≤ half the nostril width (L31–L35)

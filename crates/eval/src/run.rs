@@ -11,7 +11,8 @@ use crate::{
 /// What to evaluate.
 #[derive(Clone, Debug)]
 pub struct EvalRequest {
-    /// A result folder (holding `avatar.obj`, optionally `albedo.png`) or a mesh file.
+    /// A result folder (holding `avatar.obj` or `avatar.glb`, optionally `albedo.png`
+    /// and `landmarks3d.json`) or a mesh file ([`io`] module doc).
     pub result: PathBuf,
     /// The capture whose `gt/` is the ground truth.
     pub ground_truth: PathBuf,
@@ -93,6 +94,10 @@ pub fn evaluate(req: &EvalRequest) -> Result<Evaluation> {
         r.regions.forehead,
         r.regions.cheek
     );
+    text.push_str(&format!(
+        "\n  area-weighted mean {:.3} mm\n  reverse (result -> ground truth face): mean {:.3} mm, median {:.3} mm, std {:.3} mm over {} result points",
+        r.area_weighted_mean_mm, r.reverse.mean_mm, r.reverse.median_mm, r.reverse.std_mm, r.reverse.count
+    ));
     match psnr {
         Some(p) => text.push_str(&format!("\nalbedo: PSNR {p:.2} dB over the face region")),
         None => text.push_str("\nalbedo: not compared (no albedo map on both sides in one UV layout)"),

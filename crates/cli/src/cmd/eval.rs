@@ -6,7 +6,8 @@ use crate::util::{CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// A build output folder (holding avatar.obj) or a mesh file.
+    /// A build output folder (holding avatar.obj or avatar.glb, optionally albedo.png
+    /// and landmarks3d.json) or a mesh file; a capture folder is refused.
     pub result: PathBuf,
     /// The ground-truth capture (a synthetic capture folder with gt/).
     #[arg(long)]
