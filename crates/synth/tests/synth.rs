@@ -92,7 +92,9 @@ fn ground_truth_against_itself_through_eval_is_zero() {
     let pred = hifihead_eval::io::load_prediction(&dir.join("gt/mesh.obj")).unwrap();
     let r = hifihead_eval::evaluate_geometry(&gt, &pred, &hifihead_eval::EvalOptions::default()).unwrap();
     assert!(r.report.mean_mm < 0.05, "{:?}", r.report);
-    assert_eq!(r.report.alignment, "icp");
+    // gt/landmarks3d.json sits beside gt/mesh.obj, so the "result" carries landmarks
+    // and the alignment starts from them.
+    assert_eq!(r.report.alignment, "landmarks+icp");
 }
 
 #[test]
