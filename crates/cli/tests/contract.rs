@@ -174,6 +174,60 @@ fn synth_bad_options_exit_2() {
 }
 
 #[test]
+fn synth_mesh_that_cannot_be_oriented_exits_2_with_the_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    // A sphere: no plane of symmetry stands out, no nose.
+    let mut obj = String::new();
+    let (n_lat, n_lon) = (12usize, 24usize);
+    for j in 0..=n_lat {
+        let th = std::f64::consts::PI * j as f64 / n_lat as f64;
+        for i in 0..n_lon {
+            let ph = std::f64::consts::TAU * i as f64 / n_lon as f64;
+            obj += &format!("v {} {} {}\n", 0.1 * th.sin() * ph.cos(), 0.1 * th.cos(), 0.1 * th.sin() * ph.sin());
+        }
+    }
+    for j in 0..n_lat {
+        for i in 0..n_lon {
+            let (a, b) = (j * n_lon + i + 1, j * n_lon + (i + 1) % n_lon + 1);
+            obj += &format!("f {a} {} {b}\nf {b} {} {}\n", a + n_lon, a + n_lon, b + n_lon);
+        }
+    }
+    let mesh = dir.path().join("ball.obj");
+    std::fs::write(&mesh, obj).unwrap();
+    let out = dir.path().join("cap");
+    let (m, o) = (mesh.to_str().unwrap(), out.to_str().unwrap());
+    let r = hifihead(&["--json", "synth", "-o", o, "--subject", m, "--frames", "2", "--resolution", "48x36"]);
+    assert_eq!(code(&r), 2, "{}", String::from_utf8_lossy(&r.stderr));
+    let err = json(&r)["error"].as_str().unwrap().to_string();
+    assert!(err.contains("cannot orient") && err.contains("--up") && err.contains("--forward"), "{err}");
+    assert!(!out.exists());
+    // Bad flag values are usage errors; given axes and unit, the sphere renders.
+    let bad = hifihead(&["--json", "synth", "-o", o, "--subject", m, "--up", "w"]);
+    assert_eq!(code(&bad), 2);
+    let r = hifihead(&[
+        "--json",
+        "synth",
+        "-o",
+        o,
+        "--subject",
+        m,
+        "--frames",
+        "2",
+        "--resolution",
+        "48x36",
+        "--up",
+        "+y",
+        "--forward",
+        "-z",
+        "--unit",
+        "m",
+    ]);
+    assert_eq!(code(&r), 0, "{}", String::from_utf8_lossy(&r.stderr));
+    let subject = std::fs::read_to_string(out.join("gt/subject.json")).unwrap();
+    assert!(subject.contains("given by --unit") && subject.contains("given by --up/--forward"), "{subject}");
+}
+
+#[test]
 fn unbuilt_stages_exit_1_and_say_so() {
     let dir = tempfile::tempdir().unwrap();
     let cap = dir.path().to_str().unwrap();

@@ -32,6 +32,7 @@
 //! Every random draw comes from a `ChaCha8Rng` seeded by (seed, frame): frames are
 //! rendered in parallel and the files are byte-identical for the same seed.
 
+pub mod orient;
 pub mod preview;
 pub mod sensor;
 pub mod subject;
@@ -49,6 +50,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+pub use orient::{Axis, MeshFrameOptions, Unit};
 pub use subject::{read_subject, Subject, SubjectAlbedo};
 
 /// Errors of the generator, split by cause; lower-crate errors are kept as the source.
@@ -61,6 +63,10 @@ pub enum SynthError {
     /// not match its source generator).
     #[error("synth: invalid subject: {0}")]
     InvalidSubject(String),
+    /// An external mesh whose up and forward axes cannot be told (a sphere, a
+    /// disc, no nose …); the message says how to pass `--up`/`--forward`.
+    #[error("synth: cannot orient the subject mesh: {0}")]
+    Orientation(String),
     /// The subject mesh file could not be read (the export error names the file).
     #[error("synth: reading the subject mesh: {0}")]
     ReadMesh(#[from] hifihead_export::ExportError),
@@ -101,6 +107,7 @@ impl SynthError {
             self,
             SynthError::InvalidOptions(_)
                 | SynthError::InvalidSubject(_)
+                | SynthError::Orientation(_)
                 | SynthError::ReadMesh(_)
                 | SynthError::InvalidMesh { .. }
         )

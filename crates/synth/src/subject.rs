@@ -7,6 +7,7 @@ use hifihead_morph::MorphableModel;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::orient::MeshFrameOptions;
 use crate::{Result, SynthError};
 
 /// Surface colour of a subject (linear RGB).
@@ -213,38 +214,45 @@ impl Subject {
         Ok(Subject { kind: "model".into(), mesh, albedo, face, model: Some(model), notes, pivot, has_body: false })
     }
 
-    /// An external mesh (any units, +Y up, +Z forward): scaled to metres so that the
-    /// head is 0.15 m wide at the height of the nose tip (the x extent of the
-    /// vertices within 5 % of the mesh height of the tip, 90th percentile of |x − x_tip|
-    /// doubled), nose tip moved 9 cm in front of the origin, which is the rotation
-    /// pivot. The nose tip is the most +Z vertex of the upper half within the central
-    /// quarter of the width. A bust (more than 0.15 m below the tip) keeps its own
+    /// An external mesh with the default [`MeshFrameOptions`] (everything detected):
+    /// see [`Subject::from_mesh_with`].
+    pub fn from_mesh(mesh: TriMesh, texture: Option<Image<f32>>, seed: u64) -> Result<Subject> {
+        Self::from_mesh_with(mesh, texture, seed, &MeshFrameOptions::default())
+    }
+
+    /// An external mesh, brought to the head frame keeping its metric size: rotated
+    /// by a signed permutation of its axes (up and forward detected, or given) and
+    /// scaled only by a power of ten (m, dm, cm, mm; detected from the head width,
+    /// or given) — the rules are in [`crate::orient`]; a mesh whose units fit no
+    /// power of ten is rescaled to a 0.15 m head width, with a note. Then the nose
+    /// tip is moved 9 cm in front of the origin, which is the rotation pivot. The
+    /// nose tip is the most +Z vertex of the upper half within the central quarter
+    /// of the width. A bust (more than 0.15 m below the tip) keeps its own
     /// shoulders. Its own texture is used when given, a procedural skin otherwise.
-    pub fn from_mesh(mut mesh: TriMesh, texture: Option<Image<f32>>, seed: u64) -> Result<Subject> {
+    /// Open meshes (holes, no back of the head) are fine: the renderer draws both
+    /// sides of every triangle. A mesh that cannot be oriented is refused with
+    /// [`SynthError::Orientation`].
+    pub fn from_mesh_with(
+        mut mesh: TriMesh,
+        texture: Option<Image<f32>>,
+        seed: u64,
+        frame: &MeshFrameOptions,
+    ) -> Result<Subject> {
         mesh.validate().map_err(|source| SynthError::InvalidMesh { path: None, source })?;
         let (lo, hi) =
             mesh.bounds().ok_or_else(|| SynthError::InvalidSubject("subject mesh has no vertices".into()))?;
-        let (xc, ymid) = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]));
-        let (wx, hy) = (hi[0] - lo[0], hi[1] - lo[1]);
-        let tip = mesh
-            .positions
-            .iter()
-            .filter(|p| (p[0] - xc).abs() < 0.25 * wx && p[1] >= ymid)
-            .max_by(|a, b| a[2].total_cmp(&b[2]))
-            .copied()
+        let (up, forward, mut notes) = crate::orient::orientation(&mesh.positions, frame)?;
+        if crate::orient::apply_orientation(&mut mesh.positions, up, forward) {
+            notes.push(format!("rotated: file axis {up} → +Y, {forward} → +Z"));
+        }
+        let (lo2, hi2) = mesh.bounds().unwrap_or((lo, hi));
+        let wx = hi2[0] - lo2[0];
+        let (width, tip) = crate::orient::head_width_at_nose(&mesh.positions)
             .ok_or_else(|| SynthError::InvalidSubject("subject mesh: cannot find the nose tip".into()))?;
-        let mut half: Vec<f32> = mesh
-            .positions
-            .iter()
-            .filter(|p| (p[1] - tip[1]).abs() < 0.05 * hy)
-            .map(|p| (p[0] - tip[0]).abs())
-            .collect();
-        half.sort_by(f32::total_cmp);
-        let width = 2.0 * half.get(half.len() * 9 / 10).copied().unwrap_or(wx / 2.0) as f64;
-        let s = 0.15 / width.max(1e-12);
-        let mut notes = vec![format!(
-            "mesh {wx:.4} units wide, head {width:.4} units wide at the nose: scaled by {s:.6} to 0.15 m"
-        )];
+        let (s, unit_note) = crate::orient::choose_scale(width, frame.unit);
+        notes.push(format!("mesh {wx:.4} units wide, head {width:.4} units wide at the nose"));
+        notes.push(unit_note);
+        let lo = lo2;
         // Origin 9 cm behind the nose tip.
         let t = [-tip[0] as f64 * s, -tip[1] as f64 * s, -tip[2] as f64 * s + 0.09];
         mesh.scale_translate(s as f32, [t[0] as f32, t[1] as f32, t[2] as f32]);

@@ -102,7 +102,14 @@ fn external_mesh_leaves_the_face_region_to_eval() {
     // A mesh subject has no face mask in gt/: eval's NoW-like crop defines the region.
     let head = MorphableModel::toy();
     let mesh = head.to_trimesh(&head.mean);
-    let s = Subject::from_mesh(mesh, None, 1).unwrap();
+    // The toy head is an ellipsoid-like blob without a nose: its axes are given.
+    assert!(matches!(Subject::from_mesh(mesh.clone(), None, 1), Err(SynthError::Orientation(_))));
+    let frame = hifihead_synth::MeshFrameOptions {
+        up: Some("+y".parse().unwrap()),
+        forward: Some("+z".parse().unwrap()),
+        unit: Some(hifihead_synth::Unit::M),
+    };
+    let s = Subject::from_mesh_with(mesh, None, 1, &frame).unwrap();
     assert!(s.face.is_none());
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("cap");

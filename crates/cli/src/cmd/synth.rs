@@ -10,7 +10,8 @@ pub struct Args {
     /// Output capture folder.
     #[arg(short, long)]
     pub out: PathBuf,
-    /// `random` or a mesh file (OBJ/PLY/GLB).
+    /// `random` or a mesh file (OBJ/PLY/GLB), which keeps its metric size: see
+    /// `--unit`, `--up`, `--forward`.
     #[arg(long, default_value = "random")]
     pub subject: String,
     #[arg(long, default_value_t = 0)]
@@ -32,6 +33,21 @@ pub struct Args {
     /// Morphable model for `--subject random` (default: the built default model).
     #[arg(long)]
     pub model: Option<PathBuf>,
+    /// Unit of a mesh subject: m, dm, cm or mm. Default: detected — the one that puts
+    /// the head width at the nose within 0.10–0.30 m; when none does, the units are
+    /// arbitrary and the head is rescaled to 0.15 m wide (said in gt/subject.json).
+    /// The metric size is otherwise kept.
+    #[arg(long, value_name = "m|dm|cm|mm")]
+    pub unit: Option<hifihead_synth::Unit>,
+    /// The mesh subject's up axis (+x, -x, +y, -y, +z, -z), mapped to the head
+    /// frame's +Y. Default: detected (the longer side below the nose is the neck).
+    #[arg(long, value_name = "AXIS", allow_hyphen_values = true)]
+    pub up: Option<hifihead_synth::Axis>,
+    /// The axis out of the mesh subject's face (+x … -z), mapped to +Z. Default:
+    /// detected (the lateral axis is the mirror-symmetry one; forward is the sharpest
+    /// protrusion, the nose). A mesh that cannot be oriented exits 2 and asks for these.
+    #[arg(long, value_name = "AXIS", allow_hyphen_values = true)]
+    pub forward: Option<hifihead_synth::Axis>,
 }
 
 fn parse_resolution(s: &str) -> Result<(usize, usize), CliError> {
@@ -58,9 +74,10 @@ fn model_path(args: &Args, ctx: &Ctx) -> Result<PathBuf, CliError> {
     }
 }
 
-fn load_mesh_subject(path: &Path, seed: u64) -> Result<hifihead_synth::Subject, CliError> {
+fn load_mesh_subject(path: &Path, args: &Args) -> Result<hifihead_synth::Subject, CliError> {
     let (mesh, texture) = hifihead_synth::read_subject(path).map_err(CliError::synth)?;
-    hifihead_synth::Subject::from_mesh(mesh, texture, seed).map_err(CliError::synth)
+    let frame = hifihead_synth::MeshFrameOptions { unit: args.unit, up: args.up, forward: args.forward };
+    hifihead_synth::Subject::from_mesh_with(mesh, texture, args.seed, &frame).map_err(CliError::synth)
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
@@ -72,7 +89,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         let anny = hifihead_assets::AssetStore::open(ctx.home.clone()).ok().map(|s| s.anny_data_path());
         hifihead_synth::Subject::default_random(model, anny.as_deref(), args.seed).map_err(CliError::synth)?
     } else {
-        load_mesh_subject(Path::new(&args.subject), args.seed)?
+        load_mesh_subject(Path::new(&args.subject), args)?
     };
     let opts = hifihead_synth::SynthOptions {
         seed: args.seed,
