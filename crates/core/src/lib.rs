@@ -35,6 +35,7 @@ pub mod io;
 pub mod mesh;
 pub mod pose;
 pub mod real;
+pub mod rng;
 pub mod sh;
 
 pub use camera::Camera;
@@ -43,3 +44,4 @@ pub use image::{DepthMap, Image};
 pub use mesh::TriMesh;
 pub use pose::Pose;
 pub use real::Real;
+pub use rng::SplitMix64;

@@ -62,22 +62,6 @@ pub struct RigidFit {
     pub rms_m: f64,
 }
 
-/// SplitMix64: a tiny deterministic generator for the samples.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-}
-
 fn dist(p: &Pose, a: [f64; 3], b: [f64; 3]) -> f64 {
     let q = p.transform_point(a);
     ((q[0] - b[0]).powi(2) + (q[1] - b[1]).powi(2) + (q[2] - b[2]).powi(2)).sqrt()
@@ -91,7 +75,7 @@ pub fn ransac_rigid(a: &[[f64; 3]], b: &[[f64; 3]], opts: &RansacOptions) -> Opt
     if n < 3 || b.len() != n {
         return None;
     }
-    let mut rng = SplitMix(opts.seed ^ (n as u64).wrapping_mul(0xA24B_AED4_963E_E407));
+    let mut rng = hifihead_core::SplitMix64::new(opts.seed ^ (n as u64).wrapping_mul(0xA24B_AED4_963E_E407));
     let mut best: Option<(usize, f64, Pose)> = None;
     let classify = |p: &Pose| -> (usize, f64) {
         let mut k = 0;

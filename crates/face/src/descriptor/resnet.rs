@@ -102,20 +102,16 @@ pub fn build<T: Real, S: ParamSource<T>>(src: &mut S) -> Network<T> {
 /// for benchmarks and gradient tests before (or without) the released weights.
 #[derive(Clone, Debug)]
 pub struct RandomParams {
-    state: u64,
+    rng: hifihead_core::SplitMix64,
 }
 
 impl RandomParams {
     pub fn new(seed: u64) -> Self {
-        RandomParams { state: seed ^ 0x9E37_79B9_7F4A_7C15 }
+        RandomParams { rng: hifihead_core::SplitMix64::new(seed ^ 0x9E37_79B9_7F4A_7C15) }
     }
     /// Uniform in [−1, 1).
     pub fn uniform(&mut self) -> f64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
+        let z = self.rng.next_u64();
         (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
     }
     fn vec<T: Real>(&mut self, n: usize, scale: f64, offset: f64) -> Vec<T> {
