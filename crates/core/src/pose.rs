@@ -130,6 +130,48 @@ impl Pose {
     }
 }
 
+/// `dL/dω` from `G = dL/dR` for R = Rodrigues(ω) (Gallego & Yezzi 2015):
+/// ∂R/∂ω_i = (ω_i [ω]× + [ω × (I − R) e_i]×) R / |ω|², and [e_i]× at ω = 0.
+pub fn rotation_vjp(omega: [f64; 3], g: &[[f64; 3]; 3]) -> [f64; 3] {
+    let r = Pose::new(omega, [0.0; 3]).rotation_matrix();
+    let th2 = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2];
+    let skew = |v: [f64; 3]| [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]];
+    let mut out = [0.0; 3];
+    for i in 0..3 {
+        let mut e = [0.0; 3];
+        e[i] = 1.0;
+        let dr: [[f64; 3]; 3] = if th2 < 1e-24 {
+            skew(e)
+        } else {
+            // (I − R) e_i
+            let ime = [e[0] - r[(0, i)], e[1] - r[(1, i)], e[2] - r[(2, i)]];
+            let c = [
+                omega[1] * ime[2] - omega[2] * ime[1],
+                omega[2] * ime[0] - omega[0] * ime[2],
+                omega[0] * ime[1] - omega[1] * ime[0],
+            ];
+            let s1 = skew(omega);
+            let s2 = skew(c);
+            let mut m = [[0.0; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    m[a][b] = (omega[i] * s1[a][b] + s2[a][b]) / th2;
+                }
+            }
+            // m · R
+            let mut out = [[0.0; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    out[a][b] = (0..3).map(|k| m[a][k] * r[(k, b)]).sum();
+                }
+            }
+            out
+        };
+        out[i] = (0..3).flat_map(|a| (0..3).map(move |b| (a, b))).map(|(a, b)| g[a][b] * dr[a][b]).sum();
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

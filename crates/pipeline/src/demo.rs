@@ -25,7 +25,6 @@ use std::time::Instant;
 
 use hifihead_assets::{AssetStore, DlibModel};
 use hifihead_core::{io, Image};
-use hifihead_export::{Material, Node, Scene};
 use hifihead_face::detect::FaceDetector;
 use hifihead_face::shape::ShapePredictor;
 use hifihead_face::track::{DetectorWithUpsample, Tracker, TrackerOptions};
@@ -34,7 +33,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use crate::output::OutputDir;
-use crate::{PipelineError, Result};
+use crate::Result;
 
 /// What the demo needs.
 #[derive(Clone, Debug)]
@@ -117,24 +116,9 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     // 3. baseline avatar: the mean head
     let t = Instant::now();
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
-    let mut mesh = model.to_trimesh(&mean);
-    if mesh.normals.is_empty() {
-        mesh.compute_normals();
-    }
+    let mesh = model.to_trimesh(&mean);
     let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
-    let obj_path = dir.join("avatar.obj");
-    hifihead_export::write_mesh(&obj_path, &mesh)?;
-    if let Some(a) = &albedo {
-        // Beside avatar.obj, where the evaluation looks for the result's albedo.
-        io::write_srgb(dir.join("albedo.png"), a).map_err(PipelineError::write("export"))?;
-    }
-    let mut node = Node::new("head", mesh.clone());
-    node.material = Material { name: "skin".into(), base_color_texture: albedo.clone(), ..Default::default() };
-    let scene = Scene { nodes: vec![node] };
-    let glb_path = dir.join("avatar.glb");
-    hifihead_export::write_scene(&glb_path, &scene)?;
-    let preview_path = dir.join("preview.png");
-    write_preview(&mesh, albedo.as_ref(), &preview_path)?;
+    crate::avatar::write_avatar(dir, &mesh, albedo.as_ref())?;
     tick("export", t);
 
     // 4. eval of the baseline
@@ -171,12 +155,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         "not_implemented": not_implemented,
         "warnings": [format!("the avatar is the model's mean head: the stages {} are not implemented yet", not_implemented.join(", "))],
     });
-    let report_path = dir.join("report.json");
-    let text_json = serde_json::to_string_pretty(&report)?;
-    io::write_atomic(&report_path, |p| {
-        std::fs::write(p, text_json.as_bytes()).map_err(|e| hifihead_core::CoreError::io(p, e))
-    })
-    .map_err(PipelineError::write("report"))?;
+    crate::avatar::write_json(&dir.join("report.json"), &report, "report")?;
 
     let r = &evaluation.geometry.report;
     let albedo_text = match evaluation.albedo_psnr_db {
@@ -260,23 +239,6 @@ pub fn track_capture(
         pitch_error_deg: mean(pitch_err, n_pose),
         seconds_per_frame: t.elapsed().as_secs_f64() / frames.max(1) as f64,
     })
-}
-
-/// Three views (−35°, 0°, +35° yaw) of the head side by side.
-fn write_preview(mesh: &hifihead_core::TriMesh, albedo: Option<&Image<f32>>, path: &Path) -> Result<()> {
-    use hifihead_render::preview::{
-        contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
-    };
-    let material = PreviewMaterial { base_colour_texture: albedo, roughness: 0.55, ..Default::default() };
-    let opts = PreviewOptions::default();
-    let mut views = Vec::new();
-    for yaw in [-35.0, 0.0, 35.0] {
-        let (cam, pose) = frame_camera(&mesh.positions, 384, yaw, 0.0, 30.0);
-        let img = render_preview(&[PreviewMesh { mesh, material }], &cam, &pose, &opts)?;
-        views.push(img);
-    }
-    let sheet = contact_sheet(&views, 3, opts.background);
-    io::write_srgb(path, &sheet).map_err(PipelineError::write("preview"))
 }
 
 /// Where the demo puts the capture inside OUT.

@@ -22,6 +22,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod avatar;
+pub mod build;
 pub mod demo;
 pub mod output;
 
@@ -73,6 +75,22 @@ pub enum PipelineError {
         #[source]
         source: hifihead_core::CoreError,
     },
+    /// The capture given to `build` cannot be read (exit 2 in the CLI).
+    #[error("cannot read capture {}: {source}", path.display())]
+    CaptureInput {
+        path: PathBuf,
+        #[source]
+        source: hifihead_capture::CaptureError,
+    },
+    /// Frame selection failed (no face, no front view, unreadable frames).
+    #[error("{0}")]
+    Select(#[from] hifihead_capture::select::SelectError),
+    /// The geometry stage failed (its message starts with `fit:`).
+    #[error("{0}")]
+    Fit(#[from] hifihead_fit::FitError),
+    /// Options that cannot be used together or are out of range.
+    #[error("{0}")]
+    Options(String),
     /// The report could not be serialised.
     #[error("report: {0}")]
     Report(#[from] serde_json::Error),
@@ -82,7 +100,13 @@ impl PipelineError {
     /// Whether the caller's usage is at fault (exit code 2 in the CLI: an existing
     /// output without `--force`) rather than the processing (exit 1).
     pub fn is_usage(&self) -> bool {
-        matches!(self, PipelineError::OutputExists { .. })
+        matches!(
+            self,
+            PipelineError::OutputExists { .. }
+                | PipelineError::CaptureInput { .. }
+                | PipelineError::Options(_)
+                | PipelineError::Select(hifihead_capture::select::SelectError::Capture(_))
+        )
     }
 
     pub(crate) fn io(stage: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {

@@ -1,8 +1,17 @@
-//! `hifihead build`.
+//! `hifihead build`: the main job (`hifihead_pipeline::build`): capture → selected
+//! views → fitted, refined head → avatar folder with `report.json`.
+//!
+//! Exit 2: the capture cannot be read, bad options, or OUT exists without `--force`;
+//! exit 1: processing failed (no face, no front view, a diverged fit), the message
+//! names the stage.
 
 use std::path::PathBuf;
 
-use crate::util::{check_output, require_input, CliError, CmdResult, Ctx};
+use anyhow::anyhow;
+use hifihead_fit::{FitOptions, Losses, Refine};
+
+use crate::cmd::select::parse_intrinsics;
+use crate::util::{check_output, require_input, CliError, CmdResult, Ctx, Outcome};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -17,13 +26,55 @@ pub struct Args {
     /// Replace an existing output folder.
     #[arg(long)]
     pub force: bool,
+    /// Colour intrinsics fx,fy,cx,cy (for layouts that do not store them).
+    #[arg(long, value_name = "FX,FY,CX,CY")]
+    pub intrinsics: Option<String>,
+    /// Loss terms of the optimisation, any of rgb,dep,id,lan,reg (paper §5.2).
+    #[arg(long, default_value = "rgb,dep,id,lan,reg")]
+    pub losses: String,
+    /// Use at most N of the selected views (front first).
+    #[arg(long, value_name = "N")]
+    pub views: Option<usize>,
+    /// Skip the initial fit of paper §5.1 (start from the mean face).
+    #[arg(long)]
+    pub no_initial_fit: bool,
+    /// Refinement past the model: none or depth.
+    #[arg(long, default_value = "depth")]
+    pub refine: String,
+    /// Optimisation iterations (the paper: 150).
+    #[arg(long, default_value_t = 150)]
+    pub iterations: usize,
+    /// Do not write OUT/debug/ (overlays, depth residuals, loss curves, selection sheet).
+    #[arg(long)]
+    pub no_debug: bool,
 }
 
-pub fn run(args: &Args, _ctx: &Ctx) -> CmdResult {
+pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     require_input(&args.capture, "capture")?;
     if let Some(m) = &args.model {
         require_input(m, "model")?;
     }
     check_output(&args.out, args.force)?;
-    Err(CliError::not_implemented("build"))
+    let intrinsics = args.intrinsics.as_deref().map(parse_intrinsics).transpose()?;
+    let losses = Losses::parse(&args.losses).map_err(|e| CliError::usage(anyhow!("--losses: {e}")))?;
+    let refine = Refine::parse(&args.refine).map_err(|e| CliError::usage(anyhow!(e)))?;
+    if args.views == Some(0) {
+        return Err(CliError::usage(anyhow!("--views must be at least 1")));
+    }
+    if args.iterations > 10_000 {
+        return Err(CliError::usage(anyhow!("--iterations must be at most 10000, got {}", args.iterations)));
+    }
+    let installed = crate::cmd::setup::ensure_all(ctx, false, "build: setup")?;
+    let model_path = args.model.clone().unwrap_or_else(|| installed.model_path.clone());
+    let fit = FitOptions { losses, initial_fit: !args.no_initial_fit, refine, iterations: args.iterations, ..Default::default() };
+    let mut inputs =
+        hifihead_pipeline::build::BuildInputs::new(&installed.store, &model_path, &args.capture, &args.out);
+    inputs.force = args.force;
+    inputs.intrinsics = intrinsics;
+    inputs.fit = fit;
+    inputs.views = args.views;
+    inputs.debug = !args.no_debug;
+    let report = hifihead_pipeline::build::run_build(&inputs, |msg| eprintln!("hifihead build: {msg}"))
+        .map_err(CliError::pipeline)?;
+    Ok(Outcome::new(report.json, report.text))
 }

@@ -34,7 +34,7 @@ pub struct Args {
     pub model: Option<PathBuf>,
 }
 
-fn parse_intrinsics(s: &str) -> Result<[f64; 4], CliError> {
+pub fn parse_intrinsics(s: &str) -> Result<[f64; 4], CliError> {
     let v: Vec<f64> = s
         .split(',')
         .map(|p| p.trim().parse::<f64>())

@@ -1,0 +1,735 @@
+//! The multi-view optimisation of paper §5.2: Adam over the shared shape and albedo
+//! coefficients and each view's SH light and pose, through the differentiable
+//! renderer (hard visibility, `hifihead_render::{render, backward}`).
+//!
+//! Per iteration and view: render the current head (per-vertex albedo from the
+//! model's albedo basis at the vertex UVs) into the view's 300×300 crop, form the
+//! per-pixel gradients of the RGB (ℓ2,1) and truncated depth terms on the face region,
+//! add the identity term's image gradient (recomputed every `id_every` iterations and
+//! reused in between), back-propagate, and add the landmark term analytically. The
+//! vertex gradients of all views are pulled back through the shape basis
+//! (`dL/dα = diag(σ) Uᵀ dL/dX`), the albedo gradients through the albedo basis.
+//!
+//! Parameter units for Adam (a step of the learning rate moves a parameter by that
+//! much times its unit): shape and albedo coefficients 1 σ, SH coefficients 0.2,
+//! rotation 0.02 rad, translation 0.01 m. With the paper's schedule (0.05, ×0.9 every
+//! 10 iterations, 150 iterations) a coefficient can travel at most ≈ 4 σ, a view
+//! 0.08 rad and 4 cm.
+
+use std::time::Instant;
+
+use hifihead_core::sh::lambert_basis;
+use hifihead_core::{Image, Pose};
+use hifihead_face::descriptor::{dlib_unit_from_linear, FaceDescriptor};
+use hifihead_morph::{ColourEncoding, MorphableModel};
+use hifihead_render::{backward, render, Albedo, Frame, ImageGrads, RenderOptions, Scene, View, NO_TRIANGLE};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::adam::{scheduled_lr, Adam};
+use crate::landmarks::landmark_term;
+use crate::views::FitView;
+use crate::{FitError, FitOptions, Result};
+
+/// The model's albedo basis sampled at each vertex's UV (nearest modelled texel).
+#[derive(Clone, Debug)]
+pub struct VertexAlbedo {
+    /// Mean per vertex, in the model's encoding.
+    pub mean: Vec<[f32; 3]>,
+    /// `3N × K` row-major, already multiplied by σ.
+    pub basis: Vec<f32>,
+    pub k: usize,
+    pub srgb: bool,
+}
+
+impl VertexAlbedo {
+    /// `None` when the model has no albedo model or no UVs.
+    pub fn from_model(model: &MorphableModel) -> Option<Self> {
+        let alb = model.albedo.as_ref()?;
+        let topo = &model.topology;
+        if topo.uvs.is_empty() || topo.uv_triangles.len() != topo.triangles.len() {
+            return None;
+        }
+        let n = model.vertex_count();
+        let mut vuv: Vec<Option<[f32; 2]>> = vec![None; n];
+        for (t, ut) in topo.triangles.iter().zip(&topo.uv_triangles) {
+            for c in 0..3 {
+                let v = t[c] as usize;
+                if vuv[v].is_none() {
+                    vuv[v] = topo.uvs.get(ut[c] as usize).copied();
+                }
+            }
+        }
+        let size = alb.size as usize;
+        let k = alb.basis.components();
+        let texel_index = |x: usize, y: usize| -> Option<usize> {
+            let t = (y * size + x) as u32;
+            match &alb.texels {
+                None => Some(t as usize),
+                Some(list) => list.binary_search(&t).ok(),
+            }
+        };
+        let p = alb.texel_count();
+        let mut avg = [0.0f64; 3];
+        for j in 0..p {
+            for c in 0..3 {
+                avg[c] += alb.mean[3 * j + c] as f64 / p.max(1) as f64;
+            }
+        }
+        let mut mean = vec![[avg[0] as f32, avg[1] as f32, avg[2] as f32]; n];
+        let mut basis = vec![0.0f32; 3 * n * k];
+        for v in 0..n {
+            let Some(uv) = vuv[v] else { continue };
+            let cx = ((uv[0] * size as f32 - 0.5).round() as i64).clamp(0, size as i64 - 1);
+            let cy = ((uv[1] * size as f32 - 0.5).round() as i64).clamp(0, size as i64 - 1);
+            let mut found = None;
+            'search: for r in 0..=3i64 {
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        let (x, y) = (cx + dx, cy + dy);
+                        if x < 0 || y < 0 || x >= size as i64 || y >= size as i64 {
+                            continue;
+                        }
+                        if let Some(j) = texel_index(x as usize, y as usize) {
+                            found = Some(j);
+                            break 'search;
+                        }
+                    }
+                }
+            }
+            let Some(j) = found else { continue };
+            for c in 0..3 {
+                mean[v][c] = alb.mean[3 * j + c];
+                let row = (3 * j + c) * k;
+                for q in 0..k {
+                    basis[(3 * v + c) * k + q] = alb.basis.basis[row + q] * alb.basis.sigma[q];
+                }
+            }
+        }
+        Some(VertexAlbedo { mean, basis, k, srgb: alb.encoding == ColourEncoding::Srgb })
+    }
+
+    /// Linear-RGB albedo per vertex for coefficients `beta` (units of σ), and the
+    /// derivative of each linear value w.r.t. the model-encoded one.
+    pub fn eval(&self, beta: &[f64]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+        let k = self.k.min(beta.len());
+        let b: Vec<f32> = beta.iter().take(k).map(|&x| x as f32).collect();
+        let res: Vec<([f32; 3], [f32; 3])> = (0..self.mean.len())
+            .into_par_iter()
+            .map(|v| {
+                let mut a = self.mean[v];
+                let mut d = [1.0f32; 3];
+                for c in 0..3 {
+                    let row = &self.basis[(3 * v + c) * self.k..(3 * v + c) * self.k + k];
+                    a[c] += row.iter().zip(&b).map(|(x, y)| x * y).sum::<f32>();
+                    if self.srgb {
+                        let s = a[c].clamp(0.0, 1.0);
+                        let lin = hifihead_core::colour::linear_from_srgb(s);
+                        let h = 1e-3;
+                        d[c] = (hifihead_core::colour::linear_from_srgb((s + h).min(1.0))
+                            - hifihead_core::colour::linear_from_srgb((s - h).max(0.0)))
+                            / (2.0 * h);
+                        a[c] = lin;
+                    } else {
+                        a[c] = a[c].clamp(0.0, 1.0);
+                    }
+                }
+                (a, d)
+            })
+            .collect();
+        res.into_iter().unzip()
+    }
+
+    /// dL/dβ from dL/d(linear albedo) per vertex (`slope` from [`Self::eval`]).
+    pub fn pull_back(&self, g: &[[f32; 3]], slope: &[[f32; 3]]) -> Vec<f64> {
+        let k = self.k;
+        let chunks = 64;
+        let n = self.mean.len();
+        let step = n.div_ceil(chunks).max(1);
+        (0..n.div_ceil(step))
+            .into_par_iter()
+            .map(|ci| {
+                let mut acc = vec![0.0f64; k];
+                for v in ci * step..((ci + 1) * step).min(n) {
+                    for c in 0..3 {
+                        let gv = g[v][c] * slope[v][c];
+                        if gv == 0.0 {
+                            continue;
+                        }
+                        let row = &self.basis[(3 * v + c) * k..(3 * v + c + 1) * k];
+                        for q in 0..k {
+                            acc[q] += (row[q] * gv) as f64;
+                        }
+                    }
+                }
+                acc
+            })
+            .reduce(|| vec![0.0; k], |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            })
+    }
+}
+
+/// dL/dα = diag(σ) Uᵀ dL/dX over the first `k` components.
+pub fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]]) -> Vec<f64> {
+    let kk = model.shape_components();
+    let k = k.min(kk);
+    let n = g.len().min(model.vertex_count());
+    let step = n.div_ceil(64).max(1);
+    let mut out = (0..n.div_ceil(step))
+        .into_par_iter()
+        .map(|ci| {
+            let mut acc = vec![0.0f64; k];
+            for v in ci * step..((ci + 1) * step).min(n) {
+                if g[v] == [0.0; 3] {
+                    continue;
+                }
+                let rows = model.shape.vertex_rows(v);
+                for a in 0..3 {
+                    let gv = g[v][a];
+                    let row = &rows[a * kk..a * kk + k];
+                    for q in 0..k {
+                        acc[q] += row[q] as f64 * gv;
+                    }
+                }
+            }
+            acc
+        })
+        .reduce(|| vec![0.0; k], |mut a, b| {
+            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+            a
+        });
+    for (q, o) in out.iter_mut().enumerate() {
+        *o *= model.shape.sigma[q] as f64;
+    }
+    out
+}
+
+/// The parameters being optimised.
+#[derive(Clone, Debug, Serialize)]
+pub struct FitState {
+    /// Shape coefficients (units of σ).
+    pub shape: Vec<f64>,
+    /// Albedo coefficients (units of σ).
+    pub albedo: Vec<f64>,
+    /// 27 SH coefficients per view (camera frame, channel-major).
+    pub sh: Vec<Vec<f64>>,
+    /// `camera_from_head` per view.
+    pub poses: Vec<Pose>,
+}
+
+impl FitState {
+    pub fn shape_f32(&self) -> Vec<f32> {
+        self.shape.iter().map(|&a| a as f32).collect()
+    }
+}
+
+/// The loss terms at one iteration (each already multiplied by its weight).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct LossRecord {
+    pub iteration: usize,
+    pub total: f64,
+    pub rgb: f64,
+    pub dep: f64,
+    pub id: f64,
+    pub lan: f64,
+    pub reg: f64,
+    /// Mean absolute depth residual over the face pixels of all views (mm), for people.
+    pub depth_mae_mm: f64,
+}
+
+/// Milliseconds per iteration spent in each part.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct IterationCost {
+    pub shape_ms: f64,
+    pub render_ms: f64,
+    pub losses_ms: f64,
+    pub identity_ms: f64,
+    pub backward_ms: f64,
+    pub landmarks_ms: f64,
+    pub pull_back_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The outcome of [`optimize`].
+#[derive(Clone, Debug, Serialize)]
+pub struct Optimized {
+    pub state: FitState,
+    pub curve: Vec<LossRecord>,
+    /// Mean cost per iteration.
+    pub cost: IterationCost,
+    /// How often the identity term was evaluated.
+    pub identity_evaluations: usize,
+}
+
+/// Per-triangle flag: all three vertices in the model's `face` region (all triangles
+/// when the model has none).
+pub fn face_triangles(model: &MorphableModel) -> Vec<bool> {
+    match model.regions.get("face") {
+        Some(m) if m.weights.len() == model.vertex_count() => {
+            model.topology.triangles.iter().map(|t| t.iter().all(|&v| m.weights[v as usize] > 0.5)).collect()
+        }
+        _ => vec![true; model.triangle_count()],
+    }
+}
+
+fn to_sh(v: &[f64]) -> [f32; 27] {
+    let mut s = [0.0f32; 27];
+    for (a, b) in s.iter_mut().zip(v) {
+        *a = *b as f32;
+    }
+    s
+}
+
+/// SH light of one view by linear least squares: `I_c = a_c Σ_k L_ck B_k(n)` over the
+/// face pixels of a render with albedo `albedo`; ambient 1 when too few pixels.
+pub fn estimate_light(
+    model: &MorphableModel,
+    shape: &[[f32; 3]],
+    albedo: &[[f32; 3]],
+    face_tri: &[bool],
+    view: &FitView,
+    pose: &Pose,
+) -> Result<Vec<f64>> {
+    let scene = Scene { positions: shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(albedo) };
+    let opts = RenderOptions {
+        outputs: hifihead_render::Outputs { normal: true, albedo: true, ..Default::default() },
+        ..Default::default()
+    };
+    let v = View { camera: view.camera, camera_from_head: *pose, sh: to_sh(&hifihead_core::sh::ambient(1.0)) };
+    let f = render(&scene, &v, &opts)?;
+    let (Some(nimg), Some(aimg)) = (&f.normal, &f.albedo) else {
+        return Ok(hifihead_core::sh::ambient(1.0).to_vec());
+    };
+    let mut out = vec![0.0f64; 27];
+    for c in 0..3 {
+        let mut ata = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+        let mut atb = nalgebra::SVector::<f64, 9>::zeros();
+        let mut n = 0usize;
+        for y in 0..f.height() {
+            for x in 0..f.width() {
+                let t = f.triangle.get(x, y, 0);
+                if t == NO_TRIANGLE || !face_tri[t as usize] || view.on_frame.get(x, y, 0) == 0 {
+                    continue;
+                }
+                let nn = [nimg.get(x, y, 0) as f64, nimg.get(x, y, 1) as f64, nimg.get(x, y, 2) as f64];
+                let b = lambert_basis(nn);
+                let a = aimg.get(x, y, c) as f64;
+                let row = nalgebra::SVector::<f64, 9>::from_fn(|k, _| a * b[k]);
+                ata += row * row.transpose();
+                atb += row * view.colour.get(x, y, c) as f64;
+                n += 1;
+            }
+        }
+        if n < 50 {
+            return Ok(hifihead_core::sh::ambient(1.0).to_vec());
+        }
+        for k in 0..9 {
+            ata[(k, k)] += 1e-3 * n as f64;
+        }
+        atb[0] += 1e-3 * n as f64 * hifihead_core::sh::ambient(1.0)[c * 9];
+        let sol = ata.cholesky().map(|ch| ch.solve(&atb));
+        match sol {
+            Some(s) if s.iter().all(|v| v.is_finite()) => out[c * 9..c * 9 + 9].copy_from_slice(s.as_slice()),
+            _ => out[c * 9..c * 9 + 9].copy_from_slice(&hifihead_core::sh::ambient(1.0)[c * 9..c * 9 + 9]),
+        }
+    }
+    Ok(out)
+}
+
+/// Albedo coefficients by ridge regression on the delit colour of the visible face
+/// vertices of all views (paper §5.1's second regression, per vertex instead of on
+/// an unwrapped texture: the UV unwrap is the reflectance stage's).
+pub fn initial_albedo(
+    model: &MorphableModel,
+    valb: &VertexAlbedo,
+    shape: &[[f32; 3]],
+    views: &[FitView],
+    poses: &[Pose],
+    sh: &[Vec<f64>],
+) -> Result<Vec<f64>> {
+    let k = valb.k;
+    let face = model.regions.get("face").map(|m| m.weights.clone());
+    let (albedo, _) = valb.eval(&vec![0.0; k]);
+    let n = model.vertex_count();
+    let mut sum = vec![[0.0f64; 3]; n];
+    let mut wsum = vec![0.0f64; n];
+    for (vi, view) in views.iter().enumerate() {
+        let scene = Scene { positions: shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(&albedo) };
+        let v = View { camera: view.camera, camera_from_head: poses[vi], sh: to_sh(&sh[vi]) };
+        let f = render(&scene, &v, &RenderOptions::default())?;
+        for i in 0..n {
+            if face.as_ref().is_some_and(|w| w[i] <= 0.5) {
+                continue;
+            }
+            let p = f.camera_positions[i];
+            let p64 = [p[0] as f64, p[1] as f64, p[2] as f64];
+            let Some(uv) = view.camera.project(p64) else { continue };
+            let (x, y) = (uv[0].round(), uv[1].round());
+            if x < 0.0 || y < 0.0 || x >= f.width() as f64 || y >= f.height() as f64 {
+                continue;
+            }
+            let (x, y) = (x as usize, y as usize);
+            let z = f.depth.get(x, y, 0);
+            if !(z.is_finite() && (z - p[2]).abs() < 2e-3) || view.on_frame.get(x, y, 0) == 0 {
+                continue;
+            }
+            let nv = f.vertex_normals[i];
+            let len = (p64[0] * p64[0] + p64[1] * p64[1] + p64[2] * p64[2]).sqrt();
+            let cos = -(nv[0] as f64 * p64[0] + nv[1] as f64 * p64[1] + nv[2] as f64 * p64[2]) / len;
+            if cos < 0.3 {
+                continue;
+            }
+            let b = lambert_basis([nv[0] as f64, nv[1] as f64, nv[2] as f64]);
+            let mut ok = true;
+            let mut obs = [0.0f64; 3];
+            for c in 0..3 {
+                let s: f64 = (0..9).map(|q| sh[vi][c * 9 + q] * b[q]).sum();
+                if s < 0.05 {
+                    ok = false;
+                    break;
+                }
+                obs[c] = view.colour.get(x, y, c) as f64 / s;
+            }
+            if ok {
+                for c in 0..3 {
+                    sum[i][c] += cos * obs[c];
+                }
+                wsum[i] += cos;
+            }
+        }
+    }
+    let noise = 0.05f64;
+    let mut ata = nalgebra::DMatrix::<f64>::zeros(k, k);
+    let mut atb = nalgebra::DVector::<f64>::zeros(k);
+    let mut used = 0usize;
+    for i in 0..n {
+        if wsum[i] <= 0.0 {
+            continue;
+        }
+        used += 1;
+        let w = wsum[i].min(2.0) / (noise * noise) / 1000.0;
+        for c in 0..3 {
+            let target = sum[i][c] / wsum[i];
+            let target_enc = if valb.srgb {
+                hifihead_core::colour::srgb_from_linear(target.clamp(0.0, 1.0) as f32) as f64
+            } else {
+                target
+            };
+            let r = target_enc - valb.mean[i][c] as f64;
+            let row = &valb.basis[(3 * i + c) * k..(3 * i + c + 1) * k];
+            for q in 0..k {
+                atb[q] += w * row[q] as f64 * r;
+                for s in q..k {
+                    ata[(q, s)] += w * row[q] as f64 * row[s] as f64;
+                }
+            }
+        }
+    }
+    if used < 100 || k == 0 {
+        return Ok(vec![0.0; k]);
+    }
+    for q in 0..k {
+        for s in 0..q {
+            ata[(q, s)] = ata[(s, q)];
+        }
+        ata[(q, q)] += 1.0;
+    }
+    match ata.cholesky() {
+        Some(ch) => {
+            let sol = ch.solve(&atb);
+            Ok(sol.iter().map(|v| if v.is_finite() { v.clamp(-3.0, 3.0) } else { 0.0 }).collect())
+        }
+        None => Ok(vec![0.0; k]),
+    }
+}
+
+/// The descriptor of a linear-RGB crop (the identity term's target).
+pub fn target_descriptor(desc: &FaceDescriptor, view: &FitView) -> Result<Vec<f32>> {
+    let img = view.colour.map(|v| dlib_unit_from_linear(v).0);
+    Ok(desc.compute_from_image(&img, &view.landmarks_2d)?)
+}
+
+/// Runs the optimisation from `init`.
+pub fn optimize(
+    model: &MorphableModel,
+    views: &[FitView],
+    valb: Option<&VertexAlbedo>,
+    descriptor: Option<&FaceDescriptor>,
+    init: FitState,
+    opts: &FitOptions,
+    mut progress: impl FnMut(usize, &LossRecord),
+) -> Result<Optimized> {
+    let losses = opts.losses;
+    let w = opts.weights;
+    let nv = views.len();
+    if nv == 0 {
+        return Err(FitError::Input("optimisation: no view".into()));
+    }
+    let k = init.shape.len();
+    let ka = if losses.rgb || losses.id { valb.map_or(0, |a| a.k).min(init.albedo.len()) } else { 0 };
+    let face_tri = face_triangles(model);
+    let targets: Vec<Option<Vec<f32>>> = match (losses.id, descriptor) {
+        (true, Some(d)) => views.iter().map(|v| target_descriptor(d, v).map(Some)).collect::<Result<_>>()?,
+        _ => vec![None; nv],
+    };
+    // Parameter vector: α | β | (sh 27, pose 6) per view.
+    let off_b = k;
+    let off_v = k + ka;
+    let np = off_v + 33 * nv;
+    let mut x = vec![0.0f64; np];
+    let mut scale = vec![1.0f64; np];
+    x[..k].copy_from_slice(&init.shape);
+    x[off_b..off_b + ka].copy_from_slice(&init.albedo[..ka]);
+    let optimise_light = losses.rgb || losses.id;
+    for v in 0..nv {
+        let o = off_v + 33 * v;
+        for c in 0..27 {
+            x[o + c] = init.sh[v].get(c).copied().unwrap_or(0.0);
+            scale[o + c] = if optimise_light { 0.2 } else { 0.0 };
+        }
+        let p = init.poses[v].params();
+        for c in 0..6 {
+            x[o + 27 + c] = p[c];
+            scale[o + 27 + c] = if c < 3 { 0.02 } else { 0.01 };
+        }
+    }
+    let geometric = losses.dep || losses.lan || losses.rgb || losses.id;
+    if !geometric {
+        scale[..k].iter_mut().for_each(|s| *s = 0.0);
+    }
+    let mut adam = Adam::new(np);
+    let mut curve = Vec::with_capacity(opts.iterations + 1);
+    let mut cost = IterationCost::default();
+    let ropts = RenderOptions::default();
+    let mut id_cache: Vec<Option<(f64, Image<f32>)>> = vec![None; nv];
+    let mut id_evals = 0usize;
+    let n = model.vertex_count();
+    let tau_mm = w.depth_truncation_mm;
+    let iterations = opts.iterations;
+    for it in 0..=iterations {
+        let t_it = Instant::now();
+        let t = Instant::now();
+        let coeffs: Vec<f32> = x[..k].iter().map(|&a| a as f32).collect();
+        let shape = model.shape(&coeffs);
+        let beta = &x[off_b..off_b + ka];
+        let (albedo, slope) = match valb {
+            Some(a) if ka > 0 => a.eval(beta),
+            _ => (vec![[0.7f32, 0.55, 0.5]; n], vec![[1.0f32; 3]; n]),
+        };
+        cost.shape_ms += t.elapsed().as_secs_f64() * 1e3;
+        let mut gx = vec![[0.0f64; 3]; n];
+        let mut ga = vec![[0.0f32; 3]; n];
+        let mut grad = vec![0.0f64; np];
+        let mut rec = LossRecord { iteration: it, ..Default::default() };
+        let (mut dep_abs, mut dep_n) = (0.0f64, 0usize);
+        for (vi, view) in views.iter().enumerate() {
+            let o = off_v + 33 * vi;
+            let pose = Pose::from_params([x[o + 27], x[o + 28], x[o + 29], x[o + 30], x[o + 31], x[o + 32]]);
+            let sh = to_sh(&x[o..o + 27]);
+            let scene =
+                Scene { positions: &shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(&albedo) };
+            let rview = View { camera: view.camera, camera_from_head: pose, sh };
+            let t = Instant::now();
+            let frame: Frame<f32> = render(&scene, &rview, &ropts)?;
+            cost.render_ms += t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            let (s, _) = (view.camera.width, view.camera.height);
+            let mut g_rgb = Image::new(s, s, 3, 0.0f32);
+            let mut g_dep = Image::new(s, s, 1, 0.0f32);
+            let (mut l_rgb, mut n_rgb, mut l_dep, mut n_dep) = (0.0f64, 0usize, 0.0f64, 0usize);
+            for y in 0..s {
+                for xx in 0..s {
+                    let tri = frame.triangle.get(xx, y, 0);
+                    if tri == NO_TRIANGLE || !face_tri[tri as usize] || view.on_frame.get(xx, y, 0) == 0 {
+                        continue;
+                    }
+                    if losses.rgb {
+                        let d = [0, 1, 2].map(|c| frame.rgb.get(xx, y, c) - view.colour.get(xx, y, c));
+                        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                        l_rgb += norm as f64;
+                        n_rgb += 1;
+                        if norm > 1e-6 {
+                            for c in 0..3 {
+                                g_rgb.set(xx, y, c, d[c] / norm);
+                            }
+                        }
+                    }
+                    let zo = view.depth.get(xx, y, 0);
+                    if zo.is_finite() && zo > 0.0 {
+                        let dz = (frame.depth.get(xx, y, 0) - zo) as f64 * 1e3;
+                        dep_abs += dz.abs();
+                        dep_n += 1;
+                        if losses.dep {
+                            n_dep += 1;
+                            if dz.abs() < tau_mm {
+                                l_dep += dz * dz;
+                                g_dep.set(xx, y, 0, (2.0 * dz * 1e3) as f32);
+                            } else {
+                                l_dep += tau_mm * tau_mm;
+                            }
+                        }
+                    }
+                }
+            }
+            let frac = 1.0 / nv as f64;
+            if n_rgb > 0 {
+                let sc = (w.rgb * frac / n_rgb as f64) as f32;
+                g_rgb.data_mut().iter_mut().for_each(|g| *g *= sc);
+                rec.rgb += w.rgb * frac * l_rgb / n_rgb as f64;
+            }
+            if n_dep > 0 {
+                let sc = (w.dep * frac / n_dep as f64) as f32;
+                g_dep.data_mut().iter_mut().for_each(|g| *g *= sc);
+                rec.dep += w.dep * frac * l_dep / n_dep as f64;
+            }
+            cost.losses_ms += t.elapsed().as_secs_f64() * 1e3;
+            // Identity.
+            if let (Some(desc), Some(target)) = (descriptor, &targets[vi]) {
+                let t = Instant::now();
+                if it % opts.id_every.max(1) == 0 || id_cache[vi].is_none() {
+                    let mut comp = view.colour.clone();
+                    for y in 0..s {
+                        for xx in 0..s {
+                            if frame.triangle.get(xx, y, 0) != NO_TRIANGLE {
+                                for c in 0..3 {
+                                    comp.set(xx, y, c, frame.rgb.get(xx, y, c));
+                                }
+                            }
+                        }
+                    }
+                    let (d, g) = desc.linear_image_distance_gradient(&comp, &view.landmarks_2d, target)?;
+                    id_cache[vi] = Some((d as f64, g));
+                    id_evals += 1;
+                }
+                if let Some((d, g)) = &id_cache[vi] {
+                    rec.id += w.id * frac * d * d;
+                    let sc = (w.id * frac * 2.0 * d) as f32;
+                    for y in 0..s {
+                        for xx in 0..s {
+                            if frame.triangle.get(xx, y, 0) != NO_TRIANGLE {
+                                for c in 0..3 {
+                                    let v = g_rgb.get(xx, y, c) + sc * g.get(xx, y, c);
+                                    g_rgb.set(xx, y, c, v);
+                                }
+                            }
+                        }
+                    }
+                }
+                cost.identity_ms += t.elapsed().as_secs_f64() * 1e3;
+            }
+            let t = Instant::now();
+            let use_rgb = losses.rgb || (losses.id && descriptor.is_some());
+            let g = backward(
+                &scene,
+                &rview,
+                &frame,
+                &ImageGrads { rgb: use_rgb.then_some(&g_rgb), depth: losses.dep.then_some(&g_dep) },
+            )?;
+            for i in 0..n {
+                for a in 0..3 {
+                    gx[i][a] += g.positions[i][a] as f64;
+                }
+            }
+            if !g.albedo_vertex.is_empty() {
+                for i in 0..n {
+                    for c in 0..3 {
+                        ga[i][c] += g.albedo_vertex[i][c];
+                    }
+                }
+            }
+            for c in 0..27 {
+                grad[o + c] += g.sh[c] as f64;
+            }
+            for c in 0..6 {
+                grad[o + 27 + c] += g.pose[c] as f64;
+            }
+            cost.backward_ms += t.elapsed().as_secs_f64() * 1e3;
+            if losses.lan {
+                let t = Instant::now();
+                let term = landmark_term(model, &shape, &pose, &view.camera, &view.landmarks_2d);
+                let sc = w.lan * frac;
+                rec.lan += sc * term.loss;
+                for (vtx, gv) in term.vertex_grads {
+                    for a in 0..3 {
+                        gx[vtx as usize][a] += sc * gv[a];
+                    }
+                }
+                for c in 0..6 {
+                    grad[o + 27 + c] += sc * term.pose_grad[c];
+                }
+                cost.landmarks_ms += t.elapsed().as_secs_f64() * 1e3;
+            }
+        }
+        let t = Instant::now();
+        if k > 0 {
+            let ga_shape = shape_pull_back(model, k, &gx);
+            grad[..k].copy_from_slice(&ga_shape);
+        }
+        if ka > 0 {
+            if let Some(a) = valb {
+                let gb = a.pull_back(&ga, &slope);
+                grad[off_b..off_b + ka].copy_from_slice(&gb[..ka]);
+            }
+        }
+        cost.pull_back_ms += t.elapsed().as_secs_f64() * 1e3;
+        if losses.reg {
+            let (ws, wa) = (w.reg * w.shape, w.reg * w.albedo);
+            for q in 0..k {
+                rec.reg += ws * x[q] * x[q];
+                grad[q] += 2.0 * ws * x[q];
+            }
+            for q in 0..ka {
+                let b = x[off_b + q];
+                rec.reg += wa * b * b;
+                grad[off_b + q] += 2.0 * wa * b;
+            }
+        }
+        rec.total = rec.rgb + rec.dep + rec.id + rec.lan + rec.reg;
+        rec.depth_mae_mm = if dep_n > 0 { dep_abs / dep_n as f64 } else { f64::NAN };
+        if !rec.total.is_finite() || grad.iter().any(|g| !g.is_finite()) {
+            return Err(FitError::Diverged {
+                step: "optimisation",
+                detail: format!("non-finite loss or gradient at iteration {it} (loss {})", rec.total),
+            });
+        }
+        progress(it, &rec);
+        curve.push(rec);
+        cost.total_ms += t_it.elapsed().as_secs_f64() * 1e3;
+        if it == iterations {
+            break;
+        }
+        let lr = scheduled_lr(opts.learning_rate, opts.lr_decay, opts.lr_decay_every, it);
+        adam.step(&mut x, &grad, lr, &scale);
+    }
+    let iters = (iterations + 1) as f64;
+    for c in [
+        &mut cost.shape_ms,
+        &mut cost.render_ms,
+        &mut cost.losses_ms,
+        &mut cost.identity_ms,
+        &mut cost.backward_ms,
+        &mut cost.landmarks_ms,
+        &mut cost.pull_back_ms,
+        &mut cost.total_ms,
+    ] {
+        *c /= iters;
+    }
+    let state = FitState {
+        shape: x[..k].to_vec(),
+        albedo: {
+            let mut a = init.albedo.clone();
+            a[..ka].copy_from_slice(&x[off_b..off_b + ka]);
+            a
+        },
+        sh: (0..nv).map(|v| x[off_v + 33 * v..off_v + 33 * v + 27].to_vec()).collect(),
+        poses: (0..nv)
+            .map(|v| {
+                let o = off_v + 33 * v + 27;
+                Pose::from_params([x[o], x[o + 1], x[o + 2], x[o + 3], x[o + 4], x[o + 5]])
+            })
+            .collect(),
+    };
+    Ok(Optimized { state, curve, cost, identity_evaluations: id_evals })
+}

@@ -1,0 +1,296 @@
+//! `hifihead build`: the main job, from an RGB-D capture to an avatar folder.
+//!
+//! 1. **load** — the capture (any layout of DESIGN §6), the morphable model, the dlib
+//!    detector, landmark predictor and (for the identity loss) face descriptor.
+//! 2. **select** — frame selection (`hifihead_capture::select`): four views (front,
+//!    left, right, up), depth clipped and bilateral-filtered.
+//! 3. **fit** — `hifihead_fit::fit`: initial fit, multi-view optimisation through the
+//!    differentiable renderer, refinement past the model on the depth.
+//! 4. **texture** — for now the model's albedo at the fitted coefficients (the
+//!    reflectance stage of paper §6 is not built yet; the report says so).
+//! 5. **export** — `avatar.obj` + `albedo.png`, `avatar.glb`, `preview.png`,
+//!    `landmarks3d.json` (68 points in the mesh's frame, for `hifihead eval`),
+//!    `params.json` (coefficients, per-view pose and light), `report.json` (DESIGN §7)
+//!    and, unless turned off, `debug/` (selection contact sheet, per-view overlay
+//!    and depth residual, loss curves).
+//!
+//! OUT follows the output rule of [`crate::output`].
+
+use std::path::Path;
+use std::time::Instant;
+
+use hifihead_assets::{AssetStore, DlibModel};
+use hifihead_capture::select::{select_frames, sheet, FaceModels, SelectOptions};
+use hifihead_capture::{open_capture, OpenOptions};
+use hifihead_face::descriptor::FaceDescriptor;
+use hifihead_face::detect::FaceDetector;
+use hifihead_face::shape::ShapePredictor;
+use hifihead_fit::{FitOptions, FitResult};
+use hifihead_morph::MorphableModel;
+use serde_json::json;
+
+use crate::avatar::{write_avatar, write_json};
+use crate::output::OutputDir;
+use crate::{PipelineError, Result};
+
+/// What `build` needs.
+#[derive(Clone, Debug)]
+pub struct BuildInputs<'a> {
+    pub store: &'a AssetStore,
+    pub model_path: &'a Path,
+    pub capture: &'a Path,
+    pub out: &'a Path,
+    pub force: bool,
+    /// Colour intrinsics fx, fy, cx, cy for layouts without them.
+    pub intrinsics: Option<[f64; 4]>,
+    pub fit: FitOptions,
+    /// Use at most this many of the selected views (front first; paper §8.2 "single view").
+    pub views: Option<usize>,
+    /// Write `OUT/debug/`.
+    pub debug: bool,
+}
+
+impl<'a> BuildInputs<'a> {
+    pub fn new(store: &'a AssetStore, model_path: &'a Path, capture: &'a Path, out: &'a Path) -> Self {
+        BuildInputs {
+            store,
+            model_path,
+            capture,
+            out,
+            force: false,
+            intrinsics: None,
+            fit: FitOptions::default(),
+            views: None,
+            debug: true,
+        }
+    }
+}
+
+/// The outcome: the JSON of `report.json`, a summary for people, and the fit.
+#[derive(Debug)]
+pub struct BuildReport {
+    pub json: serde_json::Value,
+    pub text: String,
+    pub fit: FitResult,
+}
+
+/// The dlib networks of face analysis, loaded once.
+pub struct FaceNetworks {
+    pub detector: FaceDetector,
+    pub predictor: ShapePredictor,
+    pub descriptor: Option<FaceDescriptor>,
+}
+
+impl std::fmt::Debug for FaceNetworks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FaceNetworks").field("descriptor", &self.descriptor.is_some()).finish()
+    }
+}
+
+impl FaceNetworks {
+    /// Loads the detector and the 68-point predictor, and the descriptor when asked.
+    pub fn open(store: &AssetStore, descriptor: bool) -> Result<Self> {
+        let detector = FaceDetector::open(store.dlib_model(DlibModel::FaceDetector)?)?;
+        let predictor = ShapePredictor::open(store.dlib_model(DlibModel::Landmarks68)?)?;
+        let descriptor =
+            if descriptor { Some(FaceDescriptor::load(store.dlib_model(DlibModel::FaceRecognition)?)?) } else { None };
+        Ok(FaceNetworks { detector, predictor, descriptor })
+    }
+
+    pub fn face_models(&self) -> FaceModels<'_> {
+        FaceModels { detector: &self.detector, predictor: &self.predictor }
+    }
+}
+
+/// Runs `build` into `inputs.out`; `progress(message)` is told about each step.
+pub fn run_build(inputs: &BuildInputs, mut progress: impl FnMut(&str)) -> Result<BuildReport> {
+    let t_all = Instant::now();
+    let out = OutputDir::begin(inputs.out, inputs.force)?;
+    let dir = out.path().to_path_buf();
+    let mut report = run_into(inputs, &dir, t_all, &mut progress)?;
+    report.text = report.text.replace(&dir.display().to_string(), &inputs.out.display().to_string());
+    out.commit()?;
+    Ok(report)
+}
+
+fn secs(t: Instant) -> f64 {
+    (t.elapsed().as_secs_f64() * 1000.0).round() / 1000.0
+}
+
+fn run_into(inputs: &BuildInputs, dir: &Path, t_all: Instant, progress: &mut dyn FnMut(&str)) -> Result<BuildReport> {
+    let mut warnings: Vec<String> = Vec::new();
+    // 1. load
+    let t = Instant::now();
+    progress("loading the capture, the model and the face networks");
+    let capture = open_capture(inputs.capture, &OpenOptions { intrinsics: inputs.intrinsics, ..Default::default() })
+        .map_err(|source| PipelineError::CaptureInput { path: inputs.capture.to_path_buf(), source })?;
+    let model = MorphableModel::load(inputs.model_path)?;
+    let nets = FaceNetworks::open(inputs.store, inputs.fit.losses.id)?;
+    let t_load = secs(t);
+
+    // 2. select
+    let t = Instant::now();
+    progress(&format!("selecting views from {} frames", capture.len()));
+    let sel_opts = SelectOptions { thumbnail_width: inputs.debug.then_some(96), ..Default::default() };
+    let selection = select_frames(&capture, &capture.intrinsics, &nets.face_models(), &model, &sel_opts)?;
+    let t_select = secs(t);
+    warnings.extend(selection.warnings.iter().cloned());
+    let mut views = selection.views.clone();
+    if let Some(n) = inputs.views {
+        if n == 0 {
+            return Err(PipelineError::Options("--views must be at least 1".into()));
+        }
+        views.truncate(n);
+    }
+
+    // 3. fit
+    let t = Instant::now();
+    progress(&format!("fitting {} view(s): {} iterations", views.len(), inputs.fit.iterations));
+    let fit = hifihead_fit::fit(&model, &views, &capture.intrinsics, nets.descriptor.as_ref(), &inputs.fit, |it, rec| {
+        if it % 25 == 0 {
+            tracing::info!("optimise: iteration {it}: loss {:.4} (depth MAE {:.2} mm)", rec.total, rec.depth_mae_mm);
+        }
+    })?;
+    let t_fit = secs(t);
+    warnings.extend(fit.warnings.iter().cloned());
+
+    // 4. texture: the model's albedo at the fitted coefficients.
+    let t = Instant::now();
+    let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
+    let albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
+    warnings.push(
+        "reflectance (paper §6) is not built yet: albedo.png is the model's albedo basis at the fitted coefficients".into(),
+    );
+    warnings.push("the head rig (paper §7: completion, eyes, teeth, hair, blendshapes) is not built yet".into());
+    let t_texture = secs(t);
+
+    // 5. export
+    let t = Instant::now();
+    progress("writing the avatar");
+    let mesh = model.to_trimesh(&fit.vertices);
+    write_avatar(dir, &mesh, albedo.as_ref())?;
+    write_json(&dir.join("landmarks3d.json"), &json!(fit.landmarks_3d), "export")?;
+    let params = json!({
+        "model": model.name,
+        "model_cache_key": model.metadata.get("cache_key"),
+        "shape_coefficients": fit.shape_coefficients,
+        "albedo_coefficients": fit.albedo_coefficients,
+        "views": fit.views,
+        "frame": "head frame of DESIGN §3 (metres, +Y up, +Z out of the face); camera_from_head maps it to each view's colour camera (OpenCV)",
+    });
+    write_json(&dir.join("params.json"), &params, "export")?;
+    if inputs.debug {
+        write_debug(dir, &model, &selection, &fit)?;
+    }
+    let t_export = secs(t);
+
+    let selected: Vec<serde_json::Value> = views
+        .iter()
+        .map(|v| {
+            json!({"frame": v.frame, "group": v.group.name(), "yaw_deg": v.head_pose.yaw_deg,
+                   "pitch_deg": v.head_pose.pitch_deg, "blur": v.blur, "inliers": v.inliers})
+        })
+        .collect();
+    let st = &selection.timings;
+    let report = json!({
+        "capture": inputs.capture,
+        "model": {"name": model.name, "path": inputs.model_path, "cache_key": model.metadata.get("cache_key")},
+        "timings_s": {
+            "load": t_load,
+            "landmarks": st.landmarks + st.decode,
+            "select": (t_select - st.landmarks - st.decode).max(0.0),
+            "initial_fit": fit.timings.initial_fit + fit.timings.views,
+            "optimize": fit.timings.optimize,
+            "refine": fit.timings.refine,
+            "texture": t_texture,
+            "rig": 0.0,
+            "export": t_export,
+            "total": secs(t_all),
+        },
+        "selected_frames": selected,
+        "selection": selection.report(),
+        "fit": {
+            "options": fit.options,
+            "views": fit.views.len(),
+            "initial_landmark_rms_mm": fit.initial_landmark_rms_mm,
+            "initial_landmark_pairs": fit.initial_landmark_pairs,
+            "refine": fit.refine,
+            "identity_evaluations": fit.identity_evaluations,
+            "cost_per_iteration_ms": fit.cost_per_iteration,
+            "timings_s": fit.timings,
+        },
+        "optimize": {
+            "iterations": fit.curve.len().saturating_sub(1),
+            "loss_initial": fit.loss_initial(),
+            "loss_final": fit.loss_final(),
+            "terms_initial": fit.curve.first(),
+            "terms_final": fit.curve.last(),
+        },
+        "outputs": ["avatar.obj", "avatar.glb", "albedo.png", "preview.png", "landmarks3d.json", "params.json"],
+        "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)", "rig (paper §7)"],
+        "warnings": warnings,
+    });
+    write_json(&dir.join("report.json"), &report, "report")?;
+    let last = fit.curve.last().copied().unwrap_or_default();
+    let first = fit.curve.first().copied().unwrap_or_default();
+    let refine_text = match &fit.refine {
+        Some(r) => format!(
+            "refine:  {} face vertices moved (rms {:.2} mm, max {:.2} mm); depth residual (median) {} -> {} mm\n",
+            r.free_vertices,
+            r.displacement_rms_mm,
+            r.displacement_max_mm,
+            fmt_list(&r.residual_before_mm),
+            fmt_list(&r.residual_after_mm)
+        ),
+        None => "refine:  off\n".into(),
+    };
+    let mut text = format!(
+        "build written to {dir}\n\
+         select:  {} of {} frames: {}\n\
+         fit:     losses {}, {} iterations, loss {:.4} -> {:.4}, depth MAE {:.2} -> {:.2} mm ({:.1} ms/iteration)\n\
+         {refine_text}\
+         export:  avatar.glb, avatar.obj, albedo.png, preview.png, landmarks3d.json, params.json{}\n\
+         total {:.1} s (load {:.1}, select {:.1}, fit {:.1}); details in report.json",
+        views.len(),
+        capture.len(),
+        views.iter().map(|v| format!("{} {}", v.group.name(), v.frame)).collect::<Vec<_>>().join(", "),
+        fit.options.losses.names(),
+        fit.curve.len().saturating_sub(1),
+        first.total,
+        last.total,
+        first.depth_mae_mm,
+        last.depth_mae_mm,
+        fit.cost_per_iteration.total_ms,
+        if inputs.debug { ", debug/" } else { "" },
+        t_all.elapsed().as_secs_f64(),
+        t_load,
+        t_select,
+        t_fit,
+        dir = dir.display(),
+    );
+    for w in &warnings {
+        text.push_str(&format!("\nwarning: {w}"));
+    }
+    Ok(BuildReport { json: report, text, fit })
+}
+
+fn fmt_list(v: &[f64]) -> String {
+    v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join("/")
+}
+
+fn write_debug(dir: &Path, model: &MorphableModel, selection: &hifihead_capture::select::Selection, fit: &FitResult) -> Result<()> {
+    let dbg = dir.join("debug");
+    std::fs::create_dir_all(&dbg).map_err(|e| PipelineError::io("debug", &dbg, e))?;
+    if let Some(img) = sheet::contact_sheet(selection) {
+        hifihead_core::io::write_u8(dbg.join("select_sheet.png"), &img).map_err(PipelineError::write("debug"))?;
+    }
+    for (v, vf) in fit.fit_views.iter().zip(&fit.views) {
+        let panel = hifihead_fit::debug::view_panel(model, &fit.vertices, &fit.vertex_albedo, v, &vf.camera_from_head, &vf.sh)?;
+        hifihead_core::io::write_u8(dbg.join(format!("view_{}.png", v.group.name())), &panel)
+            .map_err(PipelineError::write("debug"))?;
+    }
+    let plot = hifihead_fit::debug::loss_plot(&fit.curve);
+    hifihead_core::io::write_u8(dbg.join("loss_curves.png"), &plot).map_err(PipelineError::write("debug"))?;
+    write_json(&dbg.join("loss_curves.json"), &serde_json::to_value(&fit.curve)?, "debug")?;
+    Ok(())
+}
