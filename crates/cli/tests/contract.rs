@@ -229,17 +229,38 @@ fn synth_mesh_that_cannot_be_oriented_exits_2_with_the_flags() {
 
 #[test]
 fn unbuilt_stages_exit_1_and_say_so() {
-    let dir = tempfile::tempdir().unwrap();
-    let cap = dir.path().to_str().unwrap();
-    let out = dir.path().join("out");
     // When one of these stages lands, its line moves to a test of what it does.
-    for args in [&["--json", "bench"][..], &["--json", "build", cap, "-o", out.to_str().unwrap()]] {
+    for args in [&["--json", "bench"][..]] {
         let o = hifihead(args);
         assert_eq!(code(&o), 1, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
         let doc = json(&o);
         assert_eq!(doc["exit_code"], 1);
         assert!(doc["error"].as_str().unwrap().contains("not implemented yet"), "{doc}");
     }
+}
+
+#[test]
+fn build_refuses_bad_input_with_exit_2() {
+    // An empty folder is no capture; bad options are refused before any work starts.
+    let dir = tempfile::tempdir().unwrap();
+    let cap = dir.path().join("empty");
+    std::fs::create_dir(&cap).unwrap();
+    let cap = cap.to_str().unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    for (args, says) in [
+        (vec!["--json", "build", cap, "-o", out], "cannot read capture"),
+        (vec!["--json", "build", cap, "-o", out, "--losses", "reg"], "no data term"),
+        (vec!["--json", "build", cap, "-o", out, "--losses", "rgb,bogus"], "unknown loss"),
+        (vec!["--json", "build", cap, "-o", out, "--refine", "x"], "--refine"),
+        (vec!["--json", "build", cap, "-o", out, "--views", "0"], "--views"),
+    ] {
+        let o = hifihead(&args);
+        assert_eq!(code(&o), 2, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let msg = json(&o)["error"].as_str().unwrap().to_string();
+        assert!(msg.contains(says), "{args:?}: {msg}");
+    }
+    assert!(!std::path::Path::new(out).exists(), "nothing is written for bad input");
 }
 
 #[test]

@@ -202,6 +202,9 @@ pub struct FitOptions {
     pub refine_rounds: usize,
     /// Refinement: residuals beyond this are outliers (mm).
     pub refine_max_residual_mm: f64,
+    /// Refinement: move every vertex outside the model's `back_head` region (ears,
+    /// sides, neck), not only the `face` region.
+    pub refine_whole_front: bool,
 }
 
 impl Default for FitOptions {
@@ -219,9 +222,10 @@ impl Default for FitOptions {
             id_every: 5,
             shape_components: None,
             initial_landmark_noise_mm: 3.0,
-            refine_smoothness: 4.0,
-            refine_rounds: 3,
-            refine_max_residual_mm: 6.0,
+            refine_smoothness: 0.5,
+            refine_rounds: 4,
+            refine_max_residual_mm: 10.0,
+            refine_whole_front: false,
         }
     }
 }

@@ -33,6 +33,8 @@ pub struct RefineOptions {
     pub max_residual_mm: f64,
     /// Rigid ICP iterations per view per round.
     pub icp_iterations: usize,
+    /// Free vertices: all but the model's `back_head` region (else the `face` region).
+    pub whole_front: bool,
 }
 
 /// What the refinement did.
@@ -173,7 +175,11 @@ pub fn refine_depth(
         Some(m) if m.weights.len() == n => m.weights.clone(),
         _ => vec![1.0; n],
     };
-    let free: Vec<bool> = face_w.iter().map(|&w| w > 0.5).collect();
+    let back: Option<&Vec<f32>> = model.regions.get("back_head").map(|m| &m.weights).filter(|w| w.len() == n);
+    let free: Vec<bool> = match (opts.whole_front, back) {
+        (true, Some(b)) => b.iter().map(|&w| w < 0.5).collect(),
+        _ => face_w.iter().map(|&w| w > 0.5).collect(),
+    };
     let normals = hifihead_core::mesh::vertex_normals(base, &model.topology.triangles);
     let adj = edges(&model.topology.triangles, n);
     let mut poses = poses.to_vec();

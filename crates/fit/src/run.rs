@@ -196,6 +196,7 @@ pub fn fit(
                     smoothness: opts.refine_smoothness,
                     max_residual_mm: opts.refine_max_residual_mm,
                     icp_iterations: 4,
+                    whole_front: opts.refine_whole_front,
                 },
             )?;
             (r.vertices, r.poses, Some(r.report))

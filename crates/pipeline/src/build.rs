@@ -107,7 +107,7 @@ pub fn run_build(inputs: &BuildInputs, mut progress: impl FnMut(&str)) -> Result
     let t_all = Instant::now();
     let out = OutputDir::begin(inputs.out, inputs.force)?;
     let dir = out.path().to_path_buf();
-    let mut report = run_into(inputs, &dir, t_all, &mut progress)?;
+    let mut report = build_into(inputs, &dir, t_all, &mut progress)?;
     report.text = report.text.replace(&dir.display().to_string(), &inputs.out.display().to_string());
     out.commit()?;
     Ok(report)
@@ -117,7 +117,9 @@ fn secs(t: Instant) -> f64 {
     (t.elapsed().as_secs_f64() * 1000.0).round() / 1000.0
 }
 
-fn run_into(inputs: &BuildInputs, dir: &Path, t_all: Instant, progress: &mut dyn FnMut(&str)) -> Result<BuildReport> {
+/// The job into an existing folder `dir` (no output rule: [`run_build`] and the demo
+/// call it on their temporary folder); `t_all` is when the job started.
+pub fn build_into(inputs: &BuildInputs, dir: &Path, t_all: Instant, progress: &mut dyn FnMut(&str)) -> Result<BuildReport> {
     let mut warnings: Vec<String> = Vec::new();
     // 1. load
     let t = Instant::now();

@@ -7,17 +7,20 @@
 //!    degrades, 68-point ERT landmarks seeded from the previous frame) over every
 //!    frame, head pose by EPnP against the 3D template; compared with the projected
 //!    ground-truth landmarks and poses.
-//! 3. **baseline avatar** — the model's mean head with the mean albedo, exported as
-//!    `OUT/avatar.glb` / `OUT/avatar.obj` + `OUT/albedo.png` and rendered to
-//!    `OUT/preview.png`.
-//! 4. **eval** — the evaluation of `hifihead eval OUT --gt OUT/capture`
-//!    (`hifihead_eval::evaluate`): NoW-style geometry error of that baseline against
-//!    the ground truth, albedo PSNR over the face, `OUT/eval_heatmap.png`.
+//! 3. **build** — the main job on that capture (`crate::build::build_into`, what
+//!    `hifihead build OUT/capture -o OUT` does): selection, fit, refinement, the
+//!    avatar (`OUT/avatar.glb`, `OUT/avatar.obj` + `albedo.png`, `preview.png`,
+//!    `landmarks3d.json`, `params.json`, `debug/`).
+//! 4. **baseline** — the model's mean head with the mean albedo in `OUT/baseline/`:
+//!    what the fit must beat.
+//! 5. **eval** — the evaluation of `hifihead eval OUT --gt OUT/capture`
+//!    (`hifihead_eval::evaluate`) of the fitted head and of the baseline: NoW-style
+//!    geometry error, albedo PSNR over the face, heat-maps.
 //!
 //! OUT follows the output rule of [`crate::output`] (existing OUT needs `force`) and
 //! is written under a temporary name, renamed when complete. Everything goes to
-//! `OUT/report.json`. The stages not built yet (selection,
-//! fitting, reflectance, rig) are listed under `"not_implemented"`.
+//! `OUT/report.json`. The stages not built yet (reflectance, rig) are listed under
+//! `"not_implemented"`.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -113,28 +116,40 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     let landmarks = track_capture(inputs.store, &capture_dir, &truth.frames)?;
     tick("landmarks", t);
 
-    // 3. baseline avatar: the mean head
+    // 3. the main job on the capture: `hifihead build OUT/capture -o OUT`.
     let t = Instant::now();
-    let mean: Vec<[f32; 3]> = model.mean.to_vec();
-    let mesh = model.to_trimesh(&mean);
-    let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
-    crate::avatar::write_avatar(dir, &mesh, albedo.as_ref())?;
-    tick("export", t);
+    let build_inputs = crate::build::BuildInputs::new(inputs.store, inputs.model_path, &capture_dir, dir);
+    let built = crate::build::build_into(&build_inputs, dir, Instant::now(), &mut |msg| {
+        tracing::info!("demo: build: {msg}")
+    })?;
+    tick("build", t);
 
-    // 4. eval of the baseline
+    // 4. the baseline: the model's mean head, written to OUT/baseline/.
     let t = Instant::now();
-    // The evaluation of `hifihead eval OUT --gt OUT/capture`, with its defaults.
-    // (its heat-map: eval_heatmap.png in the result folder).
+    let baseline_dir = dir.join("baseline");
+    std::fs::create_dir_all(&baseline_dir).map_err(|e| crate::PipelineError::io("baseline", &baseline_dir, e))?;
+    let mean: Vec<[f32; 3]> = model.mean.to_vec();
+    let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
+    crate::avatar::write_avatar(&baseline_dir, &model.to_trimesh(&mean), albedo.as_ref())?;
+    tick("baseline", t);
+
+    // 5. eval of both, the evaluation of `hifihead eval OUT --gt OUT/capture`
+    // (heat-maps: OUT/eval_heatmap.png, OUT/baseline/eval_heatmap.png).
+    let t = Instant::now();
     let evaluation = hifihead_eval::evaluate(&hifihead_eval::EvalRequest::new(dir, &capture_dir))?;
     let mut eval_json = evaluation.json.clone();
-    // Paths in report.json are relative to OUT.
     eval_json["heatmap"] = json!("eval_heatmap.png");
+    let base_eval = hifihead_eval::evaluate(&hifihead_eval::EvalRequest::new(&baseline_dir, &capture_dir))?;
+    let mut base_json = base_eval.json.clone();
+    base_json["heatmap"] = json!("baseline/eval_heatmap.png");
     tick("eval", t);
     timings.insert("total".into(), json!((t_all.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
 
-    let not_implemented = ["select", "initial_fit", "optimize", "texture", "rig"];
+    let not_implemented = ["texture", "rig"];
+    let mut warnings = built.json["warnings"].as_array().cloned().unwrap_or_default();
+    warnings.push(json!("the capture is synthetic (DESIGN §8): its shading is the fitter's own image model, so these errors flatter the fit (issue 15)"));
     let report = json!({
-        "demo": "hifihead foundations on a synthetic capture",
+        "demo": "hifihead build on a synthetic capture, evaluated against its ground truth",
         "timings_s": timings,
         "synth": {
             "capture": "capture",
@@ -146,28 +161,34 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
             "notes": synth.notes,
         },
         "landmarks": landmarks,
+        "build": built.json,
+        "eval": eval_json,
         "baseline": {
-            "what": "the default model's mean head with the mean albedo (no fitting yet)",
-            "avatar": ["avatar.glb", "avatar.obj", "albedo.png"],
-            "preview": "preview.png",
-            "eval": eval_json,
+            "what": "the default model's mean head with the mean albedo (what the fit must beat)",
+            "avatar": ["baseline/avatar.glb", "baseline/avatar.obj", "baseline/albedo.png"],
+            "preview": "baseline/preview.png",
+            "eval": base_json,
         },
         "not_implemented": not_implemented,
-        "warnings": [format!("the avatar is the model's mean head: the stages {} are not implemented yet", not_implemented.join(", "))],
+        "warnings": warnings,
     });
     crate::avatar::write_json(&dir.join("report.json"), &report, "report")?;
 
     let r = &evaluation.geometry.report;
+    let rb = &base_eval.geometry.report;
     let albedo_text = match evaluation.albedo_psnr_db {
         Some(p) => format!("albedo PSNR {p:.2} dB"),
         None => "albedo not compared".to_string(),
     };
+    let fit = &built.fit;
     let text = format!(
         "demo written to {dir}\n\
          synth:     {} frames of a synthetic subject ({} blink, {} mouth-open, {} blurred) -> capture/ (contact sheet capture/preview.png)\n\
          landmarks: face in {}/{} frames, {} detector runs, mean error {:.2} px (inner points {:.2} px), pose error yaw {:.1}° pitch {:.1}°, {:.1} ms/frame\n\
-         baseline:  mean head -> avatar.glb, avatar.obj, albedo.png, preview.png; vs ground truth: mean {:.2} mm, median {:.2} mm, {} (eval_heatmap.png)\n\
-         not implemented yet: {} (the avatar is the model's mean head until they exist)\n\
+         build:     {} views ({}), {} iterations, refined -> avatar.glb, avatar.obj, albedo.png, preview.png, debug/\n\
+         eval:      fitted head vs ground truth: mean {:.2} mm, median {:.2} mm, {} (eval_heatmap.png)\n\
+         baseline:  the model's mean head: mean {:.2} mm (baseline/)\n\
+         not implemented yet: {} (albedo.png is the model's albedo at the fitted coefficients; no rig)\n\
          total {:.1} s; details in report.json",
         synth.frames,
         synth.blink_frames,
@@ -181,9 +202,13 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         landmarks.yaw_error_deg,
         landmarks.pitch_error_deg,
         landmarks.seconds_per_frame * 1000.0,
+        fit.views.len(),
+        fit.views.iter().map(|v| v.group.name()).collect::<Vec<_>>().join(", "),
+        fit.curve.len().saturating_sub(1),
         r.mean_mm,
         r.median_mm,
         albedo_text,
+        rb.mean_mm,
         not_implemented.join(", "),
         t_all.elapsed().as_secs_f64(),
         dir = dir.display(),

@@ -20,7 +20,7 @@ fn demo_runs_end_to_end_and_reports_measurements() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("demo");
     let mut inputs = hifihead_pipeline::demo::DemoInputs::new(&store, &model, &out);
-    inputs.frames = 6;
+    inputs.frames = 40;
     let report = hifihead_pipeline::demo::run_demo(&inputs).expect("demo");
     for f in [
         "report.json",
@@ -34,24 +34,30 @@ fn demo_runs_end_to_end_and_reports_measurements() {
         assert!(out.join(f).is_file(), "missing {f}");
     }
     let j = &report.json;
-    assert_eq!(j["synth"]["frames"], 6);
-    // The synthetic face is found in most frames and the landmarks land on it. Six
-    // frames sweep the whole head turn (±40° yaw between frames), so this is a
-    // gross-failure bound (a box on the wrong place is off by > 100 px on a face
-    // ~120 px wide); the 250-frame demo measures ~14 px, reported in report.json.
+    assert_eq!(j["synth"]["frames"], 40);
+    // The synthetic face is found in most frames and the landmarks land on it. Forty
+    // frames sweep the whole head turn quickly, so this is a gross-failure bound (a
+    // box on the wrong place is off by > 100 px on a face ~120 px wide); the 250-frame
+    // demo measures ~14 px, reported in report.json.
     let lm = &j["landmarks"];
-    assert!(lm["frames_with_face"].as_u64().unwrap_or(0) >= 4, "{lm}");
+    assert!(lm["frames_with_face"].as_u64().unwrap_or(0) >= 30, "{lm}");
     assert!(lm["inner_mean_error_px"].as_f64().unwrap_or(f64::MAX) < 45.0, "{lm}");
     // The mean head is a few millimetres from a random subject: neither 0 nor absurd.
-    let mean_mm = j["baseline"]["eval"]["geometry"]["mean_mm"].as_f64().unwrap_or(f64::NAN);
-    assert!(mean_mm > 0.3 && mean_mm < 10.0, "baseline error {mean_mm} mm");
-    // The same evaluation as `hifihead eval`: the mean albedo against the subject's,
+    let base_mm = j["baseline"]["eval"]["geometry"]["mean_mm"].as_f64().unwrap_or(f64::NAN);
+    assert!(base_mm > 0.3 && base_mm < 10.0, "baseline error {base_mm} mm");
+    // The fitted head beats it (40 frames still give front and side views).
+    let mean_mm = j["eval"]["geometry"]["mean_mm"].as_f64().unwrap_or(f64::NAN);
+    assert!(mean_mm < 0.6 * base_mm, "fitted {mean_mm} mm vs baseline {base_mm} mm");
+    assert!(out.join("baseline/avatar.obj").is_file() && out.join("landmarks3d.json").is_file());
+    assert!(out.join("debug/view_front.png").is_file());
+    // The same evaluation as `hifihead eval`: the fitted albedo against the subject's,
     // one UV layout, so a PSNR that is neither identical (> 100 dB) nor noise.
-    let eval = &j["baseline"]["eval"];
+    let eval = &j["eval"];
     let psnr = eval["albedo"]["psnr_db"].as_f64().unwrap_or(f64::NAN);
     assert!(psnr > 12.0 && psnr < 100.0, "albedo PSNR {psnr}: {eval}");
     assert_eq!(eval["heatmap"], "eval_heatmap.png");
     assert!(eval["geometry"]["regions"]["nose"].as_f64().is_some_and(|v| v > 0.0), "{eval}");
+    assert!(j["build"]["optimize"]["loss_final"].as_f64() < j["build"]["optimize"]["loss_initial"].as_f64());
     // The output rule: OUT now exists, so a second run needs force.
     let again = hifihead_pipeline::demo::run_demo(&inputs).expect_err("existing OUT without force");
     assert!(again.is_usage(), "{again}");
