@@ -230,13 +230,12 @@ fn synth_mesh_that_cannot_be_oriented_exits_2_with_the_flags() {
 #[test]
 fn unbuilt_stages_exit_1_and_say_so() {
     // When one of these stages lands, its line moves to a test of what it does.
-    for args in [&["--json", "bench"][..]] {
-        let o = hifihead(args);
-        assert_eq!(code(&o), 1, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
-        let doc = json(&o);
-        assert_eq!(doc["exit_code"], 1);
-        assert!(doc["error"].as_str().unwrap().contains("not implemented yet"), "{doc}");
-    }
+    let args = ["--json", "bench"];
+    let o = hifihead(&args);
+    assert_eq!(code(&o), 1, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    let doc = json(&o);
+    assert_eq!(doc["exit_code"], 1);
+    assert!(doc["error"].as_str().unwrap().contains("not implemented yet"), "{doc}");
 }
 
 #[test]

@@ -109,7 +109,8 @@ pub fn initial_fit(
                     let rows = model.shape.vertex_rows(sp.vertices[j] as usize);
                     for a in 0..3 {
                         for c in 0..k {
-                            bl[a * k + c] += wj * rows[a * model.shape_components() + c] as f64 * model.shape.sigma[c] as f64;
+                            bl[a * k + c] +=
+                                wj * rows[a * model.shape_components() + c] as f64 * model.shape.sigma[c] as f64;
                         }
                     }
                 }
@@ -149,7 +150,10 @@ pub fn initial_fit(
             ata[(c, c)] += 1.0;
         }
         let Some(chol) = ata.cholesky() else {
-            return Err(FitError::Diverged { step: "initial fit", detail: "the ridge system is not positive definite".into() });
+            return Err(FitError::Diverged {
+                step: "initial fit",
+                detail: "the ridge system is not positive definite".into(),
+            });
         };
         let sol = chol.solve(&atb);
         if sol.iter().any(|v| !v.is_finite()) {

@@ -126,7 +126,11 @@ mod tests {
             let fa = landmark_term(&model, &shape, &Pose::from_params(a), &camera, &target).loss;
             let fb = landmark_term(&model, &shape, &Pose::from_params(b), &camera, &target).loss;
             let fd = (fa - fb) / (2.0 * h);
-            assert!((fd - term.pose_grad[i]).abs() < 1e-3 * fd.abs().max(1.0), "pose {i}: fd {fd} vs {}", term.pose_grad[i]);
+            assert!(
+                (fd - term.pose_grad[i]).abs() < 1e-3 * fd.abs().max(1.0),
+                "pose {i}: fd {fd} vs {}",
+                term.pose_grad[i]
+            );
         }
         // One vertex coordinate.
         let v = term.vertex_grads[0].0;

@@ -102,7 +102,8 @@ impl Losses {
     /// The comma-separated names of the terms that are on.
     pub fn names(&self) -> String {
         let mut v = Vec::new();
-        for (on, name) in [(self.rgb, "rgb"), (self.dep, "dep"), (self.id, "id"), (self.lan, "lan"), (self.reg, "reg")] {
+        for (on, name) in [(self.rgb, "rgb"), (self.dep, "dep"), (self.id, "id"), (self.lan, "lan"), (self.reg, "reg")]
+        {
             if on {
                 v.push(name);
             }

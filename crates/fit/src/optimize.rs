@@ -164,10 +164,13 @@ impl VertexAlbedo {
                 }
                 acc
             })
-            .reduce(|| vec![0.0; k], |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            })
+            .reduce(
+                || vec![0.0; k],
+                |mut a, b| {
+                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                    a
+                },
+            )
     }
 }
 
@@ -196,10 +199,13 @@ pub fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]]) -> Vec<
             }
             acc
         })
-        .reduce(|| vec![0.0; k], |mut a, b| {
-            a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-            a
-        });
+        .reduce(
+            || vec![0.0; k],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        );
     for (q, o) in out.iter_mut().enumerate() {
         *o *= model.shape.sigma[q] as f64;
     }
@@ -356,7 +362,8 @@ pub fn initial_albedo(
     let mut sum = vec![[0.0f64; 3]; n];
     let mut wsum = vec![0.0f64; n];
     for (vi, view) in views.iter().enumerate() {
-        let scene = Scene { positions: shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(&albedo) };
+        let scene =
+            Scene { positions: shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(&albedo) };
         let v = View { camera: view.camera, camera_from_head: poses[vi], sh: to_sh(&sh[vi]) };
         let f = render(&scene, &v, &RenderOptions::default())?;
         for i in 0..n {

@@ -60,7 +60,12 @@ pub struct Refined {
     pub report: RefineReport,
 }
 
-fn render_geometry(model: &MorphableModel, v: &[[f32; 3]], camera: &Camera, pose: &Pose) -> Result<hifihead_render::Frame<f32>> {
+fn render_geometry(
+    model: &MorphableModel,
+    v: &[[f32; 3]],
+    camera: &Camera,
+    pose: &Pose,
+) -> Result<hifihead_render::Frame<f32>> {
     let scene = Scene { positions: v, triangles: &model.topology.triangles, albedo: Albedo::Uniform([1.0; 3]) };
     let view = View { camera: *camera, camera_from_head: *pose, sh: [0.0; 27] };
     let opts = RenderOptions { outputs: Outputs { normal: true, ..Default::default() }, ..Default::default() };
@@ -69,7 +74,11 @@ fn render_geometry(model: &MorphableModel, v: &[[f32; 3]], camera: &Camera, pose
 
 /// Point-to-plane residuals (observed − model, metres) of the face pixels of a view,
 /// with the camera-frame model point and normal: projective association.
-fn pixel_pairs(frame: &hifihead_render::Frame<f32>, view: &FitView, face_tri: &[bool]) -> Vec<([f64; 3], [f64; 3], f64)> {
+fn pixel_pairs(
+    frame: &hifihead_render::Frame<f32>,
+    view: &FitView,
+    face_tri: &[bool],
+) -> Vec<([f64; 3], [f64; 3], f64)> {
     let Some(nimg) = &frame.normal else { return Vec::new() };
     let cam = &view.camera;
     let mut out = Vec::new();
@@ -104,7 +113,14 @@ fn median_abs_mm(pairs: &[([f64; 3], [f64; 3], f64)]) -> f64 {
 }
 
 /// Rigid point-to-plane ICP of one view onto the mesh `v`; returns the new pose.
-fn icp_view(model: &MorphableModel, v: &[[f32; 3]], view: &FitView, pose: Pose, face_tri: &[bool], iterations: usize) -> Result<Pose> {
+fn icp_view(
+    model: &MorphableModel,
+    v: &[[f32; 3]],
+    view: &FitView,
+    pose: Pose,
+    face_tri: &[bool],
+    iterations: usize,
+) -> Result<Pose> {
     let mut pose = pose;
     for it in 0..iterations {
         let frame = render_geometry(model, v, &view.camera, &pose)?;
@@ -188,7 +204,9 @@ pub fn refine_depth(
     let residual_before: Vec<f64> = views
         .iter()
         .zip(&poses)
-        .map(|(v, p)| render_geometry(model, &current, &v.camera, p).map(|f| median_abs_mm(&pixel_pairs(&f, v, face_tri))))
+        .map(|(v, p)| {
+            render_geometry(model, &current, &v.camera, p).map(|f| median_abs_mm(&pixel_pairs(&f, v, face_tri)))
+        })
         .collect::<Result<_>>()?;
     let mut data_vertices = 0;
     let max_r = opts.max_residual_mm * 1e-3;
@@ -244,16 +262,20 @@ pub fn refine_depth(
         disp = solve_membrane(&a, &b, &free, &adj, opts.smoothness, &disp);
         for i in 0..n {
             let d = disp[i] as f32;
-            current[i] = [base[i][0] + d * normals[i][0], base[i][1] + d * normals[i][1], base[i][2] + d * normals[i][2]];
+            current[i] =
+                [base[i][0] + d * normals[i][0], base[i][1] + d * normals[i][1], base[i][2] + d * normals[i][2]];
         }
     }
     let residual_after: Vec<f64> = views
         .iter()
         .zip(&poses)
-        .map(|(v, p)| render_geometry(model, &current, &v.camera, p).map(|f| median_abs_mm(&pixel_pairs(&f, v, face_tri))))
+        .map(|(v, p)| {
+            render_geometry(model, &current, &v.camera, p).map(|f| median_abs_mm(&pixel_pairs(&f, v, face_tri)))
+        })
         .collect::<Result<_>>()?;
     let moved: Vec<f64> = disp.iter().zip(&free).filter(|(_, &f)| f).map(|(d, _)| d * 1e3).collect();
-    let rms = if moved.is_empty() { 0.0 } else { (moved.iter().map(|d| d * d).sum::<f64>() / moved.len() as f64).sqrt() };
+    let rms =
+        if moved.is_empty() { 0.0 } else { (moved.iter().map(|d| d * d).sum::<f64>() / moved.len() as f64).sqrt() };
     let max = moved.iter().fold(0.0f64, |m, d| m.max(d.abs()));
     Ok(Refined {
         vertices: current,
@@ -360,8 +382,11 @@ mod tests {
     fn membrane_solve_fits_data_and_fills_holes() {
         // A chain 0-1-2-3-4-5 with 0 and 5 pinned; data on 1 and 4 only.
         let n = 6;
-        let tris: Vec<[u32; 3]> = (0..n as u32 - 2).map(|i| [i, i + 1, i + 2]).collect();
-        let adj = edges(&tris, n);
+        let adj: Vec<Vec<u32>> = (0..n as u32)
+            .map(|i| [i.checked_sub(1), (i + 1 < n as u32).then_some(i + 1)].into_iter().flatten().collect())
+            .collect();
+        // edges() of two triangles: unique, symmetric neighbour lists.
+        assert_eq!(edges(&[[0, 1, 2], [2, 1, 3]], 4), vec![vec![1, 2], vec![0, 2, 3], vec![0, 1, 3], vec![1, 2]]);
         let free = vec![false, true, true, true, true, false];
         let mut a = vec![0.0; n];
         let mut b = vec![0.0; n];

@@ -9,7 +9,9 @@ use hifihead_morph::MorphableModel;
 use serde::Serialize;
 
 use crate::initial::initial_fit;
-use crate::optimize::{estimate_light, face_triangles, initial_albedo, optimize, FitState, IterationCost, LossRecord, VertexAlbedo};
+use crate::optimize::{
+    estimate_light, face_triangles, initial_albedo, optimize, FitState, IterationCost, LossRecord, VertexAlbedo,
+};
 use crate::refine::{refine_depth, RefineOptions, RefineReport};
 use crate::views::FitView;
 use crate::{FitError, FitOptions, Refine, Result};
@@ -206,11 +208,8 @@ pub fn fit(
     if vertices.iter().flatten().any(|v| !v.is_finite()) {
         return Err(FitError::Diverged { step: "refinement", detail: "non-finite vertex".into() });
     }
-    let landmarks_3d = model
-        .landmarks_3d(&vertices, None)
-        .iter()
-        .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
-        .collect();
+    let landmarks_3d =
+        model.landmarks_3d(&vertices, None).iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
     let view_fits = views
         .iter()
         .zip(&final_poses)

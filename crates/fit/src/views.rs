@@ -92,7 +92,11 @@ impl FitView {
                 }
             }
         }
-        let landmarks_2d = view.landmarks_2d.iter().map(|p| [(p[0] - x0 + 0.5) / scale - 0.5, (p[1] - y0 + 0.5) / scale - 0.5]).collect();
+        let landmarks_2d = view
+            .landmarks_2d
+            .iter()
+            .map(|p| [(p[0] - x0 + 0.5) / scale - 0.5, (p[1] - y0 + 0.5) / scale - 0.5])
+            .collect();
         Ok(FitView {
             frame: view.frame,
             group: view.group,
@@ -124,7 +128,8 @@ mod tests {
     #[test]
     fn crop_camera_maps_points_like_the_crop() {
         let cam = Camera::new(436.8, 436.8, 319.5, 239.5, 640, 480);
-        let lm: Vec<[f64; 2]> = (0..68).map(|i| [250.0 + (i % 10) as f64 * 12.0, 180.0 + (i / 10) as f64 * 20.0]).collect();
+        let lm: Vec<[f64; 2]> =
+            (0..68).map(|i| [250.0 + (i % 10) as f64 * 12.0, 180.0 + (i / 10) as f64 * 20.0]).collect();
         let view = SelectedView {
             frame: 3,
             group: Group::Front,

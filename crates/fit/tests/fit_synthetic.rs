@@ -43,9 +43,14 @@ fn fits_a_synthetic_subject_and_refines_past_the_model() {
     let tmp = tempfile::tempdir().unwrap();
     let cap_dir = tmp.path().join("capture");
     let seed = 11;
-    let subject = hifihead_synth::Subject::default_random(model.clone(), store.anny_data().ok().as_deref(), seed).unwrap();
-    hifihead_synth::synthesize(&subject, &hifihead_synth::SynthOptions { seed, frames: 120, ..Default::default() }, &cap_dir)
-        .unwrap();
+    let subject =
+        hifihead_synth::Subject::default_random(model.clone(), store.anny_data().ok().as_deref(), seed).unwrap();
+    hifihead_synth::synthesize(
+        &subject,
+        &hifihead_synth::SynthOptions { seed, frames: 120, ..Default::default() },
+        &cap_dir,
+    )
+    .unwrap();
     let capture = hifihead_capture::open_capture(&cap_dir, &Default::default()).unwrap();
     let (detector, predictor) = (FaceDetector::open(det).unwrap(), ShapePredictor::open(sp).unwrap());
     let faces = FaceModels { detector: &detector, predictor: &predictor };
@@ -72,7 +77,11 @@ fn fits_a_synthetic_subject_and_refines_past_the_model() {
         v.depth.data_mut().iter_mut().for_each(|z| *z = f32::NAN);
         v.landmarks_3d.iter_mut().for_each(|p| *p = [f64::NAN; 3]);
     }
-    let opts = FitOptions { iterations: 10, losses: hifihead_fit::Losses { id: false, ..Default::default() }, ..Default::default() };
+    let opts = FitOptions {
+        iterations: 10,
+        losses: hifihead_fit::Losses { id: false, ..Default::default() },
+        ..Default::default()
+    };
     let d = fit(&model, &nodepth, &capture.intrinsics, None, &opts, |_, _| {}).unwrap();
     assert!(d.vertices.iter().flatten().all(|v| v.is_finite()));
     assert!(d.refine.is_none() && d.warnings.iter().any(|w| w.contains("depth")), "{:?}", d.warnings);

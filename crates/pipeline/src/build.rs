@@ -119,7 +119,12 @@ fn secs(t: Instant) -> f64 {
 
 /// The job into an existing folder `dir` (no output rule: [`run_build`] and the demo
 /// call it on their temporary folder); `t_all` is when the job started.
-pub fn build_into(inputs: &BuildInputs, dir: &Path, t_all: Instant, progress: &mut dyn FnMut(&str)) -> Result<BuildReport> {
+pub fn build_into(
+    inputs: &BuildInputs,
+    dir: &Path,
+    t_all: Instant,
+    progress: &mut dyn FnMut(&str),
+) -> Result<BuildReport> {
     let mut warnings: Vec<String> = Vec::new();
     // 1. load
     let t = Instant::now();
@@ -148,11 +153,16 @@ pub fn build_into(inputs: &BuildInputs, dir: &Path, t_all: Instant, progress: &m
     // 3. fit
     let t = Instant::now();
     progress(&format!("fitting {} view(s): {} iterations", views.len(), inputs.fit.iterations));
-    let fit = hifihead_fit::fit(&model, &views, &capture.intrinsics, nets.descriptor.as_ref(), &inputs.fit, |it, rec| {
-        if it % 25 == 0 {
-            tracing::info!("optimise: iteration {it}: loss {:.4} (depth MAE {:.2} mm)", rec.total, rec.depth_mae_mm);
-        }
-    })?;
+    let fit =
+        hifihead_fit::fit(&model, &views, &capture.intrinsics, nets.descriptor.as_ref(), &inputs.fit, |it, rec| {
+            if it % 25 == 0 {
+                tracing::info!(
+                    "optimise: iteration {it}: loss {:.4} (depth MAE {:.2} mm)",
+                    rec.total,
+                    rec.depth_mae_mm
+                );
+            }
+        })?;
     let t_fit = secs(t);
     warnings.extend(fit.warnings.iter().cloned());
 
@@ -161,7 +171,8 @@ pub fn build_into(inputs: &BuildInputs, dir: &Path, t_all: Instant, progress: &m
     let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
     let albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
     warnings.push(
-        "reflectance (paper §6) is not built yet: albedo.png is the model's albedo basis at the fitted coefficients".into(),
+        "reflectance (paper §6) is not built yet: albedo.png is the model's albedo basis at the fitted coefficients"
+            .into(),
     );
     warnings.push("the head rig (paper §7: completion, eyes, teeth, hair, blendshapes) is not built yet".into());
     let t_texture = secs(t);
@@ -280,14 +291,20 @@ fn fmt_list(v: &[f64]) -> String {
     v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join("/")
 }
 
-fn write_debug(dir: &Path, model: &MorphableModel, selection: &hifihead_capture::select::Selection, fit: &FitResult) -> Result<()> {
+fn write_debug(
+    dir: &Path,
+    model: &MorphableModel,
+    selection: &hifihead_capture::select::Selection,
+    fit: &FitResult,
+) -> Result<()> {
     let dbg = dir.join("debug");
     std::fs::create_dir_all(&dbg).map_err(|e| PipelineError::io("debug", &dbg, e))?;
     if let Some(img) = sheet::contact_sheet(selection) {
         hifihead_core::io::write_u8(dbg.join("select_sheet.png"), &img).map_err(PipelineError::write("debug"))?;
     }
     for (v, vf) in fit.fit_views.iter().zip(&fit.views) {
-        let panel = hifihead_fit::debug::view_panel(model, &fit.vertices, &fit.vertex_albedo, v, &vf.camera_from_head, &vf.sh)?;
+        let panel =
+            hifihead_fit::debug::view_panel(model, &fit.vertices, &fit.vertex_albedo, v, &vf.camera_from_head, &vf.sh)?;
         hifihead_core::io::write_u8(dbg.join(format!("view_{}.png", v.group.name())), &panel)
             .map_err(PipelineError::write("debug"))?;
     }

@@ -84,7 +84,7 @@ pub enum PipelineError {
     },
     /// Frame selection failed (no face, no front view, unreadable frames).
     #[error("{0}")]
-    Select(#[from] hifihead_capture::select::SelectError),
+    Select(Box<hifihead_capture::select::SelectError>),
     /// The geometry stage failed (its message starts with `fit:`).
     #[error("{0}")]
     Fit(#[from] hifihead_fit::FitError),
@@ -96,17 +96,20 @@ pub enum PipelineError {
     Report(#[from] serde_json::Error),
 }
 
+impl From<hifihead_capture::select::SelectError> for PipelineError {
+    fn from(e: hifihead_capture::select::SelectError) -> Self {
+        PipelineError::Select(Box::new(e))
+    }
+}
+
 impl PipelineError {
     /// Whether the caller's usage is at fault (exit code 2 in the CLI: an existing
     /// output without `--force`) rather than the processing (exit 1).
     pub fn is_usage(&self) -> bool {
         matches!(
             self,
-            PipelineError::OutputExists { .. }
-                | PipelineError::CaptureInput { .. }
-                | PipelineError::Options(_)
-                | PipelineError::Select(hifihead_capture::select::SelectError::Capture(_))
-        )
+            PipelineError::OutputExists { .. } | PipelineError::CaptureInput { .. } | PipelineError::Options(_)
+        ) || matches!(self, PipelineError::Select(e) if matches!(**e, hifihead_capture::select::SelectError::Capture(_)))
     }
 
     pub(crate) fn io(stage: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {

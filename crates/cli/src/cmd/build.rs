@@ -65,14 +65,17 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         return Err(CliError::usage(anyhow!("--iterations must be at most 10000, got {}", args.iterations)));
     }
     // Fail fast on an unreadable capture, before setup (which may build the model).
-    hifihead_capture::open_capture(
-        &args.capture,
-        &hifihead_capture::OpenOptions { intrinsics, ..Default::default() },
-    )
-    .map_err(|e| CliError::usage(anyhow!("cannot read capture {}: {e}", args.capture.display())))?;
+    hifihead_capture::open_capture(&args.capture, &hifihead_capture::OpenOptions { intrinsics, ..Default::default() })
+        .map_err(|e| CliError::usage(anyhow!("cannot read capture {}: {e}", args.capture.display())))?;
     let installed = crate::cmd::setup::ensure_all(ctx, false, "build: setup")?;
     let model_path = args.model.clone().unwrap_or_else(|| installed.model_path.clone());
-    let fit = FitOptions { losses, initial_fit: !args.no_initial_fit, refine, iterations: args.iterations, ..Default::default() };
+    let fit = FitOptions {
+        losses,
+        initial_fit: !args.no_initial_fit,
+        refine,
+        iterations: args.iterations,
+        ..Default::default()
+    };
     let mut inputs =
         hifihead_pipeline::build::BuildInputs::new(&installed.store, &model_path, &args.capture, &args.out);
     inputs.force = args.force;
