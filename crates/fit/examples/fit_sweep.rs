@@ -24,6 +24,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let detector = FaceDetector::open(store.dlib_model(DlibModel::FaceDetector)?)?;
     let predictor = ShapePredictor::open(store.dlib_model(DlibModel::Landmarks68)?)?;
     let faces = FaceModels { detector: &detector, predictor: &predictor };
+    let descriptor =
+        Some(hifihead_face::descriptor::FaceDescriptor::load(store.dlib_model(DlibModel::FaceRecognition)?)?);
     let tmp = tempfile::tempdir()?;
     println!("| capture | {} |", values.iter().map(|v| format!("{what} {v}")).collect::<Vec<_>>().join(" | "));
     for cap in &captures {
@@ -31,6 +33,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let sel = select_frames(&capture, &capture.intrinsics, &faces, &model, &SelectOptions::default())?;
         let mut row = Vec::new();
         for &v in &values {
+            // `plain:1` fits the non-augmented basis (refine none, to compare the bases).
+            let plain_model;
+            let model = if what == "plain" && v > 0.0 {
+                let mut m = model.clone();
+                m.shape = m.shape_plain.clone().ok_or("the model has no plain basis")?;
+                plain_model = m;
+                &plain_model
+            } else {
+                &model
+            };
             let mut o = FitOptions { losses: Losses { id: false, ..Default::default() }, ..Default::default() };
             match what {
                 "smooth" => o.refine_smoothness = v,
@@ -41,15 +53,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "lan" => o.weights.lan = v,
                 "none" => o.refine = Refine::None,
                 "front" => o.refine_whole_front = v > 0.0,
+                "coarse" => o.coarse_iterations = v as usize,
+                "eyes" => o.refine_eye_data = v > 0.0,
+                "idevery" => {
+                    o.id_every = v as usize;
+                    o.losses.id = true;
+                }
+                "noise" => o.initial_landmark_noise_mm = v,
+                "plain" => o.refine = Refine::None,
                 other => return Err(format!("unknown sweep {other}").into()),
             }
-            let r = fit(&model, &sel.views, &capture.intrinsics, None, &o, |_, _| {})?;
+            let t = std::time::Instant::now();
+            let r = fit(
+                model,
+                &sel.views,
+                &capture.intrinsics,
+                descriptor.as_ref().filter(|_| o.losses.id),
+                &o,
+                |_, _| {},
+            )?;
+            let secs = t.elapsed().as_secs_f64();
             let out = tmp.path().join(format!("r{v}"));
             std::fs::create_dir_all(&out)?;
             hifihead_export::write_mesh(out.join("avatar.obj"), &model.to_trimesh(&r.vertices))?;
             std::fs::write(out.join("landmarks3d.json"), serde_json::to_string(&r.landmarks_3d)?)?;
             let e = hifihead_eval::evaluate(&hifihead_eval::EvalRequest::new(&out, cap))?;
-            row.push(format!("{:.3}", e.geometry.report.mean_mm));
+            row.push(format!("{:.3} ({:.1} s)", e.geometry.report.mean_mm, secs));
         }
         println!("| {} | {} |", cap.display(), row.join(" | "));
     }

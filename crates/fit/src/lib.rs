@@ -189,6 +189,9 @@ pub struct FitOptions {
     pub lr_decay_every: usize,
     /// Side of the square render during optimisation (the paper: 300).
     pub render_size: usize,
+    /// Iterations rendered at half resolution before the full `render_size`
+    /// (coarse to fine; 0 = always full).
+    pub coarse_iterations: usize,
     /// Evaluate the identity loss every this many iterations (its gradient is reused
     /// in between): the descriptor is the expensive term.
     pub id_every: usize,
@@ -206,6 +209,10 @@ pub struct FitOptions {
     /// Refinement: move every vertex outside the model's `back_head` region (ears,
     /// sides, neck), not only the `face` region.
     pub refine_whole_front: bool,
+    /// Refinement: treat the model's `eyes` region like the rest of the face (off: only
+    /// residuals within 2.5 mm count there, as a real sensor sees the eyeball and
+    /// lashes, not the lid rolling into the socket).
+    pub refine_eye_data: bool,
 }
 
 impl Default for FitOptions {
@@ -220,6 +227,7 @@ impl Default for FitOptions {
             lr_decay: 0.9,
             lr_decay_every: 10,
             render_size: 300,
+            coarse_iterations: 100,
             id_every: 5,
             shape_components: None,
             initial_landmark_noise_mm: 3.0,
@@ -227,6 +235,7 @@ impl Default for FitOptions {
             refine_rounds: 4,
             refine_max_residual_mm: 10.0,
             refine_whole_front: false,
+            refine_eye_data: false,
         }
     }
 }

@@ -174,6 +174,28 @@ impl VertexAlbedo {
     }
 }
 
+/// The shape `μ + U diag(σ) α` for the first `alpha.len()` components, over vertex
+/// chunks in parallel (the model's own `shape` runs on one thread).
+pub fn shape_parallel(model: &MorphableModel, alpha: &[f64]) -> Vec<[f32; 3]> {
+    let kk = model.shape_components();
+    let k = alpha.len().min(kk);
+    let w: Vec<f32> = (0..k).map(|q| (alpha[q] * model.shape.sigma[q] as f64) as f32).collect();
+    let mut out = model.mean.to_vec();
+    if k == 0 {
+        return out;
+    }
+    out.par_chunks_mut(256).enumerate().for_each(|(ci, chunk)| {
+        for (j, p) in chunk.iter_mut().enumerate() {
+            let rows = model.shape.vertex_rows(ci * 256 + j);
+            for a in 0..3 {
+                let row = &rows[a * kk..a * kk + k];
+                p[a] += row.iter().zip(&w).map(|(x, y)| x * y).sum::<f32>();
+            }
+        }
+    });
+    out
+}
+
 /// dL/dα = diag(σ) Uᵀ dL/dX over the first `k` components.
 pub fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]]) -> Vec<f64> {
     let kk = model.shape_components();
@@ -515,11 +537,12 @@ pub fn optimize(
     let n = model.vertex_count();
     let tau_mm = w.depth_truncation_mm;
     let iterations = opts.iterations;
+    let halves: Vec<FitView> =
+        if opts.coarse_iterations > 0 { views.iter().map(FitView::half).collect() } else { Vec::new() };
     for it in 0..=iterations {
         let t_it = Instant::now();
         let t = Instant::now();
-        let coeffs: Vec<f32> = x[..k].iter().map(|&a| a as f32).collect();
-        let shape = model.shape(&coeffs);
+        let shape = shape_parallel(model, &x[..k]);
         let beta = &x[off_b..off_b + ka];
         let (albedo, slope) = match valb {
             Some(a) if ka > 0 => a.eval(beta),
@@ -531,7 +554,9 @@ pub fn optimize(
         let mut grad = vec![0.0f64; np];
         let mut rec = LossRecord { iteration: it, ..Default::default() };
         let (mut dep_abs, mut dep_n) = (0.0f64, 0usize);
-        for (vi, view) in views.iter().enumerate() {
+        let coarse = it < opts.coarse_iterations;
+        for (vi, full_view) in views.iter().enumerate() {
+            let view = if coarse { &halves[vi] } else { full_view };
             let o = off_v + 33 * vi;
             let pose = Pose::from_params([x[o + 27], x[o + 28], x[o + 29], x[o + 30], x[o + 31], x[o + 32]]);
             let sh = to_sh(&x[o..o + 27]);
@@ -595,7 +620,8 @@ pub fn optimize(
             // Identity.
             if let (Some(desc), Some(target)) = (descriptor, &targets[vi]) {
                 let t = Instant::now();
-                if it % opts.id_every.max(1) == 0 || id_cache[vi].is_none() {
+                let stale = id_cache[vi].as_ref().is_none_or(|(_, g)| g.width() != s);
+                if it % opts.id_every.max(1) == 0 || stale {
                     let mut comp = view.colour.clone();
                     for y in 0..s {
                         for xx in 0..s {
@@ -655,7 +681,7 @@ pub fn optimize(
             cost.backward_ms += t.elapsed().as_secs_f64() * 1e3;
             if losses.lan {
                 let t = Instant::now();
-                let term = landmark_term(model, &shape, &pose, &view.camera, &view.landmarks_2d);
+                let term = landmark_term(model, &shape, &pose, &full_view.camera, &full_view.landmarks_2d);
                 let sc = w.lan * frac;
                 rec.lan += sc * term.loss;
                 for (vtx, gv) in term.vertex_grads {

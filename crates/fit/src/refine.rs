@@ -10,11 +10,14 @@
 //!    depth surface of view v where i is visible (weight `w_iv` = cosine of the viewing
 //!    angle), minimise
 //!    `Σ_i Σ_v w_iv (D_i − D_i⁰ − r_iv)² + λ Σ_(i,j)∈edges (D_i − D_j)²`
-//!    with `D = 0` outside the face region (a membrane pinned at the border), by
-//!    conjugate gradients. The prior acts on the total displacement, so later rounds
+//!    with `D = 0` beyond a band of [`RAMP_RINGS`] vertex rings around the face
+//!    region (a membrane pinned there; the band has no data, so the displacement ramps
+//!    down across it instead of stepping at the region's edge), by conjugate gradients. The prior acts on the total displacement, so later rounds
 //!    do not add up smoothing or noise.
 //!
-//! Holes in the depth get no data term and are filled smoothly by the membrane;
+//! In the model's `eyes` region only residuals within [`EYE_MAX_RESIDUAL_MM`] count:
+//! a sensor sees the eyeball and lashes there, and the lid rolling into the socket
+//! behind them must not be pulled out onto the eyeball. Holes in the depth get no data term and are filled smoothly by the membrane;
 //! residuals beyond `max_residual_mm` are outliers.
 
 use hifihead_core::{Camera, Pose};
@@ -24,6 +27,11 @@ use serde::Serialize;
 
 use crate::views::FitView;
 use crate::Result;
+
+/// Rings of vertices around the data region over which the displacement ramps to 0.
+pub const RAMP_RINGS: usize = 6;
+/// Largest residual (mm) that counts in the model's `eyes` region.
+pub const EYE_MAX_RESIDUAL_MM: f64 = 1.5;
 
 /// Options of [`refine_depth`].
 #[derive(Clone, Copy, Debug)]
@@ -35,6 +43,8 @@ pub struct RefineOptions {
     pub icp_iterations: usize,
     /// Free vertices: all but the model's `back_head` region (else the `face` region).
     pub whole_front: bool,
+    /// Treat the `eyes` region like the rest of the face (no tighter residual cut).
+    pub eye_data: bool,
 }
 
 /// What the refinement did.
@@ -198,6 +208,32 @@ pub fn refine_depth(
     };
     let normals = hifihead_core::mesh::vertex_normals(base, &model.topology.triangles);
     let adj = edges(&model.topology.triangles, n);
+    // Data come from the region; the membrane also spans a band of `RAMP_RINGS` rings
+    // around it (no data there), so the displacement ramps down to the pinned border
+    // instead of stepping at the region's edge.
+    let data_region = free.clone();
+    let mut free = free;
+    let mut frontier: Vec<usize> = (0..n).filter(|&i| free[i]).collect();
+    for _ in 0..RAMP_RINGS {
+        let mut next = Vec::new();
+        for &i in &frontier {
+            for &j in &adj[i] {
+                if !free[j as usize] {
+                    free[j as usize] = true;
+                    next.push(j as usize);
+                }
+            }
+        }
+        frontier = next;
+    }
+    // In the eye region a sensor sees the eyeball and lashes, not the lid that rolls
+    // into the socket behind them: residuals there count only within
+    // `EYE_MAX_RESIDUAL_MM` (a lid on the eyeball agrees to that; the socket does not).
+    let eyes: Option<&Vec<f32>> =
+        model.regions.get("eyes").map(|m| &m.weights).filter(|w| w.len() == n && !opts.eye_data);
+    let max_res: Vec<f64> = (0..n)
+        .map(|i| if eyes.is_some_and(|e| e[i] > 0.5) { EYE_MAX_RESIDUAL_MM.min(opts.max_residual_mm) } else { opts.max_residual_mm } * 1e-3)
+        .collect();
     let mut poses = poses.to_vec();
     let mut disp = vec![0.0f64; n];
     let mut current = base.to_vec();
@@ -209,7 +245,6 @@ pub fn refine_depth(
         })
         .collect::<Result<_>>()?;
     let mut data_vertices = 0;
-    let max_r = opts.max_residual_mm * 1e-3;
     for _round in 0..opts.rounds {
         for (vi, view) in views.iter().enumerate() {
             poses[vi] = icp_view(model, &current, view, poses[vi], face_tri, opts.icp_iterations)?;
@@ -222,7 +257,7 @@ pub fn refine_depth(
             let r = poses[vi].rotation_matrix();
             let cam = &view.camera;
             for i in 0..n {
-                if !free[i] {
+                if !data_region[i] {
                     continue;
                 }
                 let p = frame.camera_positions[i];
@@ -251,7 +286,7 @@ pub fn refine_depth(
                     continue;
                 }
                 let res = nc[0] * (q[0] - p[0]) + nc[1] * (q[1] - p[1]) + nc[2] * (q[2] - p[2]);
-                if res.abs() > max_r {
+                if res.abs() > max_res[i] {
                     continue;
                 }
                 a[i] += cos;

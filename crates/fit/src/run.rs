@@ -199,6 +199,7 @@ pub fn fit(
                     max_residual_mm: opts.refine_max_residual_mm,
                     icp_iterations: 4,
                     whole_front: opts.refine_whole_front,
+                    eye_data: opts.refine_eye_data,
                 },
             )?;
             (r.vertices, r.poses, Some(r.report))

@@ -115,6 +115,53 @@ impl FitView {
         })
     }
 
+    /// The same view at half the resolution (coarse-to-fine optimisation): colour
+    /// box-averaged over 2×2, depth the mean of the valid pixels of each 2×2 block when
+    /// they lie within 5 mm of each other (else invalid, so silhouettes stay sharp),
+    /// masks by majority, landmarks and camera mapped with the pixel-centre convention.
+    pub fn half(&self) -> FitView {
+        let s = self.camera.width / 2;
+        let mut colour = Image::new(s, s, 3, 0.0f32);
+        let mut on_frame = Image::new(s, s, 1, 0u8);
+        let mut depth = Image::new(s, s, 1, f32::NAN);
+        let mut face_mask = Image::new(s, s, 1, 0u8);
+        for j in 0..s {
+            for i in 0..s {
+                let px = [(2 * i, 2 * j), (2 * i + 1, 2 * j), (2 * i, 2 * j + 1), (2 * i + 1, 2 * j + 1)];
+                for c in 0..3 {
+                    colour.set(i, j, c, px.iter().map(|&(x, y)| self.colour.get(x, y, c)).sum::<f32>() / 4.0);
+                }
+                let on = px.iter().filter(|&&(x, y)| self.on_frame.get(x, y, 0) != 0).count();
+                on_frame.set(i, j, 0, u8::from(on >= 2));
+                let fm = px.iter().filter(|&&(x, y)| self.face_mask.get(x, y, 0) != 0).count();
+                face_mask.set(i, j, 0, if fm >= 2 { 255 } else { 0 });
+                let z: Vec<f32> =
+                    px.iter().map(|&(x, y)| self.depth.get(x, y, 0)).filter(|z| z.is_finite() && *z > 0.0).collect();
+                if z.len() >= 2 {
+                    let lo = z.iter().fold(f32::INFINITY, |m, &v| m.min(v));
+                    let hi = z.iter().fold(0.0f32, |m, &v| m.max(v));
+                    if hi - lo < 5e-3 {
+                        depth.set(i, j, 0, z.iter().sum::<f32>() / z.len() as f32);
+                    }
+                }
+            }
+        }
+        FitView {
+            camera: self.camera.resized(s, s),
+            colour,
+            on_frame,
+            depth,
+            face_mask,
+            landmarks_2d: self
+                .landmarks_2d
+                .iter()
+                .map(|p| [(p[0] + 0.5) / 2.0 - 0.5, (p[1] + 0.5) / 2.0 - 0.5])
+                .collect(),
+            scale: self.scale * 2.0,
+            ..self.clone()
+        }
+    }
+
     /// Number of crop pixels with valid depth.
     pub fn valid_depth(&self) -> usize {
         self.depth.data().iter().filter(|z| z.is_finite() && **z > 0.0).count()
@@ -160,6 +207,14 @@ mod tests {
         assert!((back[0] - full[0]).abs() < 1e-9 && (back[1] - full[1]).abs() < 1e-9);
         assert_eq!(v.landmarks_2d.len(), 68);
         assert!(v.valid_depth() > 80_000);
+        // The half-resolution copy maps the same point to the same place.
+        let h = v.half();
+        let c2 = h.camera.project(p).unwrap();
+        let back2 = [h.x0 + (c2[0] + 0.5) * h.scale - 0.5, h.y0 + (c2[1] + 0.5) * h.scale - 0.5];
+        assert!((back2[0] - full[0]).abs() < 1e-9 && (back2[1] - full[1]).abs() < 1e-9);
+        assert_eq!((h.camera.width, h.depth.width(), h.landmarks_2d.len()), (150, 150, 68));
+        let l = h.landmarks_2d[7];
+        assert!((l[0] - ((v.landmarks_2d[7][0] + 0.5) / 2.0 - 0.5)).abs() < 1e-12);
         let mut bad = view.clone();
         bad.landmarks_2d[5][0] = f64::NAN;
         assert!(FitView::new(&bad, &cam, 300).is_err());
