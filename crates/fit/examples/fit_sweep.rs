@@ -55,6 +55,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "front" => o.refine_whole_front = v > 0.0,
                 "coarse" => o.coarse_iterations = v as usize,
                 "eyes" => o.refine_eye_data = v > 0.0,
+                "initicp" => o.initial_depth_icp = v > 0.0,
+                "noinit" => {
+                    o.initial_fit = false;
+                    o.initial_depth_icp = v > 0.0;
+                }
                 "idevery" => {
                     o.id_every = v as usize;
                     o.losses.id = true;

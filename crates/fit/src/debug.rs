@@ -5,17 +5,9 @@ use hifihead_core::{Image, Pose};
 use hifihead_morph::MorphableModel;
 use hifihead_render::{render, Albedo, RenderOptions, Scene, View, NO_TRIANGLE};
 
-use crate::optimize::LossRecord;
+use crate::optimize::{to_sh, LossRecord};
 use crate::views::FitView;
 use crate::Result;
-
-fn to_sh(v: &[f64]) -> [f32; 27] {
-    let mut s = [0.0f32; 27];
-    for (a, b) in s.iter_mut().zip(v) {
-        *a = *b as f32;
-    }
-    s
-}
 
 fn srgb8(v: f32) -> u8 {
     hifihead_core::colour::srgb8_from_linear(v)

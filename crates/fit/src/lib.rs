@@ -213,6 +213,9 @@ pub struct FitOptions {
     /// residuals within 2.5 mm count there, as a real sensor sees the eyeball and
     /// lashes, not the lid rolling into the socket).
     pub refine_eye_data: bool,
+    /// After the initial fit, re-register each view rigidly on its depth (point-to-plane
+    /// ICP on the initial shape): the landmark Kabsch carries the detector's bias.
+    pub initial_depth_icp: bool,
 }
 
 impl Default for FitOptions {
@@ -228,7 +231,7 @@ impl Default for FitOptions {
             lr_decay_every: 10,
             render_size: 300,
             coarse_iterations: 100,
-            id_every: 5,
+            id_every: 15,
             shape_components: None,
             initial_landmark_noise_mm: 3.0,
             refine_smoothness: 0.5,
@@ -236,6 +239,7 @@ impl Default for FitOptions {
             refine_max_residual_mm: 10.0,
             refine_whole_front: false,
             refine_eye_data: false,
+            initial_depth_icp: true,
         }
     }
 }

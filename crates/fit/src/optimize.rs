@@ -302,7 +302,8 @@ pub fn face_triangles(model: &MorphableModel) -> Vec<bool> {
     }
 }
 
-fn to_sh(v: &[f64]) -> [f32; 27] {
+/// 27 SH coefficients as the renderer's `f32` array.
+pub(crate) fn to_sh(v: &[f64]) -> [f32; 27] {
     let mut s = [0.0f32; 27];
     for (a, b) in s.iter_mut().zip(v) {
         *a = *b as f32;

@@ -123,7 +123,7 @@ fn median_abs_mm(pairs: &[([f64; 3], [f64; 3], f64)]) -> f64 {
 }
 
 /// Rigid point-to-plane ICP of one view onto the mesh `v`; returns the new pose.
-fn icp_view(
+pub fn icp_view(
     model: &MorphableModel,
     v: &[[f32; 3]],
     view: &FitView,

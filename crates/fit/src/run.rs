@@ -151,6 +151,13 @@ pub fn fit(
     let coeffs: Vec<f32> = shape.iter().map(|&a| a as f32).collect();
     let shape0 = model.shape(&coeffs);
     let face_tri = face_triangles(model);
+    if opts.initial_depth_icp && total_depth >= 500 {
+        for (vi, v) in views.iter().enumerate() {
+            if v.valid_depth() >= 500 {
+                poses[vi] = crate::refine::icp_view(model, &shape0, v, poses[vi], &face_tri, 6)?;
+            }
+        }
+    }
     let ka = valb.as_ref().map_or(0, |a| a.k);
     let (albedo0, _) = match &valb {
         Some(a) => a.eval(&vec![0.0; ka]),
