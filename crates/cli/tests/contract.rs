@@ -228,14 +228,20 @@ fn synth_mesh_that_cannot_be_oriented_exits_2_with_the_flags() {
 }
 
 #[test]
-fn unbuilt_stages_exit_1_and_say_so() {
-    // When one of these stages lands, its line moves to a test of what it does.
-    let args = ["--json", "bench"];
-    let o = hifihead(&args);
-    assert_eq!(code(&o), 1, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
-    let doc = json(&o);
-    assert_eq!(doc["exit_code"], 1);
-    assert!(doc["error"].as_str().unwrap().contains("not implemented yet"), "{doc}");
+fn bench_refuses_bad_options_with_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let out = out.to_str().unwrap();
+    for (args, says) in [
+        (vec!["--json", "bench", "-o", out, "--variants", "full,bogus"], "unknown variant"),
+        (vec!["--json", "bench", "-o", out, "--mesh", "/nonexistent/head.obj"], "head.obj"),
+    ] {
+        let o = hifihead(&args);
+        assert_eq!(code(&o), 2, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let msg = json(&o)["error"].as_str().unwrap().to_string();
+        assert!(msg.contains(says), "{args:?}: {msg}");
+    }
+    assert!(!std::path::Path::new(out).exists(), "nothing is written for bad options");
 }
 
 #[test]

@@ -174,39 +174,68 @@ impl VertexAlbedo {
     }
 }
 
-/// The shape `μ + U diag(σ) α` for the first `alpha.len()` components, over vertex
-/// chunks in parallel (the model's own `shape` runs on one thread).
-pub fn shape_parallel(model: &MorphableModel, alpha: &[f64]) -> Vec<[f32; 3]> {
+/// Writes `μ + U diag(σ) α` (first `alpha.len()` components) into `out` at the
+/// vertices `which`, over chunks in parallel (the model's own `shape` is one thread).
+pub fn shape_subset(model: &MorphableModel, alpha: &[f64], which: &[u32], out: &mut [[f32; 3]]) {
     let kk = model.shape_components();
     let k = alpha.len().min(kk);
     let w: Vec<f32> = (0..k).map(|q| (alpha[q] * model.shape.sigma[q] as f64) as f32).collect();
-    let mut out = model.mean.to_vec();
-    if k == 0 {
-        return out;
-    }
-    out.par_chunks_mut(256).enumerate().for_each(|(ci, chunk)| {
-        for (j, p) in chunk.iter_mut().enumerate() {
-            let rows = model.shape.vertex_rows(ci * 256 + j);
-            for a in 0..3 {
-                let row = &rows[a * kk..a * kk + k];
-                p[a] += row.iter().zip(&w).map(|(x, y)| x * y).sum::<f32>();
+    let vals: Vec<[f32; 3]> = which
+        .par_iter()
+        .map(|&v| {
+            let mut p = model.mean[v as usize];
+            if k > 0 {
+                let rows = model.shape.vertex_rows(v as usize);
+                for a in 0..3 {
+                    p[a] += rows[a * kk..a * kk + k].iter().zip(&w).map(|(x, y)| x * y).sum::<f32>();
+                }
             }
-        }
-    });
-    out
+            p
+        })
+        .collect();
+    for (&v, p) in which.iter().zip(vals) {
+        out[v as usize] = p;
+    }
 }
 
-/// dL/dα = diag(σ) Uᵀ dL/dX over the first `k` components.
-pub fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]]) -> Vec<f64> {
+/// The part of the head the views can see: the vertices outside the model's
+/// `back_head` region (all when it has none) and the triangles among them. Rendering
+/// and differentiating only these leaves the losses unchanged (they count face pixels;
+/// the back of the head never occludes the face in a selfie view) at a fraction of the
+/// basis products.
+pub fn front_part(model: &MorphableModel) -> (Vec<u32>, Vec<[u32; 3]>) {
+    let n = model.vertex_count();
+    let keep: Vec<bool> = match model.regions.get("back_head") {
+        Some(m) if m.weights.len() == n => m.weights.iter().map(|&w| w < 0.5).collect(),
+        _ => vec![true; n],
+    };
+    let tris: Vec<[u32; 3]> =
+        model.topology.triangles.iter().filter(|t| t.iter().all(|&v| keep[v as usize])).copied().collect();
+    let mut used = vec![false; n];
+    for t in &tris {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    ((0..n as u32).filter(|&v| used[v as usize]).collect(), tris)
+}
+
+/// dL/dα = diag(σ) Uᵀ dL/dX over the first `k` components and the vertices `which`
+/// (where the gradient can be non-zero).
+pub fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]], which: &[u32]) -> Vec<f64> {
     let kk = model.shape_components();
     let k = k.min(kk);
-    let n = g.len().min(model.vertex_count());
+    let n = which.len();
     let step = n.div_ceil(64).max(1);
     let mut out = (0..n.div_ceil(step))
         .into_par_iter()
         .map(|ci| {
             let mut acc = vec![0.0f64; k];
-            for v in ci * step..((ci + 1) * step).min(n) {
+            for &v in &which[ci * step..((ci + 1) * step).min(n)] {
+                let v = v as usize;
+                if v >= g.len() {
+                    continue;
+                }
                 if g[v] == [0.0; 3] {
                     continue;
                 }
@@ -499,7 +528,13 @@ pub fn optimize(
     }
     let k = init.shape.len();
     let ka = if losses.rgb || losses.id { valb.map_or(0, |a| a.k).min(init.albedo.len()) } else { 0 };
-    let face_tri = face_triangles(model);
+    let (front_vertices, front_tris) = front_part(model);
+    let face_all = face_triangles(model);
+    let face_tri: Vec<bool> = {
+        let mut it = model.topology.triangles.iter().zip(&face_all);
+        front_tris.iter().map(|t| it.by_ref().find(|(u, _)| *u == t).is_some_and(|(_, &f)| f)).collect()
+    };
+    let mut shape = model.mean.to_vec();
     let targets: Vec<Option<Vec<f32>>> = match (losses.id, descriptor) {
         (true, Some(d)) => views.iter().map(|v| target_descriptor(d, v).map(Some)).collect::<Result<_>>()?,
         _ => vec![None; nv],
@@ -543,7 +578,7 @@ pub fn optimize(
     for it in 0..=iterations {
         let t_it = Instant::now();
         let t = Instant::now();
-        let shape = shape_parallel(model, &x[..k]);
+        shape_subset(model, &x[..k], &front_vertices, &mut shape);
         let beta = &x[off_b..off_b + ka];
         let (albedo, slope) = match valb {
             Some(a) if ka > 0 => a.eval(beta),
@@ -561,8 +596,7 @@ pub fn optimize(
             let o = off_v + 33 * vi;
             let pose = Pose::from_params([x[o + 27], x[o + 28], x[o + 29], x[o + 30], x[o + 31], x[o + 32]]);
             let sh = to_sh(&x[o..o + 27]);
-            let scene =
-                Scene { positions: &shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(&albedo) };
+            let scene = Scene { positions: &shape, triangles: &front_tris, albedo: Albedo::PerVertex(&albedo) };
             let rview = View { camera: view.camera, camera_from_head: pose, sh };
             let t = Instant::now();
             let frame: Frame<f32> = render(&scene, &rview, &ropts)?;
@@ -698,7 +732,7 @@ pub fn optimize(
         }
         let t = Instant::now();
         if k > 0 {
-            let ga_shape = shape_pull_back(model, k, &gx);
+            let ga_shape = shape_pull_back(model, k, &gx, &front_vertices);
             grad[..k].copy_from_slice(&ga_shape);
         }
         if ka > 0 {

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod avatar;
+pub mod bench;
 pub mod build;
 pub mod demo;
 pub mod output;
