@@ -115,7 +115,7 @@ pub fn initial_fit(
                     }
                 }
                 let mean = f3(sp.eval(&model.mean));
-                let rm = pose.rotation_matrix() * nalgebra::Vector3::from(mean);
+                let rm = r * nalgebra::Vector3::from(mean);
                 let mut jrow = vec![0.0f64; 3 * k];
                 let mut rhs = [0.0f64; 3];
                 for a in 0..3 {

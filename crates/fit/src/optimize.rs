@@ -602,7 +602,7 @@ pub fn optimize(
             let frame: Frame<f32> = render(&scene, &rview, &ropts)?;
             cost.render_ms += t.elapsed().as_secs_f64() * 1e3;
             let t = Instant::now();
-            let (s, _) = (view.camera.width, view.camera.height);
+            let s = view.camera.width;
             let mut g_rgb = Image::new(s, s, 3, 0.0f32);
             let mut g_dep = Image::new(s, s, 1, 0.0f32);
             let (mut l_rgb, mut n_rgb, mut l_dep, mut n_dep) = (0.0f64, 0usize, 0.0f64, 0usize);
