@@ -51,6 +51,8 @@ enum Command {
     Render(cmd::render::Args),
     /// Run the benchmark suite.
     Bench(cmd::bench::Args),
+    /// Animate an avatar's blendshapes from an ARKit recording (CSV).
+    Animate(cmd::animate::Args),
 }
 
 fn main() {
@@ -83,6 +85,7 @@ fn main() {
         Command::Model(a) => cmd::model::run(a, &ctx),
         Command::Render(a) => cmd::render::run(a, &ctx),
         Command::Bench(a) => cmd::bench::run(a, &ctx),
+        Command::Animate(a) => cmd::animate::run(a, &ctx),
     };
     std::process::exit(util::finish(result, &ctx));
 }

@@ -98,7 +98,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut right = Node::new("eye_right", eye_r);
     right.material = eye_mat;
     // `.glb` or `.gltf` (embedded buffer) by the extension.
-    hifihead_export::write_scene(&out, &Scene { nodes: vec![head_node, left, right] })?;
+    hifihead_export::write_scene(&out, &Scene { nodes: vec![head_node, left, right], ..Default::default() })?;
     eprintln!("wrote {out}");
     Ok(())
 }

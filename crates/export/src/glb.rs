@@ -31,7 +31,7 @@ use json::validation::{Checked::Valid, USize64};
 
 use crate::error::{ExportError, Result};
 use crate::util::{base64_decode, base64_encode, read_limited, write_atomic};
-use crate::{Material, MorphTarget, Node, Scene, MAX_ELEMENTS};
+use crate::{AlphaMode, Animation, Material, MorphTarget, Node, Scene, WeightsChannel, MAX_ELEMENTS};
 
 /// Largest texture side we decode or write (DESIGN §10).
 pub const MAX_IMAGE_SIDE: u32 = 8192;
@@ -128,6 +128,36 @@ impl Builder {
         })
     }
 
+    /// An accessor on a view without a buffer target (animation data), with JSON bounds.
+    fn accessor_untargeted(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: json::accessor::ComponentType,
+        ty: json::accessor::Type,
+        min_max: Option<(json::Value, json::Value)>,
+    ) -> json::Index<json::Accessor> {
+        let view = self.view(bytes, None);
+        let (min, max) = match min_max {
+            Some((lo, hi)) => (Some(lo), Some(hi)),
+            None => (None, None),
+        };
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Valid(json::accessor::GenericComponentType(component)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(ty),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    }
+
     fn vec3(&mut self, v: &[[f32; 3]], with_bounds: bool) -> json::Index<json::Accessor> {
         use json::accessor::{ComponentType, Type};
         let mm = with_bounds.then(|| bounds(v));
@@ -175,6 +205,14 @@ impl Builder {
         mat.pbr_metallic_roughness.base_color_factor = json::material::PbrBaseColorFactor(m.base_color_factor);
         mat.pbr_metallic_roughness.metallic_factor = json::material::StrengthFactor(m.metallic.clamp(0.0, 1.0));
         mat.pbr_metallic_roughness.roughness_factor = json::material::StrengthFactor(m.roughness.clamp(0.0, 1.0));
+        match m.alpha_mode {
+            AlphaMode::Opaque => {}
+            AlphaMode::Mask(cutoff) => {
+                mat.alpha_mode = Valid(json::material::AlphaMode::Mask);
+                mat.alpha_cutoff = Some(json::material::AlphaCutoff(cutoff.clamp(0.0, 1.0)));
+            }
+            AlphaMode::Blend => mat.alpha_mode = Valid(json::material::AlphaMode::Blend),
+        }
         if has_uvs {
             if let Some(img) = &m.base_color_texture {
                 let png = png_bytes(&hifihead_core::io::rgb8_from_linear(img), path)?;
@@ -338,11 +376,87 @@ fn png_bytes(img: &Image<u8>, path: &Path) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+impl Builder {
+    /// Adds `anim` (weights channels on `nodes`, which are in `scene.nodes` order).
+    fn animation(
+        &mut self,
+        anim: &Animation,
+        scene: &Scene,
+        nodes: &[json::Index<json::Node>],
+        path: &Path,
+    ) -> Result<()> {
+        use json::accessor::{ComponentType, Type};
+        use json::animation::{Channel, Interpolation, Property, Sampler, Target};
+        let mut samplers = Vec::new();
+        let mut channels = Vec::new();
+        for ch in &anim.channels {
+            let k = scene.nodes.iter().position(|n| n.name == ch.node).ok_or_else(|| {
+                ExportError::invalid(path, format!("animation {:?}: no node {:?}", anim.name, ch.node))
+            })?;
+            let targets = scene.nodes[k].morph_targets.len();
+            let keys = ch.times_s.len();
+            if targets == 0 || keys == 0 || ch.weights.len() != keys * targets {
+                return Err(ExportError::invalid(
+                    path,
+                    format!(
+                        "animation {:?}: node {:?} has {targets} morph targets; {keys} keys need {} weights, got {}",
+                        anim.name,
+                        ch.node,
+                        keys * targets,
+                        ch.weights.len()
+                    ),
+                ));
+            }
+            if ch.times_s.windows(2).any(|w| w[1] <= w[0]) || ch.times_s.iter().any(|t| !t.is_finite() || *t < 0.0) {
+                return Err(ExportError::invalid(
+                    path,
+                    format!("animation {:?}: key times must be finite, ≥ 0 and increasing", anim.name),
+                ));
+            }
+            let tb: Vec<u8> = ch.times_s.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let (lo, hi) = (ch.times_s[0], ch.times_s[keys - 1]);
+            let bounds = Some((serde_json::json!([lo]), serde_json::json!([hi])));
+            let input = self.accessor_untargeted(&tb, keys, ComponentType::F32, Type::Scalar, bounds);
+            let wb: Vec<u8> = ch.weights.iter().flat_map(|x| x.to_le_bytes()).collect();
+            let output = self.accessor_untargeted(&wb, ch.weights.len(), ComponentType::F32, Type::Scalar, None);
+            samplers.push(Sampler {
+                extensions: None,
+                extras: Default::default(),
+                input,
+                interpolation: Valid(Interpolation::Linear),
+                output,
+            });
+            channels.push(Channel {
+                sampler: json::Index::new((samplers.len() - 1) as u32),
+                target: Target {
+                    extensions: None,
+                    extras: Default::default(),
+                    node: nodes[k],
+                    path: Valid(Property::MorphTargetWeights),
+                },
+                extensions: None,
+                extras: Default::default(),
+            });
+        }
+        self.root.push(json::Animation {
+            extensions: None,
+            extras: Default::default(),
+            channels,
+            name: Some(anim.name.clone()),
+            samplers,
+        });
+        Ok(())
+    }
+}
+
 fn build(scene: &Scene, path: &Path, uri_for_buffer: bool) -> Result<(json::Root, Vec<u8>)> {
     let mut b = Builder::new();
     let mut nodes = Vec::new();
     for n in &scene.nodes {
         nodes.push(b.node(n, path)?);
+    }
+    for a in &scene.animations {
+        b.animation(a, scene, &nodes, path)?;
     }
     if !uri_for_buffer {
         return Ok(b.finish(nodes, None));
@@ -655,6 +769,11 @@ impl Loaded<'_> {
                 None => None,
             },
             double_sided: m.double_sided(),
+            alpha_mode: match m.alpha_mode() {
+                gltf::material::AlphaMode::Opaque => AlphaMode::Opaque,
+                gltf::material::AlphaMode::Mask => AlphaMode::Mask(m.alpha_cutoff().unwrap_or(0.5)),
+                gltf::material::AlphaMode::Blend => AlphaMode::Blend,
+            },
         })
     }
 
@@ -746,6 +865,36 @@ impl Loaded<'_> {
         Ok(())
     }
 
+    /// The morph-weight animations (other channels — translation, rotation, scale — are
+    /// not part of our scenes and are skipped).
+    fn animations(&self) -> Result<Vec<Animation>> {
+        let mut out = Vec::new();
+        for a in self.doc.animations() {
+            let mut channels = Vec::new();
+            for ch in a.channels() {
+                if ch.target().property() != gltf::animation::Property::MorphTargetWeights {
+                    continue;
+                }
+                let node = ch.target().node();
+                let name = node.name().unwrap_or("node").to_string();
+                let s = ch.sampler();
+                let times_s = self.read_f32(&s.input())?;
+                let weights = self.read_f32(&s.output())?;
+                if times_s.is_empty() || weights.len() % times_s.len() != 0 {
+                    return Err(self.err(format!(
+                        "animation {}: {} weights for {} keys",
+                        a.index(),
+                        weights.len(),
+                        times_s.len()
+                    )));
+                }
+                channels.push(WeightsChannel { node: name, times_s, weights });
+            }
+            out.push(Animation { name: a.name().unwrap_or("animation").to_string(), channels });
+        }
+        Ok(out)
+    }
+
     fn walk(&self, node: gltf::Node, parent: &Mat4, depth: usize, out: &mut Vec<Node>) -> Result<()> {
         if depth > 64 {
             return Err(self.err("node hierarchy deeper than 64 (cycle?)"));
@@ -832,7 +981,8 @@ pub fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Scene> {
             loaded.mesh_nodes(&n, &identity, &mut nodes)?;
         }
     }
-    Ok(Scene { nodes })
+    let animations = loaded.animations()?;
+    Ok(Scene { nodes, animations })
 }
 
 /// Reads a `.glb` or `.gltf` file.

@@ -29,7 +29,7 @@
 //! m.compute_normals();
 //! write_mesh("tri.ply", &m)?;
 //! let back = read_mesh("tri.ply")?;
-//! let scene = Scene { nodes: vec![Node::new("head", back)] };
+//! let scene = Scene { nodes: vec![Node::new("head", back)], ..Default::default() };
 //! hifihead_export::glb::write_glb("tri.glb", &scene)?;
 //! # Ok::<(), hifihead_export::ExportError>(())
 //! ```
@@ -66,6 +66,19 @@ pub struct Material {
     /// no sRGB curve): n = 2·value − 1, +X along +u, +Y towards the top of the image.
     pub normal_texture: Option<Image<f32>>,
     pub double_sided: bool,
+    /// How the base colour's alpha is used (glTF `alphaMode`).
+    pub alpha_mode: AlphaMode,
+}
+
+/// glTF's `alphaMode`: opaque, cut out below a threshold (hair cards), or blended
+/// (the cornea).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum AlphaMode {
+    #[default]
+    Opaque,
+    /// Alpha below the cutoff is transparent, above opaque.
+    Mask(f32),
+    Blend,
 }
 
 impl Default for Material {
@@ -78,6 +91,7 @@ impl Default for Material {
             base_color_texture: None,
             normal_texture: None,
             double_sided: false,
+            alpha_mode: AlphaMode::Opaque,
         }
     }
 }
@@ -108,10 +122,30 @@ impl Node {
     }
 }
 
-/// A scene: named nodes, each with one mesh, in the head frame.
+/// A scene: named nodes, each with one mesh, in the head frame, and animations of
+/// their morph-target weights.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Scene {
     pub nodes: Vec<Node>,
+    pub animations: Vec<Animation>,
+}
+
+/// A glTF animation of morph-target weights (linear interpolation).
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Animation {
+    pub name: String,
+    pub channels: Vec<WeightsChannel>,
+}
+
+/// The weights of one node's morph targets over time.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct WeightsChannel {
+    /// The animated node (by name; it must have morph targets).
+    pub node: String,
+    /// Key times in seconds, increasing.
+    pub times_s: Vec<f32>,
+    /// `times_s.len() × targets` weights, key-major.
+    pub weights: Vec<f32>,
 }
 
 impl Scene {
@@ -187,7 +221,7 @@ pub fn write_mesh(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<()> {
         MeshFormat::Obj => obj::write_obj(path, mesh, None),
         MeshFormat::Ply => ply::write_ply(path, mesh, ply::PlyFormat::BinaryLittleEndian),
         MeshFormat::Glb | MeshFormat::Gltf => {
-            write_scene(path, &Scene { nodes: vec![Node::new("mesh", mesh.clone())] })
+            write_scene(path, &Scene { nodes: vec![Node::new("mesh", mesh.clone())], ..Default::default() })
         }
     }
 }
@@ -199,14 +233,14 @@ pub fn read_scene(path: impl AsRef<Path>) -> Result<Scene> {
     let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "mesh".into());
     match MeshFormat::from_path(path)? {
         MeshFormat::Glb | MeshFormat::Gltf => glb::read_gltf(path),
-        MeshFormat::Ply => Ok(Scene { nodes: vec![Node::new(name, ply::read_ply(path)?)] }),
+        MeshFormat::Ply => Ok(Scene { nodes: vec![Node::new(name, ply::read_ply(path)?)], ..Default::default() }),
         MeshFormat::Obj => {
             let f = obj::read_obj(path)?;
             let mut node = Node::new(name, f.mesh);
             if let Some(m) = f.materials.first() {
                 node.material = m.to_material()?;
             }
-            Ok(Scene { nodes: vec![node] })
+            Ok(Scene { nodes: vec![node], ..Default::default() })
         }
     }
 }

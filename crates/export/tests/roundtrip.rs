@@ -237,7 +237,11 @@ fn node_transforms_are_applied_on_read() {
     let path = dir.path().join("t.glb");
     let mut tri = TriMesh::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], vec![[0, 1, 2]]);
     tri.compute_normals();
-    glb::write_glb(&path, &hifihead_export::Scene { nodes: vec![hifihead_export::Node::new("t", tri)] }).unwrap();
+    glb::write_glb(
+        &path,
+        &hifihead_export::Scene { nodes: vec![hifihead_export::Node::new("t", tri)], ..Default::default() },
+    )
+    .unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let g = gltf::Gltf::from_slice(&bytes).unwrap();
     let mut root = g.document.into_json();
@@ -333,4 +337,45 @@ fn reads_the_hifi3d_topology() {
     assert_eq!(m.positions.len(), 20481);
     assert!(m.has_uvs());
     m.validate().unwrap();
+}
+
+#[test]
+fn glb_round_trip_keeps_weight_animations_and_alpha_modes() {
+    use hifihead_export::{AlphaMode, Animation, WeightsChannel};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("anim.glb");
+    let mut scene = common::scene();
+    scene.nodes[1].material.alpha_mode = AlphaMode::Blend;
+    scene.nodes[1].material.base_color_factor[3] = 0.2;
+    scene.animations.push(Animation {
+        name: "talk".into(),
+        channels: vec![WeightsChannel {
+            node: "head".into(),
+            times_s: vec![0.0, 0.5, 1.25],
+            weights: vec![0.0, 0.0, 1.0, 0.25, 0.5, 1.0],
+        }],
+    });
+    glb::write_glb(&path, &scene).unwrap();
+    let back = glb::read_glb(&path).unwrap();
+    assert_eq!(back.animations.len(), 1);
+    let a = &back.animations[0];
+    assert_eq!(a.name, "talk");
+    assert_eq!(a.channels.len(), 1);
+    assert_eq!(a.channels[0].node, "head");
+    assert_eq!(a.channels[0].times_s, vec![0.0, 0.5, 1.25]);
+    assert_eq!(a.channels[0].weights, vec![0.0, 0.0, 1.0, 0.25, 0.5, 1.0]);
+    assert_eq!(back.node("eye_left").unwrap().material.alpha_mode, AlphaMode::Blend);
+    assert_eq!(back.node("head").unwrap().material.alpha_mode, AlphaMode::Opaque);
+
+    // A channel on a node without targets, a wrong weight count or decreasing times are refused.
+    for bad in [
+        WeightsChannel { node: "eye_left".into(), times_s: vec![0.0], weights: vec![] },
+        WeightsChannel { node: "head".into(), times_s: vec![0.0, 1.0], weights: vec![0.0; 3] },
+        WeightsChannel { node: "head".into(), times_s: vec![1.0, 0.5], weights: vec![0.0; 4] },
+        WeightsChannel { node: "nose".into(), times_s: vec![0.0], weights: vec![0.0; 2] },
+    ] {
+        let mut s = common::scene();
+        s.animations.push(Animation { name: "bad".into(), channels: vec![bad.clone()] });
+        assert!(glb::write_glb(dir.path().join("bad.glb"), &s).is_err(), "{bad:?}");
+    }
 }

@@ -1,6 +1,7 @@
 //! Writing an avatar folder's mesh files, the one way for every job: `avatar.obj`
-//! (+ `.mtl`) and `albedo.png` beside it (where `hifihead eval` looks for them),
-//! `avatar.glb` with the albedo as base colour, and `preview.png` (three views).
+//! (+ `.mtl`, the head only) and `albedo.png` beside it (where `hifihead eval` looks
+//! for them), `avatar.glb` with every node (head with its material and morph targets,
+//! eyes, teeth, ...), and `preview.png` (front, three-quarter, profile).
 
 use std::path::Path;
 
@@ -9,37 +10,75 @@ use hifihead_export::{Material, Node, Scene};
 
 use crate::{PipelineError, Result};
 
-/// Writes `avatar.obj`, `albedo.png` (when given), `avatar.glb` and `preview.png` into `dir`.
-pub fn write_avatar(dir: &Path, mesh: &TriMesh, albedo: Option<&Image<f32>>) -> Result<()> {
-    let mut mesh = mesh.clone();
-    if mesh.normals.is_empty() {
-        mesh.compute_normals();
-    }
-    hifihead_export::write_mesh(dir.join("avatar.obj"), &mesh)?;
-    if let Some(a) = albedo {
-        io::write_srgb(dir.join("albedo.png"), a).map_err(PipelineError::write("export"))?;
-    }
+/// A head node called `head` with the `skin` material and `albedo` as base colour.
+pub fn head_node(mesh: &TriMesh, albedo: Option<&Image<f32>>) -> Node {
     let mut node = Node::new("head", mesh.clone());
-    node.material = Material { name: "skin".into(), base_color_texture: albedo.cloned(), ..Default::default() };
-    hifihead_export::write_scene(dir.join("avatar.glb"), &Scene { nodes: vec![node] })?;
-    write_preview(&mesh, albedo, &dir.join("preview.png"))
+    node.material =
+        Material { name: "skin".into(), base_color_texture: albedo.cloned(), roughness: 0.55, ..Default::default() };
+    node
 }
 
-/// Three views (−35°, 0°, +35° yaw) of the head side by side.
-pub fn write_preview(mesh: &TriMesh, albedo: Option<&Image<f32>>, path: &Path) -> Result<()> {
+/// Writes `avatar.obj` (the head node), `albedo.png` (its base colour, when it has
+/// one), `avatar.glb` (all nodes) and `preview.png` into `dir`. `nodes[0]` is the head.
+pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
+    let Some(head) = nodes.first() else {
+        return Err(PipelineError::Options("an avatar needs a head node".into()));
+    };
+    let mut nodes = nodes.to_vec();
+    for n in &mut nodes {
+        if n.mesh.normals.is_empty() {
+            n.mesh.compute_normals();
+        }
+    }
+    let mesh = &nodes[0].mesh;
+    hifihead_export::write_mesh(dir.join("avatar.obj"), mesh)?;
+    if let Some(a) = &head.material.base_color_texture {
+        io::write_srgb(dir.join("albedo.png"), a).map_err(PipelineError::write("export"))?;
+    }
+    hifihead_export::write_scene(dir.join("avatar.glb"), &Scene { nodes: nodes.clone(), ..Default::default() })?;
+    write_preview(&nodes, &dir.join("preview.png"))
+}
+
+/// Front, three-quarter and profile views of the opaque nodes side by side.
+pub fn write_preview(nodes: &[Node], path: &Path) -> Result<()> {
+    let sheet = preview_sheet(nodes, &[0.0, 35.0, 90.0], 384)?;
+    io::write_srgb(path, &sheet).map_err(PipelineError::write("preview"))
+}
+
+/// The opaque nodes (blended ones such as the cornea are left out) rendered at each
+/// yaw (degrees), framed on the first node, in one row.
+pub fn preview_sheet(nodes: &[Node], yaws_deg: &[f64], size: usize) -> Result<Image<f32>> {
     use hifihead_render::preview::{
         contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
     };
-    let material = PreviewMaterial { base_colour_texture: albedo, roughness: 0.55, ..Default::default() };
+    let opaque: Vec<&Node> =
+        nodes.iter().filter(|n| n.material.alpha_mode != hifihead_export::AlphaMode::Blend).collect();
+    let Some(first) = opaque.first() else {
+        return Err(PipelineError::Options("nothing to preview".into()));
+    };
+    let meshes: Vec<PreviewMesh> = opaque
+        .iter()
+        .map(|n| {
+            let c = n.material.base_color_factor;
+            PreviewMesh {
+                mesh: &n.mesh,
+                material: PreviewMaterial {
+                    base_colour: [c[0], c[1], c[2]],
+                    base_colour_texture: n.material.base_color_texture.as_ref(),
+                    normal_texture: n.material.normal_texture.as_ref(),
+                    roughness: n.material.roughness,
+                    ..Default::default()
+                },
+            }
+        })
+        .collect();
     let opts = PreviewOptions::default();
     let mut views = Vec::new();
-    for yaw in [-35.0, 0.0, 35.0] {
-        let (cam, pose) = frame_camera(&mesh.positions, 384, yaw, 0.0, 30.0);
-        let img = render_preview(&[PreviewMesh { mesh, material }], &cam, &pose, &opts)?;
-        views.push(img);
+    for &yaw in yaws_deg {
+        let (cam, pose) = frame_camera(&first.mesh.positions, size, yaw, 0.0, 30.0);
+        views.push(render_preview(&meshes, &cam, &pose, &opts)?);
     }
-    let sheet = contact_sheet(&views, 3, opts.background);
-    io::write_srgb(path, &sheet).map_err(PipelineError::write("preview"))
+    Ok(contact_sheet(&views, yaws_deg.len().max(1), opts.background))
 }
 
 /// Writes a JSON value atomically.

@@ -29,7 +29,7 @@ use hifihead_fit::{FitOptions, FitResult};
 use hifihead_morph::MorphableModel;
 use serde_json::json;
 
-use crate::avatar::{write_avatar, write_json};
+use crate::avatar::{head_node, write_avatar, write_json};
 use crate::output::OutputDir;
 use crate::{PipelineError, Result};
 
@@ -48,6 +48,8 @@ pub struct BuildInputs<'a> {
     pub views: Option<usize>,
     /// Write `OUT/debug/`.
     pub debug: bool,
+    /// Build the head rig (completion, blendshapes, eyes, teeth); off: the fitted head alone.
+    pub rig: bool,
 }
 
 impl<'a> BuildInputs<'a> {
@@ -62,6 +64,7 @@ impl<'a> BuildInputs<'a> {
             fit: FitOptions::default(),
             views: None,
             debug: true,
+            rig: true,
         }
     }
 }
@@ -126,6 +129,7 @@ pub fn build_into(
     progress: &mut dyn FnMut(&str),
 ) -> Result<BuildReport> {
     let mut warnings: Vec<String> = Vec::new();
+    let mut rig_report: Option<hifihead_rig::RigReport> = None;
     // 1. load
     let t = Instant::now();
     progress("loading the capture, the model and the face networks");
@@ -174,14 +178,34 @@ pub fn build_into(
         "reflectance (paper §6) is not built yet: albedo.png is the model's albedo basis at the fitted coefficients"
             .into(),
     );
-    warnings.push("the head rig (paper §7: completion, eyes, teeth, hair, blendshapes) is not built yet".into());
     let t_texture = secs(t);
+
+    // 5. rig
+    let t = Instant::now();
+    let nodes = if inputs.rig {
+        progress("rigging: head completion, 52 blendshapes, eyes, teeth");
+        let photo = views.first().zip(fit.views.first()).map(|(v, vf)| hifihead_rig::Photo {
+            image: &v.colour,
+            camera: &capture.intrinsics,
+            camera_from_head: &vf.camera_from_head,
+        });
+        let mut rig = hifihead_rig::build_rig(&model, &fit.vertices, photo, &hifihead_rig::RigOptions::default())?;
+        rig.head.material.base_color_texture = albedo.clone();
+        warnings.push("hair (paper §7) is not built yet".into());
+        rig_report = Some(rig.report.clone());
+        if inputs.debug {
+            write_rig_debug(dir, &rig)?;
+        }
+        rig.nodes()
+    } else {
+        vec![head_node(&model.to_trimesh(&fit.vertices), albedo.as_ref())]
+    };
+    let t_rig = secs(t);
 
     // 5. export
     let t = Instant::now();
     progress("writing the avatar");
-    let mesh = model.to_trimesh(&fit.vertices);
-    write_avatar(dir, &mesh, albedo.as_ref())?;
+    write_avatar(dir, &nodes)?;
     write_json(&dir.join("landmarks3d.json"), &json!(fit.landmarks_3d), "export")?;
     let params = json!({
         "model": model.name,
@@ -216,7 +240,7 @@ pub fn build_into(
             "optimize": fit.timings.optimize,
             "refine": fit.timings.refine,
             "texture": t_texture,
-            "rig": 0.0,
+            "rig": t_rig,
             "export": t_export,
             "total": secs(t_all),
         },
@@ -240,7 +264,8 @@ pub fn build_into(
             "terms_final": fit.curve.last(),
         },
         "outputs": ["avatar.obj", "avatar.glb", "albedo.png", "preview.png", "landmarks3d.json", "params.json"],
-        "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)", "rig (paper §7)"],
+        "rig": rig_report,
+        "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)", "hair (paper §7)"],
         "warnings": warnings,
     });
     write_json(&dir.join("report.json"), &report, "report")?;
@@ -285,6 +310,36 @@ pub fn build_into(
         text.push_str(&format!("\nwarning: {w}"));
     }
     Ok(BuildReport { json: report, text, fit })
+}
+
+/// `debug/rig_expressions.png`: the rigged head, front and three-quarter, in the
+/// neutral pose and at weight 1 of jawOpen, both eyeBlinks, both mouthSmiles and
+/// browInnerUp (one row each).
+fn write_rig_debug(dir: &Path, rig: &hifihead_rig::Rig) -> Result<()> {
+    let dbg = dir.join("debug");
+    std::fs::create_dir_all(&dbg).map_err(|e| PipelineError::io("debug", &dbg, e))?;
+    let poses: [&[&str]; 5] = [
+        &[],
+        &["jawOpen"],
+        &["eyeBlinkLeft", "eyeBlinkRight"],
+        &["mouthSmileLeft", "mouthSmileRight"],
+        &["browInnerUp"],
+    ];
+    let mut tiles = Vec::new();
+    for names in poses {
+        let nodes: Vec<hifihead_export::Node> = rig
+            .nodes()
+            .iter()
+            .map(|n| {
+                let w: Vec<f32> =
+                    n.morph_targets.iter().map(|t| if names.contains(&t.name.as_str()) { 1.0 } else { 0.0 }).collect();
+                crate::animate::posed(n, &w)
+            })
+            .collect();
+        tiles.push(crate::avatar::preview_sheet(&nodes, &[0.0, 35.0], 256)?);
+    }
+    let sheet = hifihead_render::preview::contact_sheet(&tiles, tiles.len(), [0.18, 0.19, 0.21]);
+    hifihead_core::io::write_srgb(dbg.join("rig_expressions.png"), &sheet).map_err(PipelineError::write("debug"))
 }
 
 fn fmt_list(v: &[f64]) -> String {

@@ -129,7 +129,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     std::fs::create_dir_all(&baseline_dir).map_err(|e| crate::PipelineError::io("baseline", &baseline_dir, e))?;
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
     let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
-    crate::avatar::write_avatar(&baseline_dir, &model.to_trimesh(&mean), albedo.as_ref())?;
+    crate::avatar::write_avatar(&baseline_dir, &[crate::avatar::head_node(&model.to_trimesh(&mean), albedo.as_ref())])?;
     tick("baseline", t);
 
     // 5. eval of both, the evaluation of `hifihead eval OUT --gt OUT/capture`

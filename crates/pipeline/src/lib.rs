@@ -22,6 +22,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod animate;
 pub mod avatar;
 pub mod bench;
 pub mod build;
@@ -89,6 +90,9 @@ pub enum PipelineError {
     /// The geometry stage failed (its message starts with `fit:`).
     #[error("{0}")]
     Fit(#[from] hifihead_fit::FitError),
+    /// The rig stage failed (its message starts with `rig:`), or a recording is malformed.
+    #[error("{0}")]
+    Rig(#[from] hifihead_rig::RigError),
     /// Options that cannot be used together or are out of range.
     #[error("{0}")]
     Options(String),
@@ -109,7 +113,10 @@ impl PipelineError {
     pub fn is_usage(&self) -> bool {
         matches!(
             self,
-            PipelineError::OutputExists { .. } | PipelineError::CaptureInput { .. } | PipelineError::Options(_)
+            PipelineError::OutputExists { .. }
+                | PipelineError::CaptureInput { .. }
+                | PipelineError::Options(_)
+                | PipelineError::Rig(hifihead_rig::RigError::Recording { .. } | hifihead_rig::RigError::Io { .. })
         ) || matches!(self, PipelineError::Select(e) if matches!(**e, hifihead_capture::select::SelectError::Capture(_)))
     }
 

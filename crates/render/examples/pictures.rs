@@ -97,6 +97,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut node = hifihead_export::Node::new("head", mesh.clone());
     node.material.base_color_texture = Some(albedo_tex.clone());
     node.material.normal_texture = Some(normal_tex.clone());
-    hifihead_export::glb::write_glb(out.join("head_like.glb"), &hifihead_export::Scene { nodes: vec![node] })?;
+    hifihead_export::glb::write_glb(
+        out.join("head_like.glb"),
+        &hifihead_export::Scene { nodes: vec![node], ..Default::default() },
+    )?;
     Ok(())
 }

@@ -47,6 +47,9 @@ pub struct Args {
     /// Do not write OUT/debug/ (overlays, depth residuals, loss curves, selection sheet).
     #[arg(long)]
     pub no_debug: bool,
+    /// Write the fitted head alone (no completion, blendshapes, eyes or teeth).
+    #[arg(long)]
+    pub no_rig: bool,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
@@ -83,6 +86,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.fit = fit;
     inputs.views = args.views;
     inputs.debug = !args.no_debug;
+    inputs.rig = !args.no_rig;
     let report = hifihead_pipeline::build::run_build(&inputs, |msg| eprintln!("hifihead build: {msg}"))
         .map_err(CliError::pipeline)?;
     Ok(Outcome::new(report.json, report.text))

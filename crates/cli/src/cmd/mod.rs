@@ -1,5 +1,6 @@
 //! One module per subcommand: its `Args` and a `run` that calls the library.
 
+pub mod animate;
 pub mod bench;
 pub mod build;
 pub mod demo;

@@ -212,7 +212,7 @@ fn sample(a: &SampleArgs, ctx: &Ctx) -> CmdResult {
         node.material.base_color_texture = model.sample_albedo(&opts);
     }
     let has_texture = node.material.base_color_texture.is_some();
-    let scene = hifihead_export::Scene { nodes: vec![node] };
+    let scene = hifihead_export::Scene { nodes: vec![node], ..Default::default() };
     hifihead_export::write_scene(&a.out, &scene)
         .context("model sample: writing the mesh")
         .map_err(CliError::failure)?;

@@ -76,7 +76,7 @@ pub fn scene() -> Scene {
     eye.scale_translate(0.1, [0.2, 0.1, 0.5]);
     let mut eye_node = Node::new("eye_left", eye);
     eye_node.material.base_color_factor = [0.9, 0.9, 0.9, 1.0];
-    Scene { nodes: vec![head, eye_node] }
+    Scene { nodes: vec![head, eye_node], ..Default::default() }
 }
 
 pub fn close(a: f32, b: f32, tol: f32) -> bool {
