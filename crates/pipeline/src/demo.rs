@@ -19,7 +19,7 @@
 //!
 //! OUT follows the output rule of [`crate::output`] (existing OUT needs `force`) and
 //! is written under a temporary name, renamed when complete. Everything goes to
-//! `OUT/report.json`. The stages not built yet (reflectance, rig) are listed under
+//! `OUT/report.json`. The parts not built yet (reflectance maps, hair) are listed under
 //! `"not_implemented"`.
 
 use std::path::{Path, PathBuf};
@@ -144,7 +144,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     tick("eval", t);
     timings.insert("total".into(), json!((t_all.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
 
-    let not_implemented = ["texture", "rig"];
+    let not_implemented = ["texture", "hair"];
     let mut warnings = built.json["warnings"].as_array().cloned().unwrap_or_default();
     warnings.push(json!("the capture is synthetic (DESIGN §8): its shading is the fitter's own image model, so these errors flatter the fit (issue 15)"));
     let report = json!({
@@ -184,10 +184,10 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         "demo written to {dir}\n\
          synth:     {} frames of a synthetic subject ({} blink, {} mouth-open, {} blurred) -> capture/ (contact sheet capture/preview.png)\n\
          landmarks: face in {}/{} frames, {} detector runs, mean error {:.2} px (inner points {:.2} px), pose error yaw {:.1}° pitch {:.1}°, {:.1} ms/frame\n\
-         build:     {} views ({}), {} iterations, refined -> avatar.glb, avatar.obj, albedo.png, preview.png, debug/\n\
+         build:     {} views ({}), {} iterations, refined, rigged (52 blendshapes, eyes, teeth) -> avatar.glb, avatar.obj, albedo.png, preview.png, debug/\n\
          eval:      fitted head vs ground truth: mean {:.2} mm, median {:.2} mm, {} (eval_heatmap.png)\n\
          baseline:  the model's mean head: mean {:.2} mm (baseline/)\n\
-         not implemented yet: {} (albedo.png is the model's albedo at the fitted coefficients; no rig)\n\
+         not implemented yet: {} (albedo.png is the model's albedo at the fitted coefficients; no hair)\n\
          total {:.1} s; details in report.json",
         synth.frames,
         synth.blink_frames,

@@ -50,6 +50,15 @@ fn demo_runs_end_to_end_and_reports_measurements() {
     assert!(mean_mm < 0.6 * base_mm, "fitted {mean_mm} mm vs baseline {base_mm} mm");
     assert!(out.join("baseline/avatar.obj").is_file() && out.join("landmarks3d.json").is_file());
     assert!(out.join("debug/view_front.png").is_file());
+    // The rig: the head carries the 52 ARKit blendshapes, and eyes and teeth are nodes.
+    let scene = hifihead_export::read_scene(out.join("avatar.glb")).expect("avatar.glb");
+    let head = scene.node("head").expect("a head node");
+    assert_eq!(head.morph_targets.len(), 52);
+    assert!(head.morph_targets.iter().any(|t| t.name == "jawOpen" && t.position_deltas.iter().any(|d| d[1] < -0.005)));
+    for part in ["eye_left", "eye_right", "teeth_upper", "teeth_lower"] {
+        assert!(scene.node(part).is_some(), "{part} missing");
+    }
+    assert!(out.join("debug/rig_expressions.png").is_file());
     // The same evaluation as `hifihead eval`: the fitted albedo against the subject's,
     // one UV layout, so a PSNR that is neither identical (> 100 dB) nor noise.
     let eval = &j["eval"];
