@@ -48,8 +48,9 @@ pub struct BuildInputs<'a> {
     pub views: Option<usize>,
     /// Write `OUT/debug/`.
     pub debug: bool,
-    /// Build the head rig (completion, blendshapes, eyes, teeth); off: the fitted head alone.
+    /// Build the head rig (completion, blendshapes, eyes, teeth, hair); off: the fitted head alone.
     pub rig: bool,
+    pub hair: hifihead_rig::HairChoice,
 }
 
 impl<'a> BuildInputs<'a> {
@@ -65,6 +66,7 @@ impl<'a> BuildInputs<'a> {
             views: None,
             debug: true,
             rig: true,
+            hair: hifihead_rig::HairChoice::Auto,
         }
     }
 }
@@ -186,12 +188,18 @@ pub fn build_into(
         progress("rigging: head completion, 52 blendshapes, eyes, teeth");
         let photo = views.first().zip(fit.views.first()).map(|(v, vf)| hifihead_rig::Photo {
             image: &v.colour,
+            depth: Some(&v.depth),
             camera: &capture.intrinsics,
             camera_from_head: &vf.camera_from_head,
         });
-        let mut rig = hifihead_rig::build_rig(&model, &fit.vertices, photo, &hifihead_rig::RigOptions::default())?;
+        let rig_opts = hifihead_rig::RigOptions { hair: inputs.hair, ..Default::default() };
+        let mut rig = hifihead_rig::build_rig(&model, &fit.vertices, photo, &rig_opts)?;
         rig.head.material.base_color_texture = albedo.clone();
-        warnings.push("hair (paper §7) is not built yet".into());
+        if inputs.hair == hifihead_rig::HairChoice::Auto && rig.report.hair.is_none() {
+            warnings.push(
+                "hair: the front photo shows no hair on the scalp, so none was grown (--hair STYLE grows one)".into(),
+            );
+        }
         rig_report = Some(rig.report.clone());
         if inputs.debug {
             write_rig_debug(dir, &rig)?;
@@ -265,7 +273,7 @@ pub fn build_into(
         },
         "outputs": ["avatar.obj", "avatar.glb", "albedo.png", "preview.png", "landmarks3d.json", "params.json"],
         "rig": rig_report,
-        "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)", "hair (paper §7)"],
+        "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)"],
         "warnings": warnings,
     });
     write_json(&dir.join("report.json"), &report, "report")?;

@@ -18,22 +18,25 @@
 //! 4. [`mouth`] — the model's teeth and tongue moved with the fitted mouth; the lower
 //!    teeth and the tongue follow the jaw (a rigid motion per jaw blendshape, from the
 //!    transferred chin).
-//! 5. [`arkit`] — ARKit blendshape recordings (the CSV of Live Link Face and similar
+//! 5. [`hair`] — six procedural hairstyles (buzz, short, medium, bob, long, tied) as
+//!    alpha-masked cards on the fitted scalp; style and colour from the front photo.
+//! 6. [`arkit`] — ARKit blendshape recordings (the CSV of Live Link Face and similar
 //!    apps) read with line-numbered errors.
 //!
-//! [`build_rig`] runs 1–4 and returns the avatar's parts as export nodes.
+//! [`build_rig`] runs 1–5 and returns the avatar's parts as export nodes.
 
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod arkit;
 pub mod complete;
 pub mod eyes;
+pub mod hair;
 pub mod mouth;
 pub mod transfer;
 
 mod run;
 
-pub use run::{build_rig, Photo, Rig, RigOptions, RigReport, RigTimings};
+pub use run::{build_rig, HairChoice, Photo, Rig, RigOptions, RigReport, RigTimings};
 
 /// An error of the rig stage.
 #[derive(Debug, thiserror::Error)]

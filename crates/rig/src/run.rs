@@ -8,13 +8,37 @@ use hifihead_morph::MorphableModel;
 
 use crate::complete::{complete_head, CompletionOptions, CompletionReport};
 use crate::eyes::{self, EyeOptions, PlacedEye};
+use crate::hair::{hair_from_photo, hair_mesh, hair_texture, HairEstimate, HairStyle};
 use crate::mouth::{place_mouth, MouthOptions, MouthReport};
 use crate::transfer::{transfer_with_contacts, TransferOptions};
 use crate::{dense_deltas, Result, RigError};
 
+/// Which hair to grow.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HairChoice {
+    None,
+    /// From the front photo (none when it shows no hair or there is no photo).
+    Auto,
+    Style(HairStyle),
+}
+
+impl HairChoice {
+    /// `none`, `auto` or a style name.
+    pub fn parse(s: &str) -> Option<HairChoice> {
+        match s {
+            "none" => Some(HairChoice::None),
+            "auto" => Some(HairChoice::Auto),
+            _ => HairStyle::parse(s).map(HairChoice::Style),
+        }
+    }
+}
+
 /// Options of [`build_rig`].
 #[derive(Clone, Copy, Debug)]
 pub struct RigOptions {
+    pub hair: HairChoice,
+    /// Seed of the hair cards.
+    pub hair_seed: u64,
     /// Run head completion (off: the fitted head as it is).
     pub complete: bool,
     pub completion: CompletionOptions,
@@ -26,6 +50,8 @@ pub struct RigOptions {
 impl Default for RigOptions {
     fn default() -> Self {
         RigOptions {
+            hair: HairChoice::Auto,
+            hair_seed: 0,
             complete: true,
             completion: CompletionOptions::default(),
             transfer: TransferOptions::default(),
@@ -39,6 +65,8 @@ impl Default for RigOptions {
 #[derive(Clone, Copy, Debug)]
 pub struct Photo<'a> {
     pub image: &'a Image<f32>,
+    /// Depth registered to the image (metres, NaN invalid), when there is one.
+    pub depth: Option<&'a Image<f32>>,
     pub camera: &'a Camera,
     pub camera_from_head: &'a Pose,
 }
@@ -57,6 +85,10 @@ pub struct RigReport {
     pub iris_colour: [f32; 3],
     pub iris_estimated: bool,
     pub mouth: MouthReport,
+    /// The hairstyle grown (`None`: no hair), and what the photo said.
+    pub hair: Option<HairStyle>,
+    pub hair_estimate: Option<HairEstimate>,
+    pub hair_colour: [f32; 3],
     pub timings_s: RigTimings,
 }
 
@@ -66,6 +98,7 @@ pub struct RigTimings {
     pub transfer: f64,
     pub eyes: f64,
     pub mouth: f64,
+    pub hair: f64,
     pub total: f64,
 }
 
@@ -76,7 +109,7 @@ pub struct Rig {
     /// texture stage adds them), 52 morph targets.
     pub head: Node,
     /// `eye_left`, `eye_right`, `cornea_left`, `cornea_right`, `teeth_upper`,
-    /// `teeth_lower`, `tongue` (those the model has).
+    /// `teeth_lower`, `tongue` (those the model has), `hair` (when grown).
     pub parts: Vec<Node>,
     pub report: RigReport,
 }
@@ -235,6 +268,43 @@ pub fn build_rig(
     }
     report.mouth = mouth_report;
     report.timings_s.mouth = secs(t);
+
+    // Hair.
+    let t = Instant::now();
+    let estimate = match (opts.hair, photo) {
+        (HairChoice::None, _) | (_, None) => None,
+        (_, Some(p)) => Some(hair_from_photo(model, &head_vertices, p.image, p.depth, p.camera, p.camera_from_head)),
+    };
+    let style = match opts.hair {
+        HairChoice::None => None,
+        HairChoice::Style(s) => Some(s),
+        HairChoice::Auto => estimate.as_ref().and_then(|e| e.style),
+    };
+    report.hair_colour = match &estimate {
+        Some(e) if e.scalp_coverage >= 0.3 => e.colour,
+        _ => crate::hair::DEFAULT_HAIR,
+    };
+    if let Some(style) = style {
+        let mesh = hair_mesh(model, &head_vertices, style, opts.hair_seed);
+        if mesh.triangle_count() > 0 {
+            parts.push(Node {
+                name: "hair".into(),
+                mesh,
+                material: Material {
+                    name: format!("hair_{}", style.name()),
+                    roughness: 0.45,
+                    base_color_texture: Some(hair_texture(report.hair_colour, 128, 512, opts.hair_seed)),
+                    alpha_mode: AlphaMode::Mask(0.35),
+                    double_sided: true,
+                    ..Default::default()
+                },
+                morph_targets: Vec::new(),
+            });
+            report.hair = Some(style);
+        }
+    }
+    report.hair_estimate = estimate;
+    report.timings_s.hair = secs(t);
     report.timings_s.total = secs(t_all);
     Ok(Rig { head, parts, report })
 }

@@ -47,9 +47,13 @@ pub struct Args {
     /// Do not write OUT/debug/ (overlays, depth residuals, loss curves, selection sheet).
     #[arg(long)]
     pub no_debug: bool,
-    /// Write the fitted head alone (no completion, blendshapes, eyes or teeth).
+    /// Write the fitted head alone (no completion, blendshapes, eyes, teeth or hair).
     #[arg(long)]
     pub no_rig: bool,
+    /// Hair: none, auto (style and colour from the front photo), or a procedural style:
+    /// buzz, short, medium, bob, long, tied.
+    #[arg(long, default_value = "auto")]
+    pub hair: String,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
@@ -61,6 +65,12 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let intrinsics = args.intrinsics.as_deref().map(parse_intrinsics).transpose()?;
     let losses = Losses::parse(&args.losses).map_err(|e| CliError::usage(anyhow!("--losses: {e}")))?;
     let refine = Refine::parse(&args.refine).map_err(|e| CliError::usage(anyhow!(e)))?;
+    let hair = hifihead_rig::HairChoice::parse(&args.hair).ok_or_else(|| {
+        CliError::usage(anyhow!(
+            "--hair must be none, auto, buzz, short, medium, bob, long or tied, got '{}'",
+            args.hair
+        ))
+    })?;
     if args.views == Some(0) {
         return Err(CliError::usage(anyhow!("--views must be at least 1")));
     }
@@ -87,6 +97,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.views = args.views;
     inputs.debug = !args.no_debug;
     inputs.rig = !args.no_rig;
+    inputs.hair = hair;
     let report = hifihead_pipeline::build::run_build(&inputs, |msg| eprintln!("hifihead build: {msg}"))
         .map_err(CliError::pipeline)?;
     Ok(Outcome::new(report.json, report.text))
