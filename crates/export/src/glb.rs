@@ -158,6 +158,52 @@ impl Builder {
         })
     }
 
+    /// A VEC3 accessor of morph-target deltas: sparse (only the non-zero elements, a
+    /// u32 index list and their values) when fewer than half are non-zero, else dense.
+    fn delta_vec3(&mut self, v: &[[f32; 3]], with_bounds: bool) -> json::Index<json::Accessor> {
+        use json::accessor::{sparse, ComponentType, IndexComponentType, Type};
+        let nonzero: Vec<u32> = (0..v.len() as u32).filter(|&i| v[i as usize].iter().any(|&x| x != 0.0)).collect();
+        if nonzero.is_empty() || nonzero.len() * 2 >= v.len() {
+            return self.vec3(v, with_bounds);
+        }
+        let ib: Vec<u8> = nonzero.iter().flat_map(|i| i.to_le_bytes()).collect();
+        let values: Vec<[f32; 3]> = nonzero.iter().map(|&i| v[i as usize]).collect();
+        let iview = self.view(&ib, None);
+        let vview = self.view(&f32_bytes(&values), None);
+        let mm = with_bounds.then(|| bounds(v));
+        self.root.push(json::Accessor {
+            buffer_view: None,
+            byte_offset: None,
+            count: USize64(v.len() as u64),
+            component_type: Valid(json::accessor::GenericComponentType(ComponentType::F32)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(Type::Vec3),
+            min: mm.map(|(lo, _)| json::Value::from(lo.to_vec())),
+            max: mm.map(|(_, hi)| json::Value::from(hi.to_vec())),
+            name: None,
+            normalized: false,
+            sparse: Some(sparse::Sparse {
+                count: USize64(nonzero.len() as u64),
+                indices: sparse::Indices {
+                    buffer_view: iview,
+                    byte_offset: USize64(0),
+                    component_type: Valid(IndexComponentType(ComponentType::U32)),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                values: sparse::Values {
+                    buffer_view: vview,
+                    byte_offset: USize64(0),
+                    extensions: None,
+                    extras: Default::default(),
+                },
+                extensions: None,
+                extras: Default::default(),
+            }),
+        })
+    }
+
     fn vec3(&mut self, v: &[[f32; 3]], with_bounds: bool) -> json::Index<json::Accessor> {
         use json::accessor::{ComponentType, Type};
         let mm = with_bounds.then(|| bounds(v));
@@ -293,10 +339,10 @@ impl Builder {
         let mut targets = Vec::new();
         for t in &node.morph_targets {
             let dp: Vec<[f32; 3]> = source.iter().map(|&s| t.position_deltas[s as usize]).collect();
-            let positions = Some(self.vec3(&dp, true));
+            let positions = Some(self.delta_vec3(&dp, true));
             let normals = if all_normal_deltas {
                 let dn: Vec<[f32; 3]> = source.iter().map(|&s| t.normal_deltas[s as usize]).collect();
-                Some(self.vec3(&dn, false))
+                Some(self.delta_vec3(&dn, false))
             } else {
                 None
             };

@@ -44,7 +44,7 @@ pub struct TransferOptions {
 
 impl Default for TransferOptions {
     fn default() -> Self {
-        TransferOptions { rings: 3, epsilon_m: 1e-6 }
+        TransferOptions { rings: 3, epsilon_m: 2e-5 }
     }
 }
 
