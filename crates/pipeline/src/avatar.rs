@@ -30,13 +30,20 @@ pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
             n.mesh.compute_normals();
         }
     }
+    let t = std::time::Instant::now();
     let mesh = &nodes[0].mesh;
     hifihead_export::write_mesh(dir.join("avatar.obj"), mesh)?;
     if let Some(a) = &head.material.base_color_texture {
         io::write_srgb(dir.join("albedo.png"), a).map_err(PipelineError::write("export"))?;
     }
+    let t_obj = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
     hifihead_export::write_scene(dir.join("avatar.glb"), &Scene { nodes: nodes.clone(), ..Default::default() })?;
-    write_preview(&nodes, &dir.join("preview.png"))
+    let t_glb = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    write_preview(&nodes, &dir.join("preview.png"))?;
+    tracing::info!("export: obj + maps {:.3} s, glb {:.3} s, preview {:.3} s", t_obj, t_glb, t.elapsed().as_secs_f64());
+    Ok(())
 }
 
 /// Front, three-quarter and profile views of the opaque nodes side by side.

@@ -95,11 +95,17 @@ fn transfer_reproduces_the_template_and_keeps_lids_and_lips_working() {
         let plain =
             transfer_expressions(&model.mean, &head, tris, &model.expressions, &TransferOptions::default()).unwrap();
         let blink_plain = lid_gap_mm(&model, &with(&head, &plain, &["eyeBlinkLeft", "eyeBlinkRight"]));
+        // The naive baseline: the template's offsets added as they are.
+        let blink_copy = lid_gap_mm(&model, &with(&head, &model.expressions, &["eyeBlinkLeft", "eyeBlinkRight"]));
+        let lips_copy = lip_gap_mm(&model, &with(&head, &model.expressions, &["jawOpen", "mouthClose"]));
         let open = lid_gap_mm(&model, &head);
         let blink = lid_gap_mm(&model, &with(&head, &exprs, &["eyeBlinkLeft", "eyeBlinkRight"]));
         let lips = lip_gap_mm(&model, &with(&head, &exprs, &["jawOpen", "mouthClose"]));
         let jaw = lip_gap_mm(&model, &with(&head, &exprs, &["jawOpen"]));
-        println!("seed {seed}: lids open {open:.2} mm, blink {blink:.2} mm (without contacts {blink_plain:.2}); lips jawOpen {jaw:.2}, +mouthClose {lips:.2} mm");
+        println!(
+            "seed {seed}: lids open {open:.2} mm, blink {blink:.2} mm (without contacts {blink_plain:.2}, offsets copied {blink_copy:.2}); \
+             lips jawOpen {jaw:.2}, +mouthClose {lips:.2} mm (offsets copied {lips_copy:.2})"
+        );
         // The template's closed lids keep a landmark gap of their own (its landmarks sit
         // on the skin, not on the lid margin): closed means as closed as the template.
         assert!(
