@@ -271,12 +271,15 @@ pub fn build_into(
             "terms_initial": fit.curve.first(),
             "terms_final": fit.curve.last(),
         },
-        "outputs": ["avatar.obj", "avatar.glb", "albedo.png", "preview.png", "landmarks3d.json", "params.json"],
+        "outputs": ["avatar.obj", "avatar.glb", "albedo.png", "preview.png", "landmarks3d.json", "params.json", "report.html"],
         "rig": rig_report,
         "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)"],
         "warnings": warnings,
     });
+    let mut report = report;
+    report["peak_memory_mib"] = json!(crate::report_html::peak_memory_mib());
     write_json(&dir.join("report.json"), &report, "report")?;
+    crate::report_html::write_report_html(dir, &report)?;
     let last = fit.curve.last().copied().unwrap_or_default();
     let first = fit.curve.first().copied().unwrap_or_default();
     let refine_text = match &fit.refine {
@@ -295,7 +298,7 @@ pub fn build_into(
          select:  {} of {} frames: {}\n\
          fit:     losses {}, {} iterations, loss {:.4} -> {:.4}, depth MAE {:.2} -> {:.2} mm ({:.1} ms/iteration)\n\
          {refine_text}\
-         export:  avatar.glb, avatar.obj, albedo.png, preview.png, landmarks3d.json, params.json{}\n\
+         export:  avatar.glb, avatar.obj, albedo.png, preview.png, landmarks3d.json, params.json, report.html{}\n\
          total {:.1} s (load {:.1}, select {:.1}, fit {:.1}); details in report.json",
         views.len(),
         capture.len(),

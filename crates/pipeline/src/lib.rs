@@ -28,6 +28,7 @@ pub mod bench;
 pub mod build;
 pub mod demo;
 pub mod output;
+pub mod report_html;
 
 use std::path::PathBuf;
 
