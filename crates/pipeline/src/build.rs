@@ -325,7 +325,8 @@ pub fn build_into(
 
 /// `debug/rig_expressions.png`: the rigged head, front and three-quarter, in the
 /// neutral pose and at weight 1 of jawOpen, both eyeBlinks, both mouthSmiles and
-/// browInnerUp (one row each).
+/// browInnerUp (one row each); `debug/rig_seam.png`: the bare completed head from the
+/// side and back, where the completion seam runs.
 fn write_rig_debug(dir: &Path, rig: &hifihead_rig::Rig) -> Result<()> {
     let dbg = dir.join("debug");
     std::fs::create_dir_all(&dbg).map_err(|e| PipelineError::io("debug", &dbg, e))?;
@@ -350,7 +351,15 @@ fn write_rig_debug(dir: &Path, rig: &hifihead_rig::Rig) -> Result<()> {
         tiles.push(crate::avatar::preview_sheet(&nodes, &[0.0, 35.0], 256)?);
     }
     let sheet = hifihead_render::preview::contact_sheet(&tiles, tiles.len(), [0.18, 0.19, 0.21]);
-    hifihead_core::io::write_srgb(dbg.join("rig_expressions.png"), &sheet).map_err(PipelineError::write("debug"))
+    hifihead_core::io::write_srgb(dbg.join("rig_expressions.png"), &sheet).map_err(PipelineError::write("debug"))?;
+    // The completion seam (face A meets the completed head around the temples, in front
+    // of the ears and under the jaw): the bare head, untextured, from the side and back.
+    let mut bare = rig.head.clone();
+    bare.material =
+        hifihead_export::Material { base_color_factor: [0.7, 0.7, 0.7, 1.0], roughness: 0.4, ..Default::default() };
+    bare.morph_targets.clear();
+    let seam = crate::avatar::preview_sheet(&[bare], &[50.0, 90.0, 140.0], 320)?;
+    hifihead_core::io::write_srgb(dbg.join("rig_seam.png"), &seam).map_err(PipelineError::write("debug"))
 }
 
 fn fmt_list(v: &[f64]) -> String {
