@@ -1,1 +1,434 @@
-//! hifihead-texture: see ARCHITECTURE.md. (Skeleton: filled in by its issue.)
+//! # hifihead-texture
+//!
+//! The reflectance stage (paper §6) as far as it is built: from the fitted head, its
+//! per-view poses and SH light and the selected photographs, the **2048² albedo and
+//! tangent-space normal maps** of the avatar.
+//!
+//! 1. **Delit unwrap** ([`unwrap`]): each view is unwrapped into the model's UV layout
+//!    (at [`TextureOptions::unwrap_size`], 1024² by default, where the photographs'
+//!    resolution runs out), divided by the fitted shading, weighted by view angle,
+//!    shading, image border and the model's (feathered) face region.
+//! 2. **Blending** ([`blend`]): multi-band Laplacian-pyramid blending of the views into
+//!    `I_init` and a confidence map (the sum of the weights; 0 where unseen).
+//! 3. **Final maps** ([`build_maps`]), by [`TextureMethod`]:
+//!    * `full` — the delit photo colour where the confidence is high, elsewhere the
+//!      model albedo at the fitted coefficients tone-matched to the observed skin (a
+//!      low-frequency colour ratio, extrapolated across the seam), blended by the
+//!      feathered confidence; plus the procedural detail layer ([`detail`]);
+//!    * `unwrap-only` — `I_init` with its holes filled by pull-push (no model);
+//!    * `fit-only` — the model albedo at the fitted coefficients (the baseline).
+//!
+//!    Both maps are resized to [`TextureOptions::output_size`] (2048²).
+//! 4. **Normal map**: tangent space in the MikkTSpace convention (+X along +u, +Y to
+//!    the top of the image; `hifihead_export::tangent` writes the matching tangents),
+//!    from the procedural height field of pores and fine wrinkles (`full`), flat for
+//!    the two baselines.
+//!
+//! Not built yet (issue 11): the face-first UV re-parameterisation, the skin-tone
+//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2) and the
+//! trained detail networks (§6.3); the detail layer here is procedural.
+//!
+//! ```
+//! use hifihead_core::{sh, Camera, Image, Pose};
+//! use hifihead_render::shapes;
+//! use hifihead_texture::{build_maps, TextureInputs, TextureMethod, TextureOptions, ViewInput};
+//! let mesh = shapes::head_like(24, 32);
+//! let colour = Image::new(64, 64, 3, 0.4f32);
+//! let camera = Camera::new(150.0, 150.0, 31.5, 31.5, 64, 64);
+//! let view = ViewInput { name: "front", colour: &colour, camera,
+//!     camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]), sh: sh::ambient(1.0) };
+//! let face = vec![1.0f32; mesh.positions.len()];
+//! let inputs = TextureInputs { mesh: &mesh, views: &[view], face: &face, eyes: None, mouth: None, model_albedo: None };
+//! let opts = TextureOptions { method: TextureMethod::UnwrapOnly, unwrap_size: 64, output_size: 128, ..Default::default() };
+//! let maps = build_maps(&inputs, &opts).unwrap();
+//! assert_eq!(maps.albedo.dims(), (128, 128));
+//! assert!((maps.albedo.get(64, 64, 0) - 0.4).abs() < 0.02); // a grey photo under white light
+//! ```
+
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod blend;
+pub mod detail;
+pub mod pyramid;
+pub mod unwrap;
+
+use std::time::Instant;
+
+use hifihead_core::{Image, TriMesh};
+use hifihead_render::uv::{rasterize_uv, Coverage, UvOptions};
+use serde::Serialize;
+
+pub use blend::{blend_views, Blended};
+pub use detail::DetailOptions;
+pub use unwrap::{unwrap_view, UnwrapOptions, ViewInput, ViewUnwrap};
+
+/// An error of the texture stage, by cause.
+#[derive(Debug, thiserror::Error)]
+pub enum TextureError {
+    /// Inputs that do not fit together (sizes, missing UVs, no views).
+    #[error("texture: {0}")]
+    Input(String),
+    /// The method needs the model's albedo and the model has none.
+    #[error("texture: --texture {0} needs the model's albedo basis, and the model has none")]
+    NoModelAlbedo(&'static str),
+    /// Rasterising the UV layout or a view failed.
+    #[error("texture: {0}")]
+    Render(#[from] hifihead_render::RenderError),
+}
+
+pub type Result<T, E = TextureError> = std::result::Result<T, E>;
+
+/// How the albedo is made (`hifihead build --texture`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TextureMethod {
+    /// Delit unwrap where observed, tone-matched model albedo elsewhere, detail layer.
+    #[default]
+    Full,
+    /// The delit unwrap alone, holes filled by pull-push.
+    UnwrapOnly,
+    /// The model albedo at the fitted coefficients.
+    FitOnly,
+}
+
+impl TextureMethod {
+    pub const NAMES: [&'static str; 3] = ["full", "unwrap-only", "fit-only"];
+
+    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+        match s.trim() {
+            "full" => Ok(TextureMethod::Full),
+            "unwrap-only" => Ok(TextureMethod::UnwrapOnly),
+            "fit-only" => Ok(TextureMethod::FitOnly),
+            other => Err(format!("--texture: unknown method {other:?}: use one of {}", Self::NAMES.join(", "))),
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            TextureMethod::Full => "full",
+            TextureMethod::UnwrapOnly => "unwrap-only",
+            TextureMethod::FitOnly => "fit-only",
+        }
+    }
+
+    fn unwraps(&self) -> bool {
+        !matches!(self, TextureMethod::FitOnly)
+    }
+}
+
+impl Serialize for TextureMethod {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+/// What the stage reads.
+#[derive(Clone, Copy, Debug)]
+pub struct TextureInputs<'a> {
+    /// The fitted head in the head frame, with the model's UVs.
+    pub mesh: &'a TriMesh,
+    pub views: &'a [ViewInput<'a>],
+    /// Per-vertex weight of the region the photographs may texture (the model's face).
+    pub face: &'a [f32],
+    /// Per-vertex eye region (no skin detail there), if the model has one.
+    pub eyes: Option<&'a [f32]>,
+    /// Per-vertex mouth region (weaker skin detail on the lips), if the model has one.
+    pub mouth: Option<&'a [f32]>,
+    /// The model albedo at the fitted coefficients (linear, any square size).
+    pub model_albedo: Option<&'a Image<f32>>,
+}
+
+/// Options of [`build_maps`].
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct TextureOptions {
+    pub method: TextureMethod,
+    /// Side of `I_init` and the confidence map.
+    pub unwrap_size: usize,
+    /// Side of the albedo and normal maps.
+    pub output_size: usize,
+    /// Levels of the blending pyramid.
+    pub levels: usize,
+    /// Rings of vertex smoothing that feather the face region.
+    pub region_feather_rings: usize,
+    /// Confidence at which the photo colour fully replaces the model (`full`).
+    pub confidence_full: f32,
+    pub unwrap: UnwrapOptions,
+    pub detail: DetailOptions,
+}
+
+impl Default for TextureOptions {
+    fn default() -> Self {
+        TextureOptions {
+            method: TextureMethod::Full,
+            unwrap_size: 1024,
+            output_size: 2048,
+            levels: 6,
+            region_feather_rings: 4,
+            confidence_full: 0.3,
+            unwrap: UnwrapOptions::default(),
+            detail: DetailOptions::default(),
+        }
+    }
+}
+
+/// One view's share of the unwrap.
+#[derive(Clone, Debug, Serialize)]
+pub struct ViewCoverage {
+    pub name: String,
+    /// Fraction of the face region's texels this view contributes to (weight > 0).
+    pub coverage: f64,
+    /// Mean weight over the face region's texels.
+    pub mean_weight: f64,
+}
+
+/// Milliseconds per step.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct TextureTimings {
+    pub uv_ms: f64,
+    pub unwrap_ms: f64,
+    pub blend_ms: f64,
+    pub compose_ms: f64,
+    pub detail_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The `texture` section of `report.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct TextureReport {
+    pub method: TextureMethod,
+    pub unwrap_size: Option<usize>,
+    pub output_size: usize,
+    pub views: Vec<ViewCoverage>,
+    /// Mean of min(confidence, 1) over the face region's texels.
+    pub mean_confidence: Option<f64>,
+    /// Fraction of the face region's texels with any confidence.
+    pub observed_fraction: Option<f64>,
+    /// What the normal map holds.
+    pub normal_map: &'static str,
+    pub timings: TextureTimings,
+    pub warnings: Vec<String>,
+}
+
+/// The stage's output.
+#[derive(Clone, Debug)]
+pub struct TextureMaps {
+    /// Linear albedo, `output_size²`, 3 channels.
+    pub albedo: Image<f32>,
+    /// Tangent-space normal map, stored values `(n + 1) / 2`, `output_size²`.
+    pub normal: Image<f32>,
+    /// `I_init` (linear, 0 where unseen) when the method unwraps.
+    pub unwrap: Option<Image<f32>>,
+    /// The confidence map when the method unwraps.
+    pub confidence: Option<Image<f32>>,
+    pub report: TextureReport,
+}
+
+fn ms(t: Instant) -> f64 {
+    (t.elapsed().as_secs_f64() * 1e4).round() / 10.0
+}
+
+fn smoothstep(x: f32) -> f32 {
+    let t = x.clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Builds the albedo and normal maps (module doc).
+pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<TextureMaps> {
+    let t_all = Instant::now();
+    let mesh = inputs.mesh;
+    let mut timings = TextureTimings::default();
+    let mut warnings = Vec::new();
+    if !mesh.has_uvs() {
+        return Err(TextureError::Input("the mesh has no UVs".into()));
+    }
+    let (n, s) = (opts.unwrap_size, opts.output_size);
+    if !(16..=8192).contains(&n) || !(16..=8192).contains(&s) {
+        return Err(TextureError::Input(format!("map sizes {n} and {s} must lie within 16..=8192")));
+    }
+    if inputs.face.len() != mesh.positions.len() {
+        return Err(TextureError::Input(format!(
+            "the face weights have {} values for {} vertices",
+            inputs.face.len(),
+            mesh.positions.len()
+        )));
+    }
+    let mut method = opts.method;
+    if method == TextureMethod::FitOnly && inputs.model_albedo.is_none() {
+        return Err(TextureError::NoModelAlbedo("fit-only"));
+    }
+    if method == TextureMethod::Full && inputs.model_albedo.is_none() {
+        warnings.push("the model has no albedo: unobserved texels are filled from the photos (unwrap-only)".into());
+        method = TextureMethod::UnwrapOnly;
+    }
+    if method.unwraps() && inputs.views.is_empty() {
+        return Err(TextureError::Input("no view to unwrap".into()));
+    }
+
+    // The UV layout at the unwrap size (also the masks of the detail layer).
+    let t = Instant::now();
+    let need_uv = method.unwraps() || method == TextureMethod::Full;
+    let uv = if need_uv { Some(rasterize_uv(mesh, n, n, &UvOptions { dilate_px: 2 })?) } else { None };
+    timings.uv_ms = ms(t);
+
+    let mut unwrap_img = None;
+    let mut confidence = None;
+    let mut views_report = Vec::new();
+    let (mut mean_conf, mut observed) = (None, None);
+    let mut albedo_n: Option<Image<f32>> = None;
+    if let (true, Some(uv)) = (method.unwraps(), uv.as_ref()) {
+        let t = Instant::now();
+        let feathered = unwrap::smooth_vertex_weights(inputs.face, &mesh.triangles, opts.region_feather_rings);
+        // Feather inwards only: the border ramps down inside the region, never past it.
+        let region_v: Vec<f32> = feathered.iter().zip(inputs.face).map(|(&f, &o)| f.min(o).clamp(0.0, 1.0)).collect();
+        let region = unwrap::texel_weights(mesh, uv, &region_v);
+        let face_texels: Vec<usize> = unwrap::texel_weights(mesh, uv, inputs.face)
+            .data()
+            .iter()
+            .zip(uv.coverage.data())
+            .enumerate()
+            .filter(|(_, (&f, &c))| f > 0.5 && c == Coverage::Inside as u8)
+            .map(|(k, _)| k)
+            .collect();
+        let mut textures = Vec::new();
+        let mut weights = Vec::new();
+        for v in inputs.views {
+            let u = unwrap_view(mesh, uv, &region, v, &opts.unwrap)?;
+            let nf = face_texels.len().max(1) as f64;
+            let wd = u.weight.data();
+            views_report.push(ViewCoverage {
+                name: v.name.to_string(),
+                coverage: face_texels.iter().filter(|&&k| wd[k] > 0.0).count() as f64 / nf,
+                mean_weight: face_texels.iter().map(|&k| wd[k] as f64).sum::<f64>() / nf,
+            });
+            textures.push(u.texture);
+            weights.push(u.weight);
+        }
+        timings.unwrap_ms = ms(t);
+        let t = Instant::now();
+        let b = blend_views(&textures, &weights, opts.levels)?;
+        timings.blend_ms = ms(t);
+        if !face_texels.is_empty() {
+            let nf = face_texels.len() as f64;
+            let cd = b.confidence.data();
+            mean_conf = Some(face_texels.iter().map(|&k| cd[k].min(1.0) as f64).sum::<f64>() / nf);
+            observed = Some(face_texels.iter().filter(|&&k| cd[k] > 0.0).count() as f64 / nf);
+        }
+        if b.confidence.data().iter().all(|&c| c <= 0.0) {
+            warnings.push("no texel of the face was seen by any view: the albedo comes from the model alone".into());
+        }
+        // Compose at the unwrap size.
+        let t = Instant::now();
+        let cf = opts.confidence_full.max(1e-3);
+        let w_obs = b.confidence.map(|c| smoothstep(c / cf));
+        let blurred = pyramid::box_blur(&w_obs, (n / 256).max(1));
+        let w: Image<f32> =
+            Image::from_vec(n, n, 1, w_obs.data().iter().zip(blurred.data()).map(|(&a, &bb)| a.min(bb)).collect())
+                .map_err(|e| TextureError::Input(e.to_string()))?;
+        let composed = match (method, inputs.model_albedo) {
+            (TextureMethod::Full, Some(model)) => {
+                let m = pyramid::resize(model, n, n);
+                compose_full(&b.texture, &m, &w)
+            }
+            _ => pyramid::pull_push(&b.texture, &w),
+        };
+        timings.compose_ms = ms(t);
+        albedo_n = Some(composed);
+        unwrap_img = Some(b.texture);
+        confidence = Some(b.confidence);
+    }
+    let t = Instant::now();
+    let mut albedo = match (albedo_n, inputs.model_albedo) {
+        (Some(a), _) => pyramid::resize(&a, s, s),
+        (None, Some(m)) => pyramid::resize(m, s, s),
+        (None, None) => return Err(TextureError::NoModelAlbedo("fit-only")),
+    };
+    timings.compose_ms += ms(t);
+
+    // Detail layer.
+    let t = Instant::now();
+    let (normal, normal_desc) = match (method, uv.as_ref()) {
+        (TextureMethod::Full, Some(uv)) => {
+            let nv = mesh.positions.len();
+            let skin_v: Vec<f32> = (0..nv)
+                .map(|i| {
+                    let e = inputs.eyes.and_then(|m| m.get(i)).copied().unwrap_or(0.0).clamp(0.0, 1.0);
+                    let m = inputs.mouth.and_then(|m| m.get(i)).copied().unwrap_or(0.0).clamp(0.0, 1.0);
+                    (1.0 - e) * (1.0 - 0.6 * m)
+                })
+                .collect();
+            let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
+            let skin = pyramid::resize(&unwrap::texel_weights(mesh, uv, &skin_v), s, s);
+            let h = detail::height_field(s, &skin, &opts.detail);
+            detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
+            (
+                detail::normal_map(&h, opts.detail.normal_strength),
+                "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
+            )
+        }
+        _ => (detail::flat_normal_map(s), "flat (no detail layer for this method)"),
+    };
+    timings.detail_ms = ms(t);
+    timings.total_ms = ms(t_all);
+    let report = TextureReport {
+        method,
+        unwrap_size: method.unwraps().then_some(n),
+        output_size: s,
+        views: views_report,
+        mean_confidence: mean_conf,
+        observed_fraction: observed,
+        normal_map: normal_desc,
+        timings,
+        warnings,
+    };
+    Ok(TextureMaps { albedo, normal, unwrap: unwrap_img, confidence, report })
+}
+
+/// `w · photo + (1 − w) · model′` where `model′` is the model albedo times the
+/// low-frequency colour ratio photo / model, measured where the photo is trusted
+/// (`w > 0.5`) and extrapolated everywhere by pull-push, so the unobserved part of the
+/// head takes the observed skin tone and the seam does not show.
+fn compose_full(photo: &Image<f32>, model: &Image<f32>, w: &Image<f32>) -> Image<f32> {
+    let (n, _) = photo.dims();
+    let mut log_ratio = Image::new(n, n, 3, 0.0f32);
+    let mut trust = Image::new(n, n, 1, 0.0f32);
+    for k in 0..n * n {
+        let wk = w.data()[k];
+        if wk <= 0.5 {
+            continue;
+        }
+        let mut ok = true;
+        let mut lr = [0.0f32; 3];
+        for c in 0..3 {
+            let (p, m) = (photo.data()[k * 3 + c], model.data()[k * 3 + c]);
+            if p < 0.01 || m < 0.01 {
+                ok = false;
+                break;
+            }
+            lr[c] = (p / m).ln();
+        }
+        if ok {
+            log_ratio.data_mut()[k * 3..k * 3 + 3].copy_from_slice(&lr);
+            trust.data_mut()[k] = wk;
+        }
+    }
+    let mut out = model.clone();
+    if trust.data().iter().all(|&t| t <= 0.0) {
+        return out;
+    }
+    // Low frequencies only: fill, then go down to 1/32 of the side and back up.
+    let filled = pyramid::pull_push(&log_ratio, &trust);
+    let levels = 6;
+    let g = pyramid::gaussian_pyramid(&filled, levels);
+    let mut low = g.last().cloned().unwrap_or_else(|| filled.clone());
+    for k in (0..g.len().saturating_sub(1)).rev() {
+        low = pyramid::expand(&low, g[k].width(), g[k].height());
+    }
+    for k in 0..n * n {
+        let wk = w.data()[k];
+        for c in 0..3 {
+            let ratio = low.data()[k * 3 + c].clamp(-0.7, 0.7).exp();
+            let m = model.data()[k * 3 + c] * ratio;
+            out.data_mut()[k * 3 + c] = (wk * photo.data()[k * 3 + c] + (1.0 - wk) * m).clamp(0.0, 1.0);
+        }
+    }
+    out
+}

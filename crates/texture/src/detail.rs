@@ -1,0 +1,170 @@
+//! The procedural detail layer (the fallback of paper §6.3 until trained refinement
+//! networks exist): **procedural, not learned, not measured**. A seeded height field of
+//! pores and fine wrinkles over the UV square, weighted by a skin mask (none on the
+//! eyes, weaker on the lips), converted to a tangent-space normal map and, faintly, to
+//! an albedo modulation (pores a little darker).
+//!
+//! * pores: white noise blurred to ≈ 1.5 texels at 2048² (a 0.5 mm pore at the
+//!   face's ≈ 2.6 texels/mm of the default layout), of which only the deepest
+//!   quarter are kept as pits, plus a fainter fine roughness;
+//! * fine wrinkles: noise stretched 12× along u (horizontal lines on the forehead,
+//!   under the eyes and on the cheeks in a face-up layout).
+//!
+//! The normal map is in tangent space with +X along +u and +Y towards the top of the
+//! image (glTF, MikkTSpace fed with v up: `hifihead_export::tangent`), stored as
+//! `(n + 1) / 2`: the height field `h(x, y)` (texels) gives `n ∝ (−s ∂h/∂x, s ∂h/∂y, 1)`
+//! (∂/∂y is down the image, so +Y = −∂/∂y).
+
+use rayon::prelude::*;
+
+use hifihead_core::{Image, SplitMix64};
+
+use crate::pyramid::box_blur_xy;
+
+/// Options of the procedural layer.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct DetailOptions {
+    pub seed: u64,
+    /// Slope scale of the normal map (tangent of the tilt for a unit height step per texel).
+    pub normal_strength: f32,
+    /// Relative albedo darkening at a unit pore depth (0 = albedo untouched).
+    pub albedo_strength: f32,
+    /// Weight of the wrinkle layer against the pores.
+    pub wrinkles: f32,
+}
+
+impl Default for DetailOptions {
+    fn default() -> Self {
+        DetailOptions { seed: 0x5eed_d37a, normal_strength: 0.25, albedo_strength: 0.03, wrinkles: 0.5 }
+    }
+}
+
+/// Unit-variance blurred white noise of `w × h`, blurred `rx × ry` (two box passes).
+fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f32> {
+    // One generator per row (seed ⊕ row), so rows fill in parallel and deterministically.
+    let mut img = Image::new(w, h, 1, 0.0f32);
+    img.data_mut().par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let mut rng = SplitMix64::new(seed ^ (y as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        for v in row.iter_mut() {
+            *v = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
+        }
+    });
+    let b = box_blur_xy(&box_blur_xy(&img, rx, ry), rx, ry);
+    let n = b.data().len().max(1) as f64;
+    let mean = b.data().iter().map(|&v| v as f64).sum::<f64>() / n;
+    let var = b.data().iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+    let inv = if var > 0.0 { 1.0 / var.sqrt() } else { 0.0 };
+    b.map(|v| ((v as f64 - mean) * inv) as f32)
+}
+
+/// The height field (texel units, ≤ 0 in pits) of `size²`, times `skin` (1 channel,
+/// the same size; 0 = no detail).
+pub fn height_field(size: usize, skin: &Image<f32>, opts: &DetailOptions) -> Image<f32> {
+    let pores = blurred_noise(size, size, opts.seed, 1, 1);
+    let wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 12, 1);
+    let mut h = Image::new(size, size, 1, 0.0f32);
+    let wr = opts.wrinkles;
+    h.data_mut().par_iter_mut().enumerate().for_each(|(k, v)| {
+        let p = pores.data()[k];
+        let pit = -(p - 0.7).max(0.0) * 1.5;
+        let rough = 0.15 * p;
+        *v = skin.data().get(k).copied().unwrap_or(0.0) * (pit + rough + wr * 0.6 * wrinkles.data()[k]);
+    });
+    h
+}
+
+/// Tangent-space normal map (stored values `(n + 1) / 2`, 3 channels) of a height field.
+pub fn normal_map(height: &Image<f32>, strength: f32) -> Image<f32> {
+    let (w, hh) = height.dims();
+    let mut out = Image::new(w, hh, 3, 0.0f32);
+    out.data_mut().par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        let ym = y.saturating_sub(1);
+        let yp = (y + 1).min(hh - 1);
+        for x in 0..w {
+            let xm = x.saturating_sub(1);
+            let xp = (x + 1).min(w - 1);
+            let dx = (height.get(xp, y, 0) - height.get(xm, y, 0)) / (xp - xm).max(1) as f32;
+            let dy = (height.get(x, yp, 0) - height.get(x, ym, 0)) / (yp - ym).max(1) as f32;
+            let n = [-strength * dx, strength * dy, 1.0];
+            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            for c in 0..3 {
+                row[x * 3 + c] = 0.5 * (n[c] / l) + 0.5;
+            }
+        }
+    });
+    out
+}
+
+/// The flat normal map (no detail): every texel `(0.5, 0.5, 1)`.
+pub fn flat_normal_map(size: usize) -> Image<f32> {
+    let mut out = Image::new(size, size, 3, 0.5f32);
+    for px in out.data_mut().chunks_mut(3) {
+        px[2] = 1.0;
+    }
+    out
+}
+
+/// Darkens `albedo` (linear, 3 channels, `height`'s size) in the pits of `height`.
+pub fn modulate_albedo(albedo: &mut Image<f32>, height: &Image<f32>, strength: f32) {
+    if strength == 0.0 {
+        return;
+    }
+    albedo.data_mut().par_chunks_mut(3).zip(height.data().par_iter()).for_each(|(px, &hv)| {
+        let f = (1.0 + strength * hv.min(0.0)).max(0.5);
+        for v in px {
+            *v *= f;
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_map_of_a_slope_tilts_against_the_gradient() {
+        // h grows to the right (+u) and towards the bottom of the image.
+        let (w, h) = (16, 16);
+        let mut hf = Image::new(w, h, 1, 0.0f32);
+        for y in 0..h {
+            for x in 0..w {
+                hf.set(x, y, 0, 0.2 * x as f32 + 0.1 * y as f32);
+            }
+        }
+        let n = normal_map(&hf, 1.0);
+        let px = n.pixel(8, 8);
+        let v = [px[0] * 2.0 - 1.0, px[1] * 2.0 - 1.0, px[2] * 2.0 - 1.0];
+        // Rising to +X: the normal leans to −X; rising downwards (−Y): it leans to +Y.
+        assert!(v[0] < -0.1 && v[1] > 0.05 && v[2] > 0.9, "{v:?}");
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        assert!((l - 1.0).abs() < 0.01);
+        // Flat: straight up.
+        let f = normal_map(&Image::new(8, 8, 1, 0.3f32), 1.0);
+        assert!(f.data().chunks(3).all(|p| p == [0.5, 0.5, 1.0]));
+    }
+
+    #[test]
+    fn height_field_is_seeded_and_follows_the_skin_mask() {
+        let size = 64;
+        let mut skin = Image::new(size, size, 1, 1.0f32);
+        for y in 0..size {
+            for x in 0..size / 2 {
+                skin.set(x, y, 0, 0.0);
+            }
+        }
+        let o = DetailOptions::default();
+        let a = height_field(size, &skin, &o);
+        let b = height_field(size, &skin, &o);
+        assert_eq!(a.data(), b.data());
+        let c = height_field(size, &skin, &DetailOptions { seed: 7, ..o });
+        assert_ne!(a.data(), c.data());
+        for y in 0..size {
+            assert_eq!(a.get(3, y, 0), 0.0);
+        }
+        let right: Vec<f32> =
+            (0..size).flat_map(|y| (size / 2..size).map(move |x| (x, y))).map(|(x, y)| a.get(x, y, 0)).collect();
+        let var = right.iter().map(|v| v * v).sum::<f32>() / right.len() as f32;
+        assert!(var > 0.01, "{var}");
+        assert!(right.iter().any(|&v| v < -0.2), "pits exist");
+    }
+}

@@ -1,0 +1,369 @@
+//! Image pyramids and the map operations of the stage: Gaussian/Laplacian pyramids
+//! (Burt & Adelson 1983, 5-tap binomial kernel), pull-push hole filling (Gortler et
+//! al. 1996), box blur and bilinear resizing with the pixel-centre convention.
+//!
+//! All images are `Image<f32>` with any number of channels; every operation is
+//! separable and runs over rows in parallel.
+
+use rayon::prelude::*;
+
+use hifihead_core::Image;
+
+/// The 5-tap binomial kernel `[1 4 6 4 1] / 16`.
+const K5: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
+
+#[inline]
+fn clampi(i: i64, n: usize) -> usize {
+    i.clamp(0, n as i64 - 1) as usize
+}
+
+/// Blurs with the binomial kernel and keeps every second texel: side `⌈n / 2⌉`.
+pub fn reduce(img: &Image<f32>) -> Image<f32> {
+    let (w, h, c) = (img.width(), img.height(), img.channels());
+    let (w2, h2) = (w.div_ceil(2).max(1), h.div_ceil(2).max(1));
+    // Horizontal: w → w2, all rows.
+    let mut tmp = Image::new(w2, h, c, 0.0f32);
+    tmp.data_mut().par_chunks_mut(w2 * c).enumerate().for_each(|(y, row)| {
+        let src = &img.data()[y * w * c..(y + 1) * w * c];
+        for x in 0..w2 {
+            for (k, &f) in K5.iter().enumerate() {
+                let sx = clampi(2 * x as i64 + k as i64 - 2, w);
+                for ch in 0..c {
+                    row[x * c + ch] += f * src[sx * c + ch];
+                }
+            }
+        }
+    });
+    // Vertical: h → h2.
+    let mut out = Image::new(w2, h2, c, 0.0f32);
+    out.data_mut().par_chunks_mut(w2 * c).enumerate().for_each(|(y, row)| {
+        for (k, &f) in K5.iter().enumerate() {
+            let sy = clampi(2 * y as i64 + k as i64 - 2, h);
+            let src = &tmp.data()[sy * w2 * c..(sy + 1) * w2 * c];
+            for (o, s) in row.iter_mut().zip(src) {
+                *o += f * s;
+            }
+        }
+    });
+    out
+}
+
+/// The taps of the binomial expand for output index `x` (source index, weight),
+/// normalised to sum 1 (so constants stay constant at the borders too).
+fn expand_taps(x: usize, n_src: usize) -> ([(usize, f32); 3], usize) {
+    let mut taps = [(0usize, 0.0f32); 3];
+    let mut m = 0;
+    let mut sum = 0.0;
+    // out(x) = Σ_j K5[x − 2j + 2] · src(j)
+    let lo = (x as i64 - 2).div_euclid(2).max(0);
+    let hi = ((x as i64 + 2) / 2).min(n_src as i64 - 1);
+    for j in lo..=hi {
+        let k = x as i64 - 2 * j + 2;
+        if (0..5).contains(&k) && m < 3 {
+            taps[m] = (j as usize, K5[k as usize]);
+            sum += K5[k as usize];
+            m += 1;
+        }
+    }
+    for t in taps.iter_mut().take(m) {
+        t.1 /= sum;
+    }
+    (taps, m)
+}
+
+/// The inverse step of [`reduce`]: interpolates `img` up to `width × height` with the
+/// binomial kernel.
+pub fn expand(img: &Image<f32>, width: usize, height: usize) -> Image<f32> {
+    let (w, h, c) = (img.width(), img.height(), img.channels());
+    let mut tmp = Image::new(width, h, c, 0.0f32);
+    tmp.data_mut().par_chunks_mut(width * c).enumerate().for_each(|(y, row)| {
+        let src = &img.data()[y * w * c..(y + 1) * w * c];
+        for x in 0..width {
+            let (taps, m) = expand_taps(x, w);
+            for &(j, f) in &taps[..m] {
+                for ch in 0..c {
+                    row[x * c + ch] += f * src[j * c + ch];
+                }
+            }
+        }
+    });
+    let mut out = Image::new(width, height, c, 0.0f32);
+    out.data_mut().par_chunks_mut(width * c).enumerate().for_each(|(y, row)| {
+        let (taps, m) = expand_taps(y, h);
+        for &(j, f) in &taps[..m] {
+            let src = &tmp.data()[j * width * c..(j + 1) * width * c];
+            for (o, s) in row.iter_mut().zip(src) {
+                *o += f * s;
+            }
+        }
+    });
+    out
+}
+
+/// `levels` images, the first `img` itself, each next one [`reduce`]d.
+pub fn gaussian_pyramid(img: &Image<f32>, levels: usize) -> Vec<Image<f32>> {
+    let mut p = vec![img.clone()];
+    while p.len() < levels.max(1) {
+        let next = reduce(p.last().unwrap_or(img));
+        p.push(next);
+    }
+    p
+}
+
+/// The Laplacian pyramid: band `k` = `G_k − expand(G_{k+1})`, the last level the
+/// coarsest Gaussian level itself. [`collapse`] inverts it exactly.
+pub fn laplacian_pyramid(img: &Image<f32>, levels: usize) -> Vec<Image<f32>> {
+    let g = gaussian_pyramid(img, levels);
+    let mut out = Vec::with_capacity(g.len());
+    for k in 0..g.len() {
+        if k + 1 == g.len() {
+            out.push(g[k].clone());
+        } else {
+            let up = expand(&g[k + 1], g[k].width(), g[k].height());
+            let mut band = g[k].clone();
+            for (b, u) in band.data_mut().iter_mut().zip(up.data()) {
+                *b -= u;
+            }
+            out.push(band);
+        }
+    }
+    out
+}
+
+/// Sums a Laplacian pyramid back into an image.
+pub fn collapse(pyr: &[Image<f32>]) -> Image<f32> {
+    let Some(mut acc) = pyr.last().cloned() else { return Image::new(0, 0, 1, 0.0) };
+    for band in pyr.iter().rev().skip(1) {
+        let mut up = expand(&acc, band.width(), band.height());
+        for (u, b) in up.data_mut().iter_mut().zip(band.data()) {
+            *u += b;
+        }
+        acc = up;
+    }
+    acc
+}
+
+/// Fills texels of low weight from their neighbourhood (pull-push): `weight` (one
+/// channel, in [0, 1]) says how much each texel's own value counts; texels of weight 0
+/// take a smooth interpolation of the weighted values around them, at any distance.
+/// Where no texel has weight the result is 0.
+pub fn pull_push(values: &Image<f32>, weight: &Image<f32>) -> Image<f32> {
+    let (w, h, c) = (values.width(), values.height(), values.channels());
+    if w <= 1 && h <= 1 {
+        return values.map(|v| v * weight.data().first().copied().unwrap_or(0.0).min(1.0).max(0.0));
+    }
+    // Pull: premultiplied 2×2 sums.
+    let (w2, h2) = (w.div_ceil(2), h.div_ceil(2));
+    let mut cv = Image::new(w2, h2, c, 0.0f32);
+    let mut cw = Image::new(w2, h2, 1, 0.0f32);
+    cv.data_mut().par_chunks_mut(w2 * c).zip(cw.data_mut().par_chunks_mut(w2)).enumerate().for_each(|(y, (vr, wr))| {
+        for x in 0..w2 {
+            let mut sw = 0.0f32;
+            let mut sv = [0.0f32; 4];
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (sx, sy) = (2 * x + dx, 2 * y + dy);
+                if sx >= w || sy >= h {
+                    continue;
+                }
+                let wt = weight.get(sx, sy, 0).clamp(0.0, 1.0);
+                sw += wt;
+                for ch in 0..c.min(4) {
+                    sv[ch] += wt * values.get(sx, sy, ch);
+                }
+            }
+            if sw > 0.0 {
+                for ch in 0..c.min(4) {
+                    vr[x * c + ch] = sv[ch] / sw;
+                }
+            }
+            wr[x] = sw.min(1.0);
+        }
+    });
+    let coarse = pull_push(&cv, &cw);
+    // Push: blend each texel with the interpolated coarse level by its weight.
+    let mut out = values.clone();
+    out.data_mut().par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
+        let ys = (y as f32 - 0.5) / 2.0;
+        for x in 0..w {
+            let wt = weight.get(x, y, 0).clamp(0.0, 1.0);
+            if wt >= 1.0 {
+                continue;
+            }
+            let xs = (x as f32 - 0.5) / 2.0;
+            for ch in 0..c {
+                let up = coarse.sample_bilinear(xs, ys, ch);
+                row[x * c + ch] = wt * row[x * c + ch] + (1.0 - wt) * up;
+            }
+        }
+    });
+    out
+}
+
+/// Box blur of radius `r` (a `(2r + 1)²` mean, the window clamped at the borders).
+pub fn box_blur(img: &Image<f32>, r: usize) -> Image<f32> {
+    box_blur_xy(img, r, r)
+}
+
+/// Box blur with separate radii along x and y.
+pub fn box_blur_xy(img: &Image<f32>, rx: usize, ry: usize) -> Image<f32> {
+    let (w, h, c) = (img.width(), img.height(), img.channels());
+    if w == 0 || h == 0 {
+        return img.clone();
+    }
+    let mut tmp = Image::new(w, h, c, 0.0f32);
+    tmp.data_mut().par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
+        let src = &img.data()[y * w * c..(y + 1) * w * c];
+        // Prefix sums per channel.
+        let mut pre = vec![0.0f64; (w + 1) * c];
+        for x in 0..w {
+            for ch in 0..c {
+                pre[(x + 1) * c + ch] = pre[x * c + ch] + src[x * c + ch] as f64;
+            }
+        }
+        for x in 0..w {
+            let a = x.saturating_sub(rx);
+            let b = (x + rx + 1).min(w);
+            for ch in 0..c {
+                row[x * c + ch] = ((pre[b * c + ch] - pre[a * c + ch]) / (b - a) as f64) as f32;
+            }
+        }
+    });
+    let mut out = Image::new(w, h, c, 0.0f32);
+    // Vertical: per output row, a mean over the window of rows.
+    out.data_mut().par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
+        let a = y.saturating_sub(ry);
+        let b = (y + ry + 1).min(h);
+        for sy in a..b {
+            let src = &tmp.data()[sy * w * c..(sy + 1) * w * c];
+            for (o, s) in row.iter_mut().zip(src) {
+                *o += s;
+            }
+        }
+        let inv = 1.0 / (b - a) as f32;
+        for o in row.iter_mut() {
+            *o *= inv;
+        }
+    });
+    out
+}
+
+/// Bilinear resize with the pixel-centre mapping (as `Image::resize_bilinear`), in
+/// parallel over rows.
+pub fn resize(img: &Image<f32>, width: usize, height: usize) -> Image<f32> {
+    if img.dims() == (width, height) {
+        return img.clone();
+    }
+    let c = img.channels();
+    let sx = img.width() as f32 / width as f32;
+    let sy = img.height() as f32 / height as f32;
+    let mut out = Image::new(width, height, c, 0.0f32);
+    out.data_mut().par_chunks_mut(width * c).enumerate().for_each(|(y, row)| {
+        let ys = (y as f32 + 0.5) * sy - 0.5;
+        for x in 0..width {
+            let xs = (x as f32 + 0.5) * sx - 0.5;
+            for ch in 0..c {
+                row[x * c + ch] = img.sample_bilinear(xs, ys, ch);
+            }
+        }
+    });
+    out
+}
+
+/// Area-average downsampling by an integer `factor` (the mean of each block).
+pub fn downsample_area(img: &Image<f32>, factor: usize) -> Image<f32> {
+    let f = factor.max(1);
+    let (w, h, c) = (img.width() / f, img.height() / f, img.channels());
+    let mut out = Image::new(w.max(1), h.max(1), c, 0.0f32);
+    let inv = 1.0 / (f * f) as f32;
+    out.data_mut().par_chunks_mut(w.max(1) * c).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            for dy in 0..f {
+                for dx in 0..f {
+                    let px = img.pixel(x * f + dx, y * f + dy);
+                    for ch in 0..c {
+                        row[x * c + ch] += px[ch] * inv;
+                    }
+                }
+            }
+        }
+    });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(w: usize, h: usize, c: usize) -> Image<f32> {
+        let mut img = Image::new(w, h, c, 0.0f32);
+        for y in 0..h {
+            for x in 0..w {
+                for ch in 0..c {
+                    let v = ((x * 7 + y * 13 + ch * 5) % 17) as f32 / 17.0 + 0.01 * x as f32;
+                    img.set(x, y, ch, v);
+                }
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn laplacian_pyramid_collapses_to_the_image() {
+        for (w, h) in [(64, 64), (37, 21)] {
+            let img = ramp(w, h, 3);
+            let back = collapse(&laplacian_pyramid(&img, 5));
+            assert_eq!(back.dims(), (w, h));
+            let err = img.data().iter().zip(back.data()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(err < 1e-5, "{w}×{h}: {err}");
+        }
+    }
+
+    #[test]
+    fn reduce_and_expand_keep_constants() {
+        let img = Image::new(33, 17, 2, 0.25f32);
+        let r = reduce(&img);
+        assert_eq!(r.dims(), (17, 9));
+        assert!(r.data().iter().all(|&v| (v - 0.25).abs() < 1e-6));
+        let e = expand(&r, 33, 17);
+        assert!(e.data().iter().all(|&v| (v - 0.25).abs() < 1e-6));
+    }
+
+    #[test]
+    fn pull_push_keeps_known_texels_and_fills_holes_smoothly() {
+        // Known: the left and right columns (values 0 and 1); unknown in between.
+        let (w, h) = (32, 8);
+        let mut v = Image::new(w, h, 1, 0.0f32);
+        let mut wt = Image::new(w, h, 1, 0.0f32);
+        for y in 0..h {
+            v.set(w - 1, y, 0, 1.0);
+            wt.set(0, y, 0, 1.0);
+            wt.set(w - 1, y, 0, 1.0);
+        }
+        let f = pull_push(&v, &wt);
+        for y in 0..h {
+            assert_eq!(f.get(0, y, 0), 0.0);
+            assert_eq!(f.get(w - 1, y, 0), 1.0);
+            // In between: within range and rising from left to right on the whole.
+            for x in 0..w {
+                let a = f.get(x, y, 0);
+                assert!((0.0..=1.0).contains(&a), "{x} {y} {a}");
+            }
+            assert!(f.get(8, y, 0) < f.get(24, y, 0));
+        }
+        // No weight anywhere: zeros.
+        let z = pull_push(&v, &Image::new(w, h, 1, 0.0));
+        assert!(z.data().iter().all(|&a| a == 0.0));
+    }
+
+    #[test]
+    fn box_blur_is_a_windowed_mean() {
+        let mut img = Image::new(9, 5, 1, 0.0f32);
+        img.set(4, 2, 0, 9.0);
+        let b = box_blur(&img, 1);
+        assert!((b.get(4, 2, 0) - 1.0).abs() < 1e-6);
+        assert!((b.get(3, 1, 0) - 1.0).abs() < 1e-6);
+        assert_eq!(b.get(6, 2, 0), 0.0);
+        let s: f32 = b.data().iter().sum();
+        assert!((s - 9.0).abs() < 1e-4);
+    }
+}

@@ -1,0 +1,193 @@
+//! The stage on a synthetic textured head rendered under known light and poses: the
+//! delit unwrap must give back the albedo it was rendered with.
+
+#![allow(clippy::unwrap_used)]
+
+use hifihead_core::{sh, Camera, Image, Pose, TriMesh};
+use hifihead_render::uv::{rasterize_uv, Coverage, UvOptions};
+use hifihead_render::{render, shapes, Albedo, RenderOptions, Scene, View};
+use hifihead_texture::{build_maps, TextureInputs, TextureMethod, TextureOptions, ViewInput};
+
+const SIZE: usize = 128;
+
+/// A smooth, coloured albedo over the UV square.
+fn albedo() -> Image<f32> {
+    let mut img = Image::new(SIZE, SIZE, 3, 0.0f32);
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            let (u, v) = ((x as f32 + 0.5) / SIZE as f32, (y as f32 + 0.5) / SIZE as f32);
+            let tau = std::f32::consts::TAU;
+            img.set(x, y, 0, 0.55 + 0.15 * (tau * 3.0 * u).sin());
+            img.set(x, y, 1, 0.40 + 0.12 * (tau * 2.0 * v).cos());
+            img.set(x, y, 2, 0.30 + 0.10 * (tau * (2.0 * u + v)).sin());
+        }
+    }
+    img
+}
+
+/// Light in the camera frame: ambient plus a light above and to the right of the camera.
+fn light() -> [f64; 27] {
+    let mut l = sh::ambient(0.55);
+    let d = sh::directional([0.3, -0.5, -0.8], 2.2);
+    for c in 0..3 {
+        let tint = [1.0, 0.95, 0.85][c];
+        for k in 0..9 {
+            l[c * 9 + k] += tint * d[k];
+        }
+    }
+    l
+}
+
+struct Shot {
+    name: &'static str,
+    colour: Image<f32>,
+    camera: Camera,
+    pose: Pose,
+}
+
+fn shots(mesh: &TriMesh, tex: &Image<f32>) -> Vec<Shot> {
+    let camera = Camera::new(700.0, 700.0, 159.5, 159.5, 320, 320);
+    let sh = light().map(|v| v as f32);
+    [("front", 0.0, 0.0), ("left", 35.0, 0.0), ("right", -35.0, 0.0), ("up", 0.0, 20.0)]
+        .into_iter()
+        .map(|(name, yaw, pitch)| {
+            let pose = Pose::head_from_yaw_pitch_roll_deg(yaw, pitch, 0.0, [0.0, 0.0, 0.45]);
+            let scene = Scene {
+                positions: &mesh.positions,
+                triangles: &mesh.triangles,
+                albedo: Albedo::Texture { uvs: &mesh.uvs, uv_triangles: &mesh.uv_triangles, texture: tex },
+            };
+            let f = render(&scene, &View { camera, camera_from_head: pose, sh }, &RenderOptions::default()).unwrap();
+            Shot { name, colour: f.rgb, camera, pose }
+        })
+        .collect()
+}
+
+fn inputs_for<'a>(shots: &'a [Shot]) -> Vec<ViewInput<'a>> {
+    shots
+        .iter()
+        .map(|s| ViewInput { name: s.name, colour: &s.colour, camera: s.camera, camera_from_head: s.pose, sh: light() })
+        .collect()
+}
+
+#[test]
+fn unwrap_recovers_the_albedo_and_leaves_unseen_texels_at_zero_confidence() {
+    let mesh = shapes::head_like(60, 80);
+    let tex = albedo();
+    let shots = shots(&mesh, &tex);
+    let views = inputs_for(&shots);
+    let face = vec![1.0f32; mesh.positions.len()];
+    let inputs = TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: None };
+    let opts = TextureOptions {
+        method: TextureMethod::UnwrapOnly,
+        unwrap_size: SIZE,
+        output_size: SIZE,
+        ..Default::default()
+    };
+    let maps = build_maps(&inputs, &opts).unwrap();
+    let unwrap = maps.unwrap.as_ref().unwrap();
+    let conf = maps.confidence.as_ref().unwrap();
+    let uv = rasterize_uv(&mesh, SIZE, SIZE, &UvOptions { dilate_px: 0 }).unwrap();
+    let mut errs = Vec::new();
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            if uv.coverage.get(x, y, 0) != Coverage::Inside as u8 || conf.get(x, y, 0) < 0.3 {
+                continue;
+            }
+            for c in 0..3 {
+                errs.push((unwrap.get(x, y, c) - tex.get(x, y, c)).abs());
+                // The final map (pull-push fill where unseen) agrees where the photos are trusted.
+                assert!((maps.albedo.get(x, y, c) - unwrap.get(x, y, c)).abs() < 0.03);
+            }
+        }
+    }
+    assert!(errs.len() > 3 * 1500, "only {} trusted texel values", errs.len());
+    errs.sort_by(f32::total_cmp);
+    let mean = errs.iter().sum::<f32>() / errs.len() as f32;
+    let p95 = errs[errs.len() * 95 / 100];
+    // Rendered with the same shading model: the delit unwrap is exact up to interpolation.
+    assert!(mean < 0.002 && p95 < 0.005, "mean {mean}, p95 {p95}");
+    // The back of the head (u near 0 and 1: the seam at φ = ±π) is never seen.
+    for y in 10..SIZE - 10 {
+        for x in (0..6).chain(SIZE - 6..SIZE) {
+            assert_eq!(conf.get(x, y, 0), 0.0, "{x} {y}");
+            assert_eq!(unwrap.pixel(x, y), &[0.0, 0.0, 0.0]);
+        }
+    }
+    // Per-view coverage is reported, the front view sees most.
+    let r = &maps.report;
+    assert_eq!(r.views.len(), 4);
+    assert!(r.views[0].coverage > r.views[3].coverage * 0.5 && r.views[0].coverage > 0.2, "{:?}", r.views);
+    assert!(r.mean_confidence.unwrap() > 0.1 && r.observed_fraction.unwrap() < 1.0);
+    // Flat normal map for the baseline.
+    assert!(maps.normal.data().chunks(3).all(|p| p == [0.5, 0.5, 1.0]));
+}
+
+#[test]
+fn full_method_tone_matches_the_model_albedo_where_unseen() {
+    let mesh = shapes::head_like(60, 80);
+    let tex = albedo();
+    let shots = shots(&mesh, &tex);
+    let views = inputs_for(&shots);
+    let face = vec![1.0f32; mesh.positions.len()];
+    // The model albedo is right in pattern but 25 % too dark and too blue.
+    let model = tex.map(|v| v * 0.75);
+    let mut model_tinted = model.clone();
+    for px in model_tinted.data_mut().chunks_mut(3) {
+        px[2] = (px[2] * 1.2).min(1.0);
+    }
+    let inputs = TextureInputs {
+        mesh: &mesh,
+        views: &views,
+        face: &face,
+        eyes: None,
+        mouth: None,
+        model_albedo: Some(&model_tinted),
+    };
+    let opts =
+        TextureOptions { method: TextureMethod::Full, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
+    let maps = build_maps(&inputs, &opts).unwrap();
+    let conf = maps.confidence.as_ref().unwrap();
+    let (mut err_out, mut err_model, mut n) = (0.0f64, 0.0f64, 0usize);
+    for y in 20..SIZE - 20 {
+        for x in (0..8).chain(SIZE - 8..SIZE) {
+            assert_eq!(conf.get(x, y, 0), 0.0);
+            for c in 0..3 {
+                err_out += (maps.albedo.get(x, y, c) - tex.get(x, y, c)).abs() as f64;
+                err_model += (model_tinted.get(x, y, c) - tex.get(x, y, c)).abs() as f64;
+                n += 1;
+            }
+        }
+    }
+    let (err_out, err_model) = (err_out / n as f64, err_model / n as f64);
+    // Without the tone match the back would be off by the model's error (≈ 0.1).
+    assert!(err_model > 0.08, "{err_model}");
+    assert!(err_out < 0.5 * err_model, "tone-matched {err_out} vs model {err_model}");
+    // The detail layer is on: the normal map is not flat on the skin.
+    let tilted = maps.normal.data().chunks(3).filter(|p| p[2] < 0.999).count();
+    assert!(tilted > SIZE * SIZE / 4, "{tilted}");
+}
+
+#[test]
+fn bad_inputs_are_typed_errors() {
+    let mesh = shapes::head_like(12, 16);
+    let face = vec![1.0f32; mesh.positions.len()];
+    let colour = Image::new(32, 32, 3, 0.5f32);
+    let view = ViewInput {
+        name: "front",
+        colour: &colour,
+        camera: Camera::new(100.0, 100.0, 15.5, 15.5, 64, 64), // colour is 32², camera 64²
+        camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]),
+        sh: sh::ambient(1.0),
+    };
+    let views = [view];
+    let inputs = TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: None };
+    let small = TextureOptions { unwrap_size: 32, output_size: 32, ..Default::default() };
+    let e = build_maps(&inputs, &TextureOptions { method: TextureMethod::UnwrapOnly, ..small }).unwrap_err();
+    assert!(e.to_string().contains("colour is 32×32"), "{e}");
+    let e = build_maps(&inputs, &TextureOptions { method: TextureMethod::FitOnly, ..small }).unwrap_err();
+    assert!(matches!(e, hifihead_texture::TextureError::NoModelAlbedo(_)), "{e}");
+    let short = vec![1.0f32; 3];
+    let e = build_maps(&TextureInputs { face: &short, ..inputs }, &small).unwrap_err();
+    assert!(e.to_string().contains("face weights"), "{e}");
+}
