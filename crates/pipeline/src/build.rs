@@ -6,13 +6,16 @@
 //!    left, right, up), depth clipped and bilateral-filtered.
 //! 3. **fit** — `hifihead_fit::fit`: initial fit, multi-view optimisation through the
 //!    differentiable renderer, refinement past the model on the depth.
-//! 4. **texture** — for now the model's albedo at the fitted coefficients (the
-//!    reflectance stage of paper §6 is not built yet; the report says so).
-//! 5. **export** — `avatar.obj` + `albedo.png`, `avatar.glb`, `preview.png`,
+//! 4. **texture** — `hifihead_texture::build_maps` (paper §6, [`TextureMethod`]): the
+//!    selected photographs unwrapped onto the fitted head, delit by the fitted SH light,
+//!    blended into `I_init` + confidence, and the 2048² albedo (photo where observed,
+//!    tone-matched model albedo elsewhere) and tangent-space normal map (procedural
+//!    detail); `--texture unwrap-only|fit-only` are the baselines.
+//! 5. **export** — `avatar.obj` + `albedo.png` + `normal.png`, `avatar.glb`, `preview.png`,
 //!    `landmarks3d.json` (68 points in the mesh's frame, for `hifihead eval`),
 //!    `params.json` (coefficients, per-view pose and light), `report.json` (DESIGN §7)
 //!    and, unless turned off, `debug/` (selection contact sheet, per-view overlay
-//!    and depth residual, loss curves).
+//!    and depth residual, loss curves, `texture_unwrap.png`, `texture_confidence.png`).
 //!
 //! OUT follows the output rule of [`crate::output`].
 
@@ -27,9 +30,10 @@ use hifihead_face::detect::FaceDetector;
 use hifihead_face::shape::ShapePredictor;
 use hifihead_fit::{FitOptions, FitResult};
 use hifihead_morph::MorphableModel;
+use hifihead_texture::{TextureMaps, TextureMethod, TextureOptions, ViewInput};
 use serde_json::json;
 
-use crate::avatar::{write_avatar, write_json};
+use crate::avatar::{write_avatar_maps, write_json};
 use crate::output::OutputDir;
 use crate::{PipelineError, Result};
 
@@ -48,6 +52,8 @@ pub struct BuildInputs<'a> {
     pub views: Option<usize>,
     /// Write `OUT/debug/`.
     pub debug: bool,
+    /// How the albedo is made (`--texture`).
+    pub texture: TextureMethod,
 }
 
 impl<'a> BuildInputs<'a> {
@@ -62,6 +68,7 @@ impl<'a> BuildInputs<'a> {
             fit: FitOptions::default(),
             views: None,
             debug: true,
+            texture: TextureMethod::Full,
         }
     }
 }
@@ -166,22 +173,19 @@ pub fn build_into(
     let t_fit = secs(t);
     warnings.extend(fit.warnings.iter().cloned());
 
-    // 4. texture: the model's albedo at the fitted coefficients.
+    // 4. texture
     let t = Instant::now();
-    let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
-    let albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
-    warnings.push(
-        "reflectance (paper §6) is not built yet: albedo.png is the model's albedo basis at the fitted coefficients"
-            .into(),
-    );
+    progress(&format!("texture ({}): unwrapping {} view(s)", inputs.texture.name(), views.len()));
+    let mesh = model.to_trimesh(&fit.vertices);
+    let maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
+    warnings.extend(maps.report.warnings.iter().cloned());
     warnings.push("the head rig (paper §7: completion, eyes, teeth, hair, blendshapes) is not built yet".into());
     let t_texture = secs(t);
 
     // 5. export
     let t = Instant::now();
     progress("writing the avatar");
-    let mesh = model.to_trimesh(&fit.vertices);
-    write_avatar(dir, &mesh, albedo.as_ref())?;
+    write_avatar_maps(dir, &mesh, Some(&maps.albedo), Some(&maps.normal))?;
     write_json(&dir.join("landmarks3d.json"), &json!(fit.landmarks_3d), "export")?;
     let params = json!({
         "model": model.name,
@@ -193,7 +197,7 @@ pub fn build_into(
     });
     write_json(&dir.join("params.json"), &params, "export")?;
     if inputs.debug {
-        write_debug(dir, &model, &selection, &fit)?;
+        write_debug(dir, &model, &selection, &fit, &maps)?;
     }
     let t_export = secs(t);
 
@@ -239,8 +243,12 @@ pub fn build_into(
             "terms_initial": fit.curve.first(),
             "terms_final": fit.curve.last(),
         },
-        "outputs": ["avatar.obj", "avatar.glb", "albedo.png", "preview.png", "landmarks3d.json", "params.json"],
-        "not_implemented": ["texture (paper §6: regional pyramid bases, detail synthesis)", "rig (paper §7)"],
+        "texture": maps.report,
+        "outputs": ["avatar.obj", "avatar.mtl", "avatar.glb", "albedo.png", "normal.png", "preview.png", "landmarks3d.json", "params.json"],
+        "not_implemented": [
+            "texture: face-first UV layout, regional pyramid bases and regional fit (paper §6.1-6.2), trained detail networks (§6.3; the normal detail is procedural)",
+            "rig (paper §7)"
+        ],
         "warnings": warnings,
     });
     write_json(&dir.join("report.json"), &report, "report")?;
@@ -262,7 +270,8 @@ pub fn build_into(
          select:  {} of {} frames: {}\n\
          fit:     losses {}, {} iterations, loss {:.4} -> {:.4}, depth MAE {:.2} -> {:.2} mm ({:.1} ms/iteration)\n\
          {refine_text}\
-         export:  avatar.glb, avatar.obj, albedo.png, preview.png, landmarks3d.json, params.json{}\n\
+         texture: {}\n\
+         export:  avatar.glb, avatar.obj, albedo.png, normal.png, preview.png, landmarks3d.json, params.json{}\n\
          total {:.1} s (load {:.1}, select {:.1}, fit {:.1}); details in report.json",
         views.len(),
         capture.len(),
@@ -274,6 +283,7 @@ pub fn build_into(
         first.depth_mae_mm,
         last.depth_mae_mm,
         fit.cost_per_iteration.total_ms,
+        texture_summary(&maps, t_texture),
         if inputs.debug { ", debug/" } else { "" },
         t_all.elapsed().as_secs_f64(),
         t_load,
@@ -287,6 +297,71 @@ pub fn build_into(
     Ok(BuildReport { json: report, text, fit })
 }
 
+/// Step 4: the albedo and normal maps of `mesh` (the fitted head) from the selected
+/// views and the fit's per-view pose and light.
+fn build_texture(
+    model: &MorphableModel,
+    mesh: &hifihead_core::TriMesh,
+    views: &[hifihead_capture::select::SelectedView],
+    camera: &hifihead_core::Camera,
+    fit: &FitResult,
+    method: TextureMethod,
+) -> Result<TextureMaps> {
+    let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
+    let model_albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
+    let mut inputs_views = Vec::new();
+    for (sv, vf) in views.iter().zip(&fit.views) {
+        if sv.frame != vf.frame || vf.sh.len() != 27 {
+            return Err(PipelineError::Options(format!(
+                "texture: the fit's view of frame {} does not match the selected frame {}",
+                vf.frame, sv.frame
+            )));
+        }
+        let mut sh = [0.0f64; 27];
+        sh.copy_from_slice(&vf.sh);
+        inputs_views.push(ViewInput {
+            name: sv.group.name(),
+            colour: &sv.colour,
+            camera: *camera,
+            camera_from_head: vf.camera_from_head,
+            sh,
+        });
+    }
+    let n = model.vertex_count();
+    let region = |name: &str| model.regions.get(name).map(|m| m.weights.clone()).filter(|w| w.len() == n);
+    let face = region(hifihead_morph::model::region::FACE).unwrap_or_else(|| vec![1.0; n]);
+    let eyes = region(hifihead_morph::model::region::EYES);
+    let mouth = region(hifihead_morph::model::region::MOUTH);
+    let inputs = hifihead_texture::TextureInputs {
+        mesh,
+        views: &inputs_views,
+        face: &face,
+        eyes: eyes.as_deref(),
+        mouth: mouth.as_deref(),
+        model_albedo: model_albedo.as_ref(),
+    };
+    let mut maps = hifihead_texture::build_maps(&inputs, &TextureOptions { method, ..Default::default() })?;
+    if model.regions.get(hifihead_morph::model::region::FACE).is_none() {
+        maps.report.warnings.push("the model has no face region: every texel may take photo colour".into());
+    }
+    Ok(maps)
+}
+
+fn texture_summary(maps: &TextureMaps, seconds: f64) -> String {
+    let r = &maps.report;
+    let cov = r.views.iter().map(|v| format!("{} {:.0}%", v.name, 100.0 * v.coverage)).collect::<Vec<_>>().join(", ");
+    match r.mean_confidence {
+        Some(c) => format!(
+            "{}, {}² maps from a {}² unwrap (face coverage {cov}; observed {:.0}%, mean confidence {c:.2}), {seconds:.2} s",
+            r.method.name(),
+            r.output_size,
+            r.unwrap_size.unwrap_or(0),
+            100.0 * r.observed_fraction.unwrap_or(0.0)
+        ),
+        None => format!("{}, {}² maps, {seconds:.2} s", r.method.name(), r.output_size),
+    }
+}
+
 fn fmt_list(v: &[f64]) -> String {
     v.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join("/")
 }
@@ -296,6 +371,7 @@ fn write_debug(
     model: &MorphableModel,
     selection: &hifihead_capture::select::Selection,
     fit: &FitResult,
+    maps: &TextureMaps,
 ) -> Result<()> {
     let dbg = dir.join("debug");
     std::fs::create_dir_all(&dbg).map_err(|e| PipelineError::io("debug", &dbg, e))?;
@@ -306,6 +382,14 @@ fn write_debug(
         let panel =
             hifihead_fit::debug::view_panel(model, &fit.vertices, &fit.vertex_albedo, v, &vf.camera_from_head, &vf.sh)?;
         hifihead_core::io::write_u8(dbg.join(format!("view_{}.png", v.group.name())), &panel)
+            .map_err(PipelineError::write("debug"))?;
+    }
+    if let Some(u) = &maps.unwrap {
+        hifihead_core::io::write_srgb(dbg.join("texture_unwrap.png"), u).map_err(PipelineError::write("debug"))?;
+    }
+    if let Some(c) = &maps.confidence {
+        let grey = c.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
+        hifihead_core::io::write_u8(dbg.join("texture_confidence.png"), &grey)
             .map_err(PipelineError::write("debug"))?;
     }
     let plot = hifihead_fit::debug::loss_plot(&fit.curve);

@@ -89,6 +89,9 @@ pub enum PipelineError {
     /// The geometry stage failed (its message starts with `fit:`).
     #[error("{0}")]
     Fit(#[from] hifihead_fit::FitError),
+    /// The texture stage failed (its message starts with `texture:`).
+    #[error("{0}")]
+    Texture(#[from] hifihead_texture::TextureError),
     /// Options that cannot be used together or are out of range.
     #[error("{0}")]
     Options(String),

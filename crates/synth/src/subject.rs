@@ -41,6 +41,61 @@ pub struct Subject {
     pub has_body: bool,
 }
 
+/// Albedo detail the model's basis cannot represent (so that a texture stage is not
+/// judged on albedos from the very basis the fit uses): over the face region of the
+/// UV layout, 12 moles (radius 1.2–2.5 texels at 512², 35–60 % of the colour,
+/// brownish), 80 freckles (0.7–1.3 texels, 80–90 %) and 4 smooth redness blotches
+/// (8–20 texels). Multiplicative, Gaussian fall-off. Returns a summary for the notes.
+pub fn add_out_of_span_albedo(
+    tex: &mut Image<f32>,
+    mesh: &TriMesh,
+    face_weight: &[f32],
+    rng: &mut ChaCha8Rng,
+) -> String {
+    let (w, h) = tex.dims();
+    let Ok(uv) = hifihead_render::uv::rasterize_uv(mesh, w, h, &hifihead_render::uv::UvOptions { dilate_px: 0 }) else {
+        return "none (the UV layout could not be rasterised)".into();
+    };
+    let face: Vec<(usize, usize)> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| {
+            let t = uv.triangle.get(x, y, 0);
+            mesh.triangles
+                .get(t as usize)
+                .is_some_and(|tri| tri.iter().all(|&v| face_weight.get(v as usize).copied().unwrap_or(0.0) > 0.5))
+        })
+        .collect();
+    if face.is_empty() {
+        return "none (no face texel)".into();
+    }
+    let spot = |tex: &mut Image<f32>, (cx, cy): (usize, usize), r: f64, gain: [f64; 3]| {
+        let ext = (3.0 * r).ceil() as i64;
+        for y in (cy as i64 - ext).max(0)..=(cy as i64 + ext).min(h as i64 - 1) {
+            for x in (cx as i64 - ext).max(0)..=(cx as i64 + ext).min(w as i64 - 1) {
+                let d2 = ((x - cx as i64).pow(2) + (y - cy as i64).pow(2)) as f64;
+                let f = (-d2 / (2.0 * r * r)).exp();
+                for c in 0..3 {
+                    let v = tex.get(x as usize, y as usize, c) as f64;
+                    tex.set(x as usize, y as usize, c, (v * (1.0 + (gain[c] - 1.0) * f)).clamp(0.0, 1.0) as f32);
+                }
+            }
+        }
+    };
+    for _ in 0..12 {
+        let (c, r, k) = (face[rng.gen_range(0..face.len())], rng.gen_range(1.2..2.5), rng.gen_range(0.35..0.6));
+        spot(tex, c, r, [k, k * 0.85, k * 0.8]);
+    }
+    for _ in 0..80 {
+        let (c, r, k) = (face[rng.gen_range(0..face.len())], rng.gen_range(0.7..1.3), rng.gen_range(0.8..0.9));
+        spot(tex, c, r, [k, k * 0.92, k * 0.88]);
+    }
+    for _ in 0..4 {
+        let (c, r, a) = (face[rng.gen_range(0..face.len())], rng.gen_range(8.0..20.0), rng.gen_range(0.5..1.0));
+        spot(tex, c, r, [1.0 + 0.10 * a, 1.0 - 0.08 * a, 1.0 - 0.06 * a]);
+    }
+    "12 moles, 80 freckles, 4 redness blotches in the face region".into()
+}
+
 fn normal_sample(rng: &mut ChaCha8Rng) -> f64 {
     // Box–Muller (deterministic, no extra dependency).
     let u1: f64 = rng.gen_range(1e-12..1.0);
@@ -139,7 +194,8 @@ impl Subject {
 
     /// A random identity of `model`: shape coefficients ~ N(0, 0.8²) σ-units (clipped
     /// to ±2.5), 8 out-of-span bumps ([`add_out_of_span_detail`]) and a random albedo
-    /// from the model's albedo basis (N(0, 0.8²), mean when it has none: procedural skin).
+    /// from the model's albedo basis (N(0, 0.8²), mean when it has none: procedural skin)
+    /// with out-of-span moles, freckles and blotches ([`add_out_of_span_albedo`]).
     ///
     /// The default model's own source generator (MakeHuman macro/face targets on the
     /// coarse mesh) is not used here: its identities live on the coarse hm08 head,
@@ -197,8 +253,14 @@ impl Subject {
                         vals.iter().map(|v| hifihead_core::colour::linear_from_srgb(v.clamp(0.0, 1.0))).collect()
                     }
                 };
-                notes.push(format!("albedo: model albedo basis ({s}², {ka} components, synthetic = {})", a.synthetic));
-                SubjectAlbedo::Texture(Image::from_vec(s, s, 3, lin).map_err(SynthError::ModelAlbedo)?)
+                let mut tex = Image::from_vec(s, s, 3, lin).map_err(SynthError::ModelAlbedo)?;
+                let mut arng = ChaCha8Rng::seed_from_u64(seed ^ 0xA1BE_D0_5EED);
+                let spots = add_out_of_span_albedo(&mut tex, &mesh, &face_w, &mut arng);
+                notes.push(format!(
+                    "albedo: model albedo basis ({s}², {ka} components, synthetic = {}) plus out-of-span detail: {spots}",
+                    a.synthetic
+                ));
+                SubjectAlbedo::Texture(tex)
             }
             _ => {
                 notes.push("albedo: the model has no albedo basis; procedural per-vertex skin".into());

@@ -15,6 +15,8 @@
 //! over a wide area. The confidence is the sum of the views' weights; texels that no
 //! view saw have confidence 0 (and colour 0).
 
+use rayon::prelude::*;
+
 use hifihead_core::Image;
 
 use crate::pyramid::{collapse, gaussian_pyramid, laplacian_pyramid, pull_push};
@@ -83,52 +85,59 @@ pub fn blend_views(textures: &[Image<f32>], weights: &[Image<f32>], levels: usiz
         }
     }
     let mean = pull_push(&mean, &confidence.map(|c| if c > 0.0 { 1.0 } else { 0.0 }));
-    let mut bands: Option<Vec<Image<f32>>> = None;
-    let mut sums: Vec<Image<f32>> = Vec::new();
-    for (i, (tex, wt)) in textures.iter().zip(weights).enumerate() {
-        if !wt.data().iter().any(|&v| v > 0.0) {
-            continue;
-        }
-        let mut filled = mean.clone();
-        for (j, &v) in wt.data().iter().enumerate() {
-            if v > 0.0 {
-                filled.data_mut()[j * 3..j * 3 + 3].copy_from_slice(&tex.data()[j * 3..j * 3 + 3]);
-            }
-        }
-        let lap = laplacian_pyramid(&filled, levels);
-        let mask = Image::from_vec(w, h, 1, best.iter().map(|&b| if b == i { 1.0 } else { 0.0 }).collect())
-            .map_err(|e| TextureError::Input(format!("mask: {e}")))?;
-        let mut gm = gaussian_pyramid(&mask, levels);
-        // The coarsest level mixes by the smooth weights.
-        let gw = gaussian_pyramid(wt, levels);
-        if let (Some(last), Some(smooth)) = (gm.last_mut(), gw.last()) {
-            *last = smooth.clone();
-        }
-        let acc = bands.get_or_insert_with(|| lap.iter().map(|b| Image::new(b.width(), b.height(), 3, 0.0)).collect());
-        if sums.is_empty() {
-            sums = gm.iter().map(|g| Image::new(g.width(), g.height(), 1, 0.0)).collect();
-        }
-        for k in 0..lap.len() {
-            let (a, l, g, s) = (&mut acc[k], &lap[k], &gm[k], &mut sums[k]);
-            for (j, (&gv, sv)) in g.data().iter().zip(s.data_mut().iter_mut()).enumerate() {
-                *sv += gv;
-                for c in 0..3 {
-                    a.data_mut()[j * 3 + c] += gv * l.data()[j * 3 + c];
+    // Per view (in parallel): the completed texture's Laplacian pyramid and the
+    // pyramid of its blending weights (best-view mask; smooth weights at the top).
+    let per_view: Vec<(Vec<Image<f32>>, Vec<Image<f32>>)> = textures
+        .par_iter()
+        .zip(weights.par_iter())
+        .enumerate()
+        .filter(|(_, (_, wt))| wt.data().iter().any(|&v| v > 0.0))
+        .map(|(i, (tex, wt))| {
+            let mut filled = mean.clone();
+            for (j, &v) in wt.data().iter().enumerate() {
+                if v > 0.0 {
+                    filled.data_mut()[j * 3..j * 3 + 3].copy_from_slice(&tex.data()[j * 3..j * 3 + 3]);
                 }
             }
-        }
-    }
-    let Some(mut acc) = bands else {
+            let lap = laplacian_pyramid(&filled, levels);
+            let mask = Image::from_vec(w, h, 1, best.iter().map(|&b| if b == i { 1.0 } else { 0.0 }).collect())
+                .unwrap_or_else(|_| Image::new(w, h, 1, 0.0));
+            let mut gm = gaussian_pyramid(&mask, levels);
+            let gw = gaussian_pyramid(wt, levels);
+            if let (Some(last), Some(smooth)) = (gm.last_mut(), gw.last()) {
+                *last = smooth.clone();
+            }
+            (lap, gm)
+        })
+        .collect();
+    let bands: Option<Vec<Image<f32>>> = per_view.first().map(|(lap, _)| {
+        (0..lap.len())
+            .map(|k| {
+                let (bw, bh) = lap[k].dims();
+                let mut acc = Image::new(bw, bh, 3, 0.0f32);
+                acc.data_mut().par_chunks_mut(3).enumerate().for_each(|(j, px)| {
+                    let mut sw = 0.0f32;
+                    let mut sv = [0.0f32; 3];
+                    for (lp, gp) in &per_view {
+                        let g = gp[k].data()[j];
+                        sw += g;
+                        for c in 0..3 {
+                            sv[c] += g * lp[k].data()[j * 3 + c];
+                        }
+                    }
+                    if sw > 1e-6 {
+                        for c in 0..3 {
+                            px[c] = sv[c] / sw;
+                        }
+                    }
+                });
+                acc
+            })
+            .collect()
+    });
+    let Some(acc) = bands else {
         return Ok(Blended { texture: Image::new(w, h, 3, 0.0), confidence });
     };
-    for (a, s) in acc.iter_mut().zip(&sums) {
-        for (j, &sv) in s.data().iter().enumerate() {
-            for c in 0..3 {
-                let v = &mut a.data_mut()[j * 3 + c];
-                *v = if sv > 1e-6 { *v / sv } else { 0.0 };
-            }
-        }
-    }
     let mut texture = collapse(&acc);
     for (j, &c) in confidence.data().iter().enumerate() {
         for ch in 0..3 {

@@ -64,9 +64,13 @@ pub fn height_field(size: usize, skin: &Image<f32>, opts: &DetailOptions) -> Ima
     let wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 12, 1);
     let mut h = Image::new(size, size, 1, 0.0f32);
     let wr = opts.wrinkles;
+    // The pits' mean depth (of the unit-variance noise above 0.7: E[(p − 0.7)⁺] for a
+    // standard normal ≈ 0.1429), taken out so that the field, and the albedo modulation
+    // it drives, has zero mean: the detail adds texture, not a tone shift.
+    const PIT_MEAN: f32 = 0.1429 * 1.5;
     h.data_mut().par_iter_mut().enumerate().for_each(|(k, v)| {
         let p = pores.data()[k];
-        let pit = -(p - 0.7).max(0.0) * 1.5;
+        let pit = -(p - 0.7).max(0.0) * 1.5 + PIT_MEAN;
         let rough = 0.15 * p;
         *v = skin.data().get(k).copied().unwrap_or(0.0) * (pit + rough + wr * 0.6 * wrinkles.data()[k]);
     });
@@ -104,13 +108,14 @@ pub fn flat_normal_map(size: usize) -> Image<f32> {
     out
 }
 
-/// Darkens `albedo` (linear, 3 channels, `height`'s size) in the pits of `height`.
+/// Modulates `albedo` (linear, 3 channels, `height`'s size) by `1 + strength · h`:
+/// darker in the pits of `height`, zero mean over the skin.
 pub fn modulate_albedo(albedo: &mut Image<f32>, height: &Image<f32>, strength: f32) {
     if strength == 0.0 {
         return;
     }
     albedo.data_mut().par_chunks_mut(3).zip(height.data().par_iter()).for_each(|(px, &hv)| {
-        let f = (1.0 + strength * hv.min(0.0)).max(0.5);
+        let f = (1.0 + strength * hv).clamp(0.5, 1.5);
         for v in px {
             *v *= f;
         }
@@ -166,5 +171,8 @@ mod tests {
         let var = right.iter().map(|v| v * v).sum::<f32>() / right.len() as f32;
         assert!(var > 0.01, "{var}");
         assert!(right.iter().any(|&v| v < -0.2), "pits exist");
+        // Zero mean over the skin (the albedo modulation is not a tone shift).
+        let mean = right.iter().sum::<f32>() / right.len() as f32;
+        assert!(mean.abs() < 0.05, "mean {mean}");
     }
 }

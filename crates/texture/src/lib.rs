@@ -56,6 +56,7 @@ use std::time::Instant;
 
 use hifihead_core::{Image, TriMesh};
 use hifihead_render::uv::{rasterize_uv, Coverage, UvOptions};
+use rayon::prelude::*;
 use serde::Serialize;
 
 pub use blend::{blend_views, Blended};
@@ -151,6 +152,8 @@ pub struct TextureOptions {
     pub region_feather_rings: usize,
     /// Confidence at which the photo colour fully replaces the model (`full`).
     pub confidence_full: f32,
+    /// Soft threshold of the photo − model residual, in robust noise σ per band (`full`).
+    pub shrink_sigmas: f32,
     pub unwrap: UnwrapOptions,
     pub detail: DetailOptions,
 }
@@ -164,6 +167,7 @@ impl Default for TextureOptions {
             levels: 6,
             region_feather_rings: 4,
             confidence_full: 0.3,
+            shrink_sigmas: 2.0,
             unwrap: UnwrapOptions::default(),
             detail: DetailOptions::default(),
         }
@@ -304,7 +308,20 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         }
         timings.unwrap_ms = ms(t);
         let t = Instant::now();
-        let b = blend_views(&textures, &weights, opts.levels)?;
+        // Blend inside the bounding box of the observed texels (plus a margin for the
+        // pyramid): the face is a small part of the UV square.
+        let rect = observed_rect(&weights, 2usize << opts.levels.min(10));
+        let b = match rect {
+            Some(r) => {
+                let crop =
+                    |img: &Image<f32>| img.crop(r.0, r.1, r.2, r.3).map_err(|e| TextureError::Input(e.to_string()));
+                let tc = textures.iter().map(crop).collect::<Result<Vec<_>>>()?;
+                let wc = weights.iter().map(crop).collect::<Result<Vec<_>>>()?;
+                let bc = blend_views(&tc, &wc, opts.levels)?;
+                Blended { texture: paste(n, &bc.texture, r), confidence: paste(n, &bc.confidence, r) }
+            }
+            None => Blended { texture: Image::new(n, n, 3, 0.0), confidence: Image::new(n, n, 1, 0.0) },
+        };
         timings.blend_ms = ms(t);
         if !face_texels.is_empty() {
             let nf = face_texels.len() as f64;
@@ -326,7 +343,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         let composed = match (method, inputs.model_albedo) {
             (TextureMethod::Full, Some(model)) => {
                 let m = pyramid::resize(model, n, n);
-                compose_full(&b.texture, &m, &w)
+                compose_full(&b.texture, &m, &w, opts.shrink_sigmas, rect)
             }
             _ => pyramid::pull_push(&b.texture, &w),
         };
@@ -382,12 +399,30 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     Ok(TextureMaps { albedo, normal, unwrap: unwrap_img, confidence, report })
 }
 
-/// `w · photo + (1 − w) · model′` where `model′` is the model albedo times the
-/// low-frequency colour ratio photo / model, measured where the photo is trusted
-/// (`w > 0.5`) and extrapolated everywhere by pull-push, so the unobserved part of the
-/// head takes the observed skin tone and the seam does not show.
-fn compose_full(photo: &Image<f32>, model: &Image<f32>, w: &Image<f32>) -> Image<f32> {
+/// The `full` albedo at the unwrap size: `model′ + w · shrink(photo − model′)`.
+///
+/// * `model′` is the model albedo times the low-frequency colour ratio photo / model,
+///   measured where the photo is trusted (`w > 0.5`) and extrapolated everywhere by
+///   pull-push: the unobserved part of the head takes the observed skin tone, so the
+///   seam does not show.
+/// * The residual `photo − model′` holds what the model cannot say (moles, brows,
+///   lips, the real tone at high frequency) and the photographs' noise. Each band of
+///   its Laplacian pyramid is soft-thresholded at `shrink_sigmas` times the band's
+///   robust noise level (1.4826 · median |band| over the trusted texels), which keeps
+///   strong, sparse features and drops the noise (wavelet shrinkage, Donoho 1995).
+/// * `w` (the feathered confidence) blends it in: 0 where no view saw the texel.
+fn compose_full(
+    photo: &Image<f32>,
+    model: &Image<f32>,
+    w: &Image<f32>,
+    shrink_sigmas: f32,
+    rect: Option<(usize, usize, usize, usize)>,
+) -> Image<f32> {
     let (n, _) = photo.dims();
+    let Some(rect) = rect else { return model.clone() };
+    // The colour ratio at 1/8 of the side (it is smooth by construction): area means of
+    // the trusted log ratio, filled by pull-push, low-passed, and resized back up.
+    let f = 8usize.min(n / 16).max(1);
     let mut log_ratio = Image::new(n, n, 3, 0.0f32);
     let mut trust = Image::new(n, n, 1, 0.0f32);
     for k in 0..n * n {
@@ -406,29 +441,120 @@ fn compose_full(photo: &Image<f32>, model: &Image<f32>, w: &Image<f32>) -> Image
             lr[c] = (p / m).ln();
         }
         if ok {
-            log_ratio.data_mut()[k * 3..k * 3 + 3].copy_from_slice(&lr);
+            for c in 0..3 {
+                log_ratio.data_mut()[k * 3 + c] = wk * lr[c];
+            }
             trust.data_mut()[k] = wk;
         }
     }
-    let mut out = model.clone();
     if trust.data().iter().all(|&t| t <= 0.0) {
-        return out;
+        return model.clone();
     }
-    // Low frequencies only: fill, then go down to 1/32 of the side and back up.
-    let filled = pyramid::pull_push(&log_ratio, &trust);
-    let levels = 6;
-    let g = pyramid::gaussian_pyramid(&filled, levels);
+    let lr_small = pyramid::downsample_area(&log_ratio, f);
+    let tr_small = pyramid::downsample_area(&trust, f);
+    let mut lr_mean = lr_small.clone();
+    for (k, &t) in tr_small.data().iter().enumerate() {
+        for c in 0..3 {
+            let v = &mut lr_mean.data_mut()[k * 3 + c];
+            *v = if t > 0.0 { *v / t } else { 0.0 };
+        }
+    }
+    // A coarse texel counts fully once a quarter of it is trusted.
+    let filled = pyramid::pull_push(&lr_mean, &tr_small.map(|t| (4.0 * t).min(1.0)));
+    let g = pyramid::gaussian_pyramid(&filled, 3);
     let mut low = g.last().cloned().unwrap_or_else(|| filled.clone());
     for k in (0..g.len().saturating_sub(1)).rev() {
         low = pyramid::expand(&low, g[k].width(), g[k].height());
     }
-    for k in 0..n * n {
-        let wk = w.data()[k];
-        for c in 0..3 {
-            let ratio = low.data()[k * 3 + c].clamp(-0.7, 0.7).exp();
-            let m = model.data()[k * 3 + c] * ratio;
-            out.data_mut()[k * 3 + c] = (wk * photo.data()[k * 3 + c] + (1.0 - wk) * m).clamp(0.0, 1.0);
+    let low = pyramid::resize(&low, n, n);
+    let mut toned = model.clone();
+    toned.data_mut().par_iter_mut().zip(low.data().par_iter()).for_each(|(m, &lr)| *m *= lr.clamp(-0.7, 0.7).exp());
+    // The residual where the photo says something (inside `rect`), shrunk band by band.
+    let (x0, y0, rw, rh) = rect;
+    let mut resid = Image::new(rw, rh, 3, 0.0f32);
+    let mut wr = Image::new(rw, rh, 1, 0.0f32);
+    for y in 0..rh {
+        for x in 0..rw {
+            let k = (y0 + y) * n + x0 + x;
+            let wk = w.data()[k];
+            wr.set(x, y, 0, wk);
+            if wk > 0.0 {
+                for c in 0..3 {
+                    resid.set(x, y, c, photo.data()[k * 3 + c] - toned.data()[k * 3 + c]);
+                }
+            }
         }
+    }
+    let bands = 5;
+    let mut lap = pyramid::laplacian_pyramid(&resid, bands);
+    let gw = pyramid::gaussian_pyramid(&wr, bands);
+    let top = lap.len().saturating_sub(1);
+    for (band, wk) in lap.iter_mut().zip(&gw).take(top) {
+        let mut mags: Vec<f32> = band
+            .data()
+            .chunks(3)
+            .zip(wk.data())
+            .filter(|(_, &wv)| wv > 0.5)
+            .flat_map(|(px, _)| px.iter().map(|v| v.abs()))
+            .collect();
+        if mags.is_empty() {
+            continue;
+        }
+        let mid = mags.len() / 2;
+        let (_, med, _) = mags.select_nth_unstable_by(mid, f32::total_cmp);
+        let tau = shrink_sigmas * 1.4826 * *med;
+        band.data_mut().par_iter_mut().for_each(|v| *v = v.signum() * (v.abs() - tau).max(0.0));
+    }
+    let kept = pyramid::collapse(&lap);
+    let mut out = toned;
+    for y in 0..rh {
+        for x in 0..rw {
+            let k = (y0 + y) * n + x0 + x;
+            let wk = w.data()[k];
+            for c in 0..3 {
+                let v = &mut out.data_mut()[k * 3 + c];
+                *v += wk * kept.get(x, y, c);
+            }
+        }
+    }
+    out.data_mut().par_iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+    out
+}
+
+/// The rectangle `(x0, y0, width, height)` around the texels where any weight is
+/// positive, grown by `margin` on each side and clamped to the map; `None` when no
+/// texel has weight.
+fn observed_rect(weights: &[Image<f32>], margin: usize) -> Option<(usize, usize, usize, usize)> {
+    let (w, h) = weights.first()?.dims();
+    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for wt in weights {
+        for y in 0..h {
+            for x in 0..w {
+                if wt.data()[y * w + x] > 0.0 {
+                    x0 = x0.min(x);
+                    y0 = y0.min(y);
+                    x1 = x1.max(x);
+                    y1 = y1.max(y);
+                }
+            }
+        }
+    }
+    if x0 == usize::MAX {
+        return None;
+    }
+    let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
+    let (x1, y1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+    Some((x0, y0, x1 - x0 + 1, y1 - y0 + 1))
+}
+
+/// `src` placed at `(rect.0, rect.1)` in an `n × n` map of zeros.
+fn paste(n: usize, src: &Image<f32>, rect: (usize, usize, usize, usize)) -> Image<f32> {
+    let c = src.channels();
+    let mut out = Image::new(n, n, c, 0.0f32);
+    let (x0, y0, w, h) = rect;
+    for y in 0..h {
+        let d = ((y0 + y) * n + x0) * c;
+        out.data_mut()[d..d + w * c].copy_from_slice(&src.data()[y * w * c..(y + 1) * w * c]);
     }
     out
 }

@@ -247,22 +247,36 @@ pub fn box_blur_xy(img: &Image<f32>, rx: usize, ry: usize) -> Image<f32> {
     out
 }
 
-/// Bilinear resize with the pixel-centre mapping (as `Image::resize_bilinear`), in
-/// parallel over rows.
+/// Bilinear resize with the pixel-centre mapping (as `Image::resize_bilinear`: source
+/// coordinate `(x + ½)·w_src/w_dst − ½`, clamped at the border), in parallel over rows.
 pub fn resize(img: &Image<f32>, width: usize, height: usize) -> Image<f32> {
     if img.dims() == (width, height) {
         return img.clone();
     }
-    let c = img.channels();
-    let sx = img.width() as f32 / width as f32;
-    let sy = img.height() as f32 / height as f32;
+    let (ws, hs, c) = (img.width(), img.height(), img.channels());
+    let sx = ws as f32 / width as f32;
+    let sy = hs as f32 / height as f32;
+    // Per output column: the two source columns and the weight of the second.
+    let cols: Vec<(usize, usize, f32)> = (0..width)
+        .map(|x| {
+            let xs = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (ws - 1) as f32);
+            let x0 = xs.floor() as usize;
+            (x0, (x0 + 1).min(ws - 1), xs - x0 as f32)
+        })
+        .collect();
+    let src = img.data();
     let mut out = Image::new(width, height, c, 0.0f32);
     out.data_mut().par_chunks_mut(width * c).enumerate().for_each(|(y, row)| {
-        let ys = (y as f32 + 0.5) * sy - 0.5;
-        for x in 0..width {
-            let xs = (x as f32 + 0.5) * sx - 0.5;
+        let ys = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (hs - 1) as f32);
+        let y0 = ys.floor() as usize;
+        let y1 = (y0 + 1).min(hs - 1);
+        let ay = ys - y0 as f32;
+        let (r0, r1) = (&src[y0 * ws * c..(y0 + 1) * ws * c], &src[y1 * ws * c..(y1 + 1) * ws * c]);
+        for (x, &(x0, x1, ax)) in cols.iter().enumerate() {
             for ch in 0..c {
-                row[x * c + ch] = img.sample_bilinear(xs, ys, ch);
+                let top = r0[x0 * c + ch] * (1.0 - ax) + r0[x1 * c + ch] * ax;
+                let bot = r1[x0 * c + ch] * (1.0 - ax) + r1[x1 * c + ch] * ax;
+                row[x * c + ch] = top * (1.0 - ay) + bot * ay;
             }
         }
     });
@@ -353,6 +367,17 @@ mod tests {
         // No weight anywhere: zeros.
         let z = pull_push(&v, &Image::new(w, h, 1, 0.0));
         assert!(z.data().iter().all(|&a| a == 0.0));
+    }
+
+    #[test]
+    fn resize_matches_the_core_bilinear_resize() {
+        let img = ramp(23, 17, 3);
+        for (w, h) in [(46, 34), (64, 9), (5, 5)] {
+            let a = resize(&img, w, h);
+            let b = img.resize_bilinear(w, h);
+            let err = a.data().iter().zip(b.data()).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+            assert!(err < 1e-5, "{w}×{h}: {err}");
+        }
     }
 
     #[test]

@@ -191,3 +191,66 @@ fn bad_inputs_are_typed_errors() {
     let e = build_maps(&TextureInputs { face: &short, ..inputs }, &small).unwrap_err();
     assert!(e.to_string().contains("face weights"), "{e}");
 }
+
+#[test]
+fn full_method_keeps_a_mole_the_model_lacks_and_drops_the_photo_noise() {
+    let mesh = shapes::head_like(60, 80);
+    let smooth = albedo();
+    // The subject has a dark mole on the front of the face (u ≈ 0.5, v ≈ 0.45).
+    let mut tex = smooth.clone();
+    let (mx, my) = (SIZE / 2, SIZE * 45 / 100);
+    for y in my - 3..=my + 3 {
+        for x in mx - 3..=mx + 3 {
+            for c in 0..3 {
+                tex.set(x, y, c, 0.08);
+            }
+        }
+    }
+    let mut shots = shots(&mesh, &tex);
+    // Sensor noise on every photo (seeded, σ = 0.02 linear).
+    let mut rng = hifihead_core::SplitMix64::new(7);
+    for s in &mut shots {
+        for v in s.colour.data_mut() {
+            let u1 = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let u2 = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+            if *v > 0.0 {
+                *v = (*v + 0.02 * g as f32).max(0.0);
+            }
+        }
+    }
+    let views = inputs_for(&shots);
+    let face = vec![1.0f32; mesh.positions.len()];
+    let run = |method, model: Option<&Image<f32>>| {
+        let inputs =
+            TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: model };
+        let mut opts = TextureOptions { method, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
+        opts.detail.albedo_strength = 0.0;
+        build_maps(&inputs, &opts).unwrap()
+    };
+    let full = run(TextureMethod::Full, Some(&smooth));
+    let photo = run(TextureMethod::UnwrapOnly, None);
+    // The mole is kept (the model alone has none there).
+    let mole = full.albedo.get(mx, my, 1);
+    assert!(mole < 0.2, "mole {mole} (model {})", smooth.get(mx, my, 1));
+    // Away from the mole, on the well-seen front, the full map is closer to the truth
+    // than the raw photo colour (the noise is shrunk away).
+    let conf = full.confidence.as_ref().unwrap();
+    let (mut e_full, mut e_photo, mut n) = (0.0f64, 0.0f64, 0usize);
+    for y in SIZE * 30 / 100..SIZE * 70 / 100 {
+        for x in SIZE * 35 / 100..SIZE * 65 / 100 {
+            if conf.get(x, y, 0) < 0.8 || (x as i64 - mx as i64).abs() < 8 && (y as i64 - my as i64).abs() < 8 {
+                continue;
+            }
+            for c in 0..3 {
+                e_full += (full.albedo.get(x, y, c) - tex.get(x, y, c)).powi(2) as f64;
+                e_photo += (photo.albedo.get(x, y, c) - tex.get(x, y, c)).powi(2) as f64;
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 300, "{n}");
+    let (r_full, r_photo) = ((e_full / n as f64).sqrt(), (e_photo / n as f64).sqrt());
+    assert!(r_photo > 0.01, "the photos are noisy: {r_photo}");
+    assert!(r_full < 0.7 * r_photo, "full rms {r_full} vs unwrap rms {r_photo}");
+}

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use hifihead_fit::{FitOptions, Losses, Refine};
+use hifihead_texture::TextureMethod;
 
 use crate::cmd::select::parse_intrinsics;
 use crate::util::{check_output, require_input, CliError, CmdResult, Ctx, Outcome};
@@ -47,6 +48,10 @@ pub struct Args {
     /// Do not write OUT/debug/ (overlays, depth residuals, loss curves, selection sheet).
     #[arg(long)]
     pub no_debug: bool,
+    /// How the albedo is made: full (delit photos + tone-matched model albedo + detail),
+    /// unwrap-only (delit photos, holes filled) or fit-only (the model albedo).
+    #[arg(long, default_value = "full", value_name = "full|unwrap-only|fit-only")]
+    pub texture: String,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
@@ -58,6 +63,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     let intrinsics = args.intrinsics.as_deref().map(parse_intrinsics).transpose()?;
     let losses = Losses::parse(&args.losses).map_err(|e| CliError::usage(anyhow!("--losses: {e}")))?;
     let refine = Refine::parse(&args.refine).map_err(|e| CliError::usage(anyhow!(e)))?;
+    let texture = TextureMethod::parse(&args.texture).map_err(|e| CliError::usage(anyhow!(e)))?;
     if args.views == Some(0) {
         return Err(CliError::usage(anyhow!("--views must be at least 1")));
     }
@@ -83,6 +89,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.fit = fit;
     inputs.views = args.views;
     inputs.debug = !args.no_debug;
+    inputs.texture = texture;
     let report = hifihead_pipeline::build::run_build(&inputs, |msg| eprintln!("hifihead build: {msg}"))
         .map_err(CliError::pipeline)?;
     Ok(Outcome::new(report.json, report.text))
