@@ -7,8 +7,9 @@
 //! * pores: white noise blurred to ≈ 1.5 texels at 2048² (a 0.5 mm pore at the
 //!   face's ≈ 2.6 texels/mm of the default layout), of which only the deepest
 //!   quarter are kept as pits, plus a fainter fine roughness;
-//! * fine wrinkles: noise stretched 12× along u (horizontal lines on the forehead,
-//!   under the eyes and on the cheeks in a face-up layout).
+//! * fine wrinkles: noise stretched 12× along the UV axis that the head's lateral
+//!   (x) direction maps to (horizontal lines on the forehead, under the eyes and on
+//!   the cheeks, whatever way the layout turns the face: [`lateral_uv_axis`]).
 //!
 //! The normal map is in tangent space with +X along +u and +Y towards the top of the
 //! image (glTF, MikkTSpace fed with v up: `hifihead_export::tangent`), stored as
@@ -59,9 +60,20 @@ fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f
 
 /// The height field (texel units, ≤ 0 in pits) of `size²`, times `skin` (1 channel,
 /// the same size; 0 = no detail).
-pub fn height_field(size: usize, skin: &Image<f32>, opts: &DetailOptions) -> Image<f32> {
+/// `lateral_along_u`: the head's x axis runs along u in the face (else along v).
+pub fn height_field(size: usize, skin: &Image<f32>, lateral_along_u: bool, opts: &DetailOptions) -> Image<f32> {
     let pores = blurred_noise(size, size, opts.seed, 1, 1);
-    let wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 12, 1);
+    // Stretched along x; transposed when the lateral axis is v (the box blur's
+    // horizontal pass is the cheap one).
+    let mut wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 12, 1);
+    if !lateral_along_u {
+        let src = wrinkles.clone();
+        wrinkles.data_mut().par_chunks_mut(size).enumerate().for_each(|(y, row)| {
+            for (x, v) in row.iter_mut().enumerate() {
+                *v = src.data()[x * size + y];
+            }
+        });
+    }
     let mut h = Image::new(size, size, 1, 0.0f32);
     let wr = opts.wrinkles;
     // The pits' mean depth (of the unit-variance noise above 0.7: E[(p − 0.7)⁺] for a
@@ -75,6 +87,36 @@ pub fn height_field(size: usize, skin: &Image<f32>, opts: &DetailOptions) -> Ima
         *v = skin.data().get(k).copied().unwrap_or(0.0) * (pit + rough + wr * 0.6 * wrinkles.data()[k]);
     });
     h
+}
+
+/// Whether the head frame's lateral axis (x) maps mostly to u (rather than v) over the
+/// triangles whose three vertices have `weight > 0.5`: Σ over their edges of the share
+/// of the edge along x times its squared u and v extents.
+pub fn lateral_uv_axis(mesh: &hifihead_core::TriMesh, weight: &[f32]) -> bool {
+    let (mut su, mut sv) = (0.0f64, 0.0f64);
+    for (t, ut) in mesh.triangles.iter().zip(&mesh.uv_triangles) {
+        if !t.iter().all(|&v| weight.get(v as usize).is_some_and(|&w| w > 0.5)) {
+            continue;
+        }
+        for k in 0..3 {
+            let (a, b) = (t[k] as usize, t[(k + 1) % 3] as usize);
+            let (ua, ub) = (ut[k] as usize, ut[(k + 1) % 3] as usize);
+            let (Some(pa), Some(pb), Some(qa), Some(qb)) =
+                (mesh.positions.get(a), mesh.positions.get(b), mesh.uvs.get(ua), mesh.uvs.get(ub))
+            else {
+                continue;
+            };
+            let d = [pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]].map(|v| v as f64);
+            let len2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            if len2 <= 0.0 {
+                continue;
+            }
+            let share = d[0] * d[0] / len2;
+            su += share * ((qb[0] - qa[0]) as f64).powi(2);
+            sv += share * ((qb[1] - qa[1]) as f64).powi(2);
+        }
+    }
+    su >= sv
 }
 
 /// Tangent-space normal map (stored values `(n + 1) / 2`, 3 channels) of a height field.
@@ -127,6 +169,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_lateral_axis_follows_the_layout() {
+        // head_like: u runs around the head (longitude), so x (lateral) maps to u.
+        let m = hifihead_render::shapes::head_like(24, 32);
+        let front: Vec<f32> = m.positions.iter().map(|p| if p[2] > 0.03 { 1.0 } else { 0.0 }).collect();
+        assert!(lateral_uv_axis(&m, &front));
+        // The same head with u and v swapped: x maps to v.
+        let mut t = m.clone();
+        for uv in &mut t.uvs {
+            *uv = [uv[1], uv[0]];
+        }
+        assert!(!lateral_uv_axis(&t, &front));
+    }
+
+    #[test]
     fn normal_map_of_a_slope_tilts_against_the_gradient() {
         // h grows to the right (+u) and towards the bottom of the image.
         let (w, h) = (16, 16);
@@ -158,10 +214,10 @@ mod tests {
             }
         }
         let o = DetailOptions::default();
-        let a = height_field(size, &skin, &o);
-        let b = height_field(size, &skin, &o);
+        let a = height_field(size, &skin, true, &o);
+        let b = height_field(size, &skin, true, &o);
         assert_eq!(a.data(), b.data());
-        let c = height_field(size, &skin, &DetailOptions { seed: 7, ..o });
+        let c = height_field(size, &skin, true, &DetailOptions { seed: 7, ..o });
         assert_ne!(a.data(), c.data());
         for y in 0..size {
             assert_eq!(a.get(3, y, 0), 0.0);

@@ -374,7 +374,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 .collect();
             let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
             let skin = pyramid::resize(&unwrap::texel_weights(mesh, uv, &skin_v), s, s);
-            let h = detail::height_field(s, &skin, &opts.detail);
+            let h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
             (
                 detail::normal_map(&h, opts.detail.normal_strength),
