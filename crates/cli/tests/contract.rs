@@ -259,6 +259,7 @@ fn build_refuses_bad_input_with_exit_2() {
         (vec!["--json", "build", cap, "-o", out, "--losses", "rgb,bogus"], "unknown loss"),
         (vec!["--json", "build", cap, "-o", out, "--refine", "x"], "--refine"),
         (vec!["--json", "build", cap, "-o", out, "--views", "0"], "--views"),
+        (vec!["--json", "build", cap, "-o", out, "--texture", "best"], "--texture: unknown method \"best\""),
     ] {
         let o = hifihead(&args);
         assert_eq!(code(&o), 2, "{args:?}: {}", String::from_utf8_lossy(&o.stderr));

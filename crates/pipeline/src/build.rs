@@ -175,7 +175,10 @@ pub fn build_into(
 
     // 4. texture
     let t = Instant::now();
-    progress(&format!("texture ({}): unwrapping {} view(s)", inputs.texture.name(), views.len()));
+    progress(&match inputs.texture {
+        TextureMethod::FitOnly => "texture (fit-only): the model albedo at the fitted coefficients".to_string(),
+        m => format!("texture ({}): unwrapping {} view(s)", m.name(), views.len()),
+    });
     let mesh = model.to_trimesh(&fit.vertices);
     let maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
     warnings.extend(maps.report.warnings.iter().cloned());

@@ -112,7 +112,10 @@ impl PipelineError {
     pub fn is_usage(&self) -> bool {
         matches!(
             self,
-            PipelineError::OutputExists { .. } | PipelineError::CaptureInput { .. } | PipelineError::Options(_)
+            PipelineError::OutputExists { .. }
+                | PipelineError::CaptureInput { .. }
+                | PipelineError::Options(_)
+                | PipelineError::Texture(hifihead_texture::TextureError::NoModelAlbedo(_))
         ) || matches!(self, PipelineError::Select(e) if matches!(**e, hifihead_capture::select::SelectError::Capture(_)))
     }
 

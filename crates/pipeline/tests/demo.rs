@@ -50,6 +50,18 @@ fn demo_runs_end_to_end_and_reports_measurements() {
     assert!(mean_mm < 0.6 * base_mm, "fitted {mean_mm} mm vs baseline {base_mm} mm");
     assert!(out.join("baseline/avatar.obj").is_file() && out.join("landmarks3d.json").is_file());
     assert!(out.join("debug/view_front.png").is_file());
+    // The texture stage: 2048² maps, the MTL naming them, the unwrap's debug pictures,
+    // and its report section (the default method; some of the face seen).
+    for f in ["normal.png", "avatar.mtl", "debug/texture_unwrap.png", "debug/texture_confidence.png"] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let albedo = hifihead_core::io::read_rgb8(out.join("albedo.png")).expect("albedo.png");
+    assert_eq!(albedo.dims(), (2048, 2048));
+    let tex = &j["build"]["texture"];
+    assert_eq!(tex["method"], "full", "{tex}");
+    assert_eq!(tex["output_size"], 2048, "{tex}");
+    assert!(tex["mean_confidence"].as_f64().is_some_and(|c| c > 0.05 && c <= 1.0), "{tex}");
+    assert!(j["build"]["timings_s"]["texture"].as_f64().is_some_and(|t| t > 0.0), "{}", j["build"]);
     // The same evaluation as `hifihead eval`: the fitted albedo against the subject's,
     // one UV layout, so a PSNR that is neither identical (> 100 dB) nor noise.
     let eval = &j["eval"];

@@ -254,7 +254,7 @@ impl Subject {
                     }
                 };
                 let mut tex = Image::from_vec(s, s, 3, lin).map_err(SynthError::ModelAlbedo)?;
-                let mut arng = ChaCha8Rng::seed_from_u64(seed ^ 0xA1BE_D0_5EED);
+                let mut arng = ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_BED0_5EED);
                 let spots = add_out_of_span_albedo(&mut tex, &mesh, &face_w, &mut arng);
                 notes.push(format!(
                     "albedo: model albedo basis ({s}², {ka} components, synthetic = {}) plus out-of-span detail: {spots}",

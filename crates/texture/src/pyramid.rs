@@ -150,7 +150,7 @@ pub fn collapse(pyr: &[Image<f32>]) -> Image<f32> {
 pub fn pull_push(values: &Image<f32>, weight: &Image<f32>) -> Image<f32> {
     let (w, h, c) = (values.width(), values.height(), values.channels());
     if w <= 1 && h <= 1 {
-        return values.map(|v| v * weight.data().first().copied().unwrap_or(0.0).min(1.0).max(0.0));
+        return values.map(|v| v * weight.data().first().copied().unwrap_or(0.0).clamp(0.0, 1.0));
     }
     // Pull: premultiplied 2×2 sums.
     let (w2, h2) = (w.div_ceil(2), h.div_ceil(2));
