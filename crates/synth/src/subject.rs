@@ -414,3 +414,48 @@ pub fn procedural_skin(mesh: &TriMesh, rng: &mut ChaCha8Rng) -> Vec<[f32; 3]> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn out_of_span_albedo_marks_only_the_face_and_is_seeded() {
+        let mesh = hifihead_render::shapes::head_like(40, 60);
+        // The front of the head is the "face".
+        let face: Vec<f32> = mesh.positions.iter().map(|p| if p[2] > 0.05 { 1.0 } else { 0.0 }).collect();
+        let plain = Image::new(256, 256, 3, 0.5f32);
+        let mut a = plain.clone();
+        let mut b = plain.clone();
+        add_out_of_span_albedo(&mut a, &mesh, &face, &mut ChaCha8Rng::seed_from_u64(3));
+        add_out_of_span_albedo(&mut b, &mesh, &face, &mut ChaCha8Rng::seed_from_u64(3));
+        assert_eq!(a.data(), b.data());
+        let uv = hifihead_render::uv::rasterize_uv(&mesh, 256, 256, &hifihead_render::uv::UvOptions { dilate_px: 0 })
+            .unwrap();
+        let (mut changed, mut dark, mut outside) = (0, 0, 0);
+        for y in 0..256 {
+            for x in 0..256 {
+                let d = (a.get(x, y, 1) - 0.5).abs();
+                if d > 1e-3 {
+                    changed += 1;
+                    if a.get(x, y, 1) < 0.3 {
+                        dark += 1;
+                    }
+                    // Spots are centred on face texels; their fall-off may reach a few
+                    // texels past it, never the back of the head.
+                    let t = uv.triangle.get(x, y, 0);
+                    let far = mesh
+                        .triangles
+                        .get(t as usize)
+                        .is_some_and(|tri| tri.iter().all(|&v| mesh.positions[v as usize][2] < -0.02));
+                    if far {
+                        outside += 1;
+                    }
+                }
+            }
+        }
+        assert!(changed > 500 && dark > 10, "changed {changed}, dark (moles) {dark}");
+        assert_eq!(outside, 0);
+    }
+}
