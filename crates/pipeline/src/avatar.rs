@@ -1,7 +1,8 @@
 //! Writing an avatar folder's mesh files, the one way for every job: `avatar.obj`
-//! (+ `.mtl`, the head only) and `albedo.png` beside it (where `hifihead eval` looks
-//! for them), `avatar.glb` with every node (head with its material and morph targets,
-//! eyes, teeth, ...), and `preview.png` (front, three-quarter, profile).
+//! (the head only; with maps, `avatar.mtl` naming them) and `albedo.png` (+
+//! `normal.png`) beside it (where `hifihead eval` looks for them), `avatar.glb` with
+//! every node (head with its material, maps and morph targets, eyes, teeth, hair, ...),
+//! and `preview.png` (front, three-quarter, profile).
 
 use std::path::Path;
 
@@ -10,16 +11,24 @@ use hifihead_export::{Material, Node, Scene};
 
 use crate::{PipelineError, Result};
 
-/// A head node called `head` with the `skin` material and `albedo` as base colour.
-pub fn head_node(mesh: &TriMesh, albedo: Option<&Image<f32>>) -> Node {
+/// A head node called `head` with the `skin` material, `albedo` as base colour and
+/// `normal` as its tangent-space normal map.
+pub fn head_node(mesh: &TriMesh, albedo: Option<&Image<f32>>, normal: Option<&Image<f32>>) -> Node {
     let mut node = Node::new("head", mesh.clone());
-    node.material =
-        Material { name: "skin".into(), base_color_texture: albedo.cloned(), roughness: 0.55, ..Default::default() };
+    node.material = Material {
+        name: "skin".into(),
+        base_color_texture: albedo.cloned(),
+        normal_texture: normal.cloned(),
+        roughness: 0.55,
+        ..Default::default()
+    };
     node
 }
 
-/// Writes `avatar.obj` (the head node), `albedo.png` (its base colour, when it has
-/// one), `avatar.glb` (all nodes) and `preview.png` into `dir`. `nodes[0]` is the head.
+/// Writes `avatar.obj` (the head node; with maps, `avatar.mtl` naming `albedo.png`
+/// (`map_Kd`) and `normal.png` (`norm`)), `albedo.png` and `normal.png` (its maps, when
+/// it has them), `avatar.glb` (all nodes; MikkTSpace tangents where there is a normal
+/// map) and `preview.png` into `dir`. `nodes[0]` is the head.
 pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
     let Some(head) = nodes.first() else {
         return Err(PipelineError::Options("an avatar needs a head node".into()));
@@ -32,9 +41,25 @@ pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
     }
     let t = std::time::Instant::now();
     let mesh = &nodes[0].mesh;
-    hifihead_export::write_mesh(dir.join("avatar.obj"), mesh)?;
-    if let Some(a) = &head.material.base_color_texture {
+    let (albedo, normal) = (&head.material.base_color_texture, &head.material.normal_texture);
+    if albedo.is_some() || normal.is_some() {
+        let mtl = hifihead_export::obj::ObjMaterial {
+            name: "skin".into(),
+            diffuse_map: albedo.as_ref().map(|_| "albedo.png".into()),
+            normal_map: normal.as_ref().map(|_| "normal.png".into()),
+            ..Default::default()
+        };
+        hifihead_export::obj::write_obj(dir.join("avatar.obj"), mesh, Some(&mtl))?;
+    } else {
+        hifihead_export::write_mesh(dir.join("avatar.obj"), mesh)?;
+    }
+    if let Some(a) = albedo {
         io::write_srgb(dir.join("albedo.png"), a).map_err(PipelineError::write("export"))?;
+    }
+    if let Some(n) = normal {
+        // Stored values (n + 1) / 2, no sRGB curve.
+        let bytes = n.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
+        io::write_u8(dir.join("normal.png"), &bytes).map_err(PipelineError::write("export"))?;
     }
     let t_obj = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();

@@ -19,7 +19,7 @@
 //!
 //! OUT follows the output rule of [`crate::output`] (existing OUT needs `force`) and
 //! is written under a temporary name, renamed when complete. Everything goes to
-//! `OUT/report.json`. The parts not built yet (reflectance maps, hair) are listed under
+//! `OUT/report.json`. The parts not built yet (of the reflectance stage) are listed under
 //! `"not_implemented"`.
 
 use std::path::{Path, PathBuf};
@@ -129,7 +129,10 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     std::fs::create_dir_all(&baseline_dir).map_err(|e| crate::PipelineError::io("baseline", &baseline_dir, e))?;
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
     let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
-    crate::avatar::write_avatar(&baseline_dir, &[crate::avatar::head_node(&model.to_trimesh(&mean), albedo.as_ref())])?;
+    crate::avatar::write_avatar(
+        &baseline_dir,
+        &[crate::avatar::head_node(&model.to_trimesh(&mean), albedo.as_ref(), None)],
+    )?;
     tick("baseline", t);
 
     // 5. eval of both, the evaluation of `hifihead eval OUT --gt OUT/capture`
@@ -144,7 +147,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     tick("eval", t);
     timings.insert("total".into(), json!((t_all.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
 
-    let not_implemented = ["texture", "hair"];
+    let not_implemented = ["texture: face-first UV layout, regional pyramid bases and fit, trained detail networks"];
     let mut warnings = built.json["warnings"].as_array().cloned().unwrap_or_default();
     warnings.push(json!("the capture is synthetic (DESIGN §8): its shading is the fitter's own image model, so these errors flatter the fit (issue 15)"));
     let report = json!({
@@ -184,10 +187,10 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
         "demo written to {dir}\n\
          synth:     {} frames of a synthetic subject ({} blink, {} mouth-open, {} blurred) -> capture/ (contact sheet capture/preview.png)\n\
          landmarks: face in {}/{} frames, {} detector runs, mean error {:.2} px (inner points {:.2} px), pose error yaw {:.1}° pitch {:.1}°, {:.1} ms/frame\n\
-         build:     {} views ({}), {} iterations, refined, rigged (52 blendshapes, eyes, teeth) -> avatar.glb, avatar.obj, albedo.png, preview.png, debug/\n\
+         build:     {} views ({}), {} iterations, refined, 2048² maps, rigged (52 blendshapes, eyes, teeth; hair from the photo) -> avatar.glb, avatar.obj, albedo.png, normal.png, preview.png, report.html, debug/\n\
          eval:      fitted head vs ground truth: mean {:.2} mm, median {:.2} mm, {} (eval_heatmap.png)\n\
          baseline:  the model's mean head: mean {:.2} mm (baseline/)\n\
-         not implemented yet: {} (albedo.png is the model's albedo at the fitted coefficients; no hair)\n\
+         not implemented yet: {}\n\
          total {:.1} s; details in report.json",
         synth.frames,
         synth.blink_frames,

@@ -94,6 +94,9 @@ pub enum PipelineError {
     /// The rig stage failed (its message starts with `rig:`), or a recording is malformed.
     #[error("{0}")]
     Rig(#[from] hifihead_rig::RigError),
+    /// The texture stage failed (its message starts with `texture:`).
+    #[error("{0}")]
+    Texture(#[from] hifihead_texture::TextureError),
     /// Options that cannot be used together or are out of range.
     #[error("{0}")]
     Options(String),
@@ -118,6 +121,7 @@ impl PipelineError {
                 | PipelineError::CaptureInput { .. }
                 | PipelineError::Options(_)
                 | PipelineError::Rig(hifihead_rig::RigError::Recording { .. } | hifihead_rig::RigError::Io { .. })
+                | PipelineError::Texture(hifihead_texture::TextureError::NoModelAlbedo(_))
         ) || matches!(self, PipelineError::Select(e) if matches!(**e, hifihead_capture::select::SelectError::Capture(_)))
     }
 

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 
 use anyhow::anyhow;
 use hifihead_fit::{FitOptions, Losses, Refine};
+use hifihead_texture::TextureMethod;
 
 use crate::cmd::select::parse_intrinsics;
 use crate::util::{check_output, require_input, CliError, CmdResult, Ctx, Outcome};
@@ -54,6 +55,10 @@ pub struct Args {
     /// buzz, short, medium, bob, long, tied.
     #[arg(long, default_value = "auto")]
     pub hair: String,
+    /// How the albedo is made: full (delit photos + tone-matched model albedo + detail),
+    /// unwrap-only (delit photos, holes filled) or fit-only (the model albedo).
+    #[arg(long, default_value = "full", value_name = "full|unwrap-only|fit-only")]
+    pub texture: String,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
@@ -71,6 +76,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
             args.hair
         ))
     })?;
+    let texture = TextureMethod::parse(&args.texture).map_err(|e| CliError::usage(anyhow!(e)))?;
     if args.views == Some(0) {
         return Err(CliError::usage(anyhow!("--views must be at least 1")));
     }
@@ -98,6 +104,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.debug = !args.no_debug;
     inputs.rig = !args.no_rig;
     inputs.hair = hair;
+    inputs.texture = texture;
     let report = hifihead_pipeline::build::run_build(&inputs, |msg| eprintln!("hifihead build: {msg}"))
         .map_err(CliError::pipeline)?;
     Ok(Outcome::new(report.json, report.text))
