@@ -139,6 +139,7 @@ pub fn build_into(
 ) -> Result<BuildReport> {
     let mut warnings: Vec<String> = Vec::new();
     let mut rig_report: Option<hifihead_rig::RigReport> = None;
+    let mut rig_built: Option<hifihead_rig::Rig> = None;
     // 1. load
     let t = Instant::now();
     progress("loading the capture, the model and the face networks");
@@ -210,14 +211,16 @@ pub fn build_into(
             );
         }
         rig_report = Some(rig.report.clone());
-        if inputs.debug {
-            write_rig_debug(dir, &rig)?;
-        }
-        rig.nodes()
+        rig_built = Some(rig);
+        rig_built.as_ref().map(|r| r.nodes()).unwrap_or_default()
     } else {
         vec![head_node(&mesh, Some(&maps.albedo), Some(&maps.normal))]
     };
     let t_rig = secs(t);
+    // The rig's debug pictures are not part of the rig's time.
+    if let (true, Some(rig)) = (inputs.debug, rig_built.as_ref()) {
+        write_rig_debug(dir, rig)?;
+    }
 
     // 5. export
     let t = Instant::now();
