@@ -116,6 +116,17 @@ pub fn write_u8(path: impl AsRef<Path>, img: &Image<u8>) -> Result<()> {
             image::ImageFormat::Jpeg => {
                 image::codecs::jpeg::JpegEncoder::new_with_quality(&mut w, 95).encode(img.data(), wd, ht, colour)
             }
+            // Fast deflate: 2048² maps encode in ~20 ms instead of ~360 ms for ~12 % more
+            // bytes (measured on a 2048² albedo).
+            image::ImageFormat::Png => {
+                use image::ImageEncoder;
+                image::codecs::png::PngEncoder::new_with_quality(
+                    &mut w,
+                    image::codecs::png::CompressionType::Fast,
+                    image::codecs::png::FilterType::Adaptive,
+                )
+                .write_image(img.data(), wd, ht, colour)
+            }
             _ => image::write_buffer_with_format(&mut w, img.data(), wd, ht, colour, fmt),
         };
         res.map_err(|e| decode_err(path, e))?;

@@ -416,9 +416,14 @@ fn png_bytes(img: &Image<u8>, path: &Path) -> Result<Vec<u8>> {
         return Err(ExportError::invalid(path, format!("texture size {}×{}", img.width(), img.height())));
     }
     let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(img.data(), img.width() as u32, img.height() as u32, colour)
-        .map_err(|e| ExportError::invalid(path, e))?;
+    // Fast deflate (see `hifihead_core::io::write_u8`).
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    )
+    .write_image(img.data(), img.width() as u32, img.height() as u32, colour)
+    .map_err(|e| ExportError::invalid(path, e))?;
     Ok(out)
 }
 
