@@ -111,21 +111,8 @@ impl Builder {
         target: json::buffer::Target,
         min_max: Option<([f32; 3], [f32; 3])>,
     ) -> json::Index<json::Accessor> {
-        let view = self.view(bytes, Some(target));
-        self.root.push(json::Accessor {
-            buffer_view: Some(view),
-            byte_offset: None,
-            count: USize64(count as u64),
-            component_type: Valid(json::accessor::GenericComponentType(component)),
-            extensions: None,
-            extras: Default::default(),
-            type_: Valid(ty),
-            min: min_max.map(|(lo, _)| json::Value::from(lo.to_vec())),
-            max: min_max.map(|(_, hi)| json::Value::from(hi.to_vec())),
-            name: None,
-            normalized: false,
-            sparse: None,
-        })
+        let bounds = min_max.map(|(lo, hi)| (json::Value::from(lo.to_vec()), json::Value::from(hi.to_vec())));
+        self.accessor_on(bytes, count, component, ty, Some(target), bounds)
     }
 
     /// An accessor on a view without a buffer target (animation data), with JSON bounds.
@@ -137,7 +124,19 @@ impl Builder {
         ty: json::accessor::Type,
         min_max: Option<(json::Value, json::Value)>,
     ) -> json::Index<json::Accessor> {
-        let view = self.view(bytes, None);
+        self.accessor_on(bytes, count, component, ty, None, min_max)
+    }
+
+    fn accessor_on(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: json::accessor::ComponentType,
+        ty: json::accessor::Type,
+        target: Option<json::buffer::Target>,
+        min_max: Option<(json::Value, json::Value)>,
+    ) -> json::Index<json::Accessor> {
+        let view = self.view(bytes, target);
         let (min, max) = match min_max {
             Some((lo, hi)) => (Some(lo), Some(hi)),
             None => (None, None),

@@ -444,17 +444,21 @@ pub fn iris_colour(
 mod tests {
     use super::*;
 
-    #[test]
-    fn eyeball_is_a_closed_outward_sphere() {
-        let eye = PlacedEye {
+    fn eye_at(centre: [f32; 3]) -> PlacedEye {
+        PlacedEye {
             side: "left",
-            centre: [0.03, 0.02, 0.05],
+            centre,
             radius: 0.012,
             pushed_back_mm: 0.0,
             min_clearance_mm: 0.0,
             intersection_mm: 0.0,
             lid_vertices: 0,
-        };
+        }
+    }
+
+    #[test]
+    fn eyeball_is_a_closed_outward_sphere() {
+        let eye = eye_at([0.03, 0.02, 0.05]);
         let m = eyeball_mesh(&eye);
         m.validate().unwrap();
         // Every vertex on the sphere, every normal outward.
@@ -509,15 +513,7 @@ mod tests {
 
     #[test]
     fn iris_colour_is_read_from_a_photo() {
-        let eye = PlacedEye {
-            side: "left",
-            centre: [0.0, 0.0, 0.5],
-            radius: 0.012,
-            pushed_back_mm: 0.0,
-            min_clearance_mm: 0.0,
-            intersection_mm: 0.0,
-            lid_vertices: 0,
-        };
+        let eye = eye_at([0.0, 0.0, 0.5]);
         let cam = Camera::new(2000.0, 2000.0, 100.0, 100.0, 200, 200);
         // The head frame looks along +Z, the camera too: a camera at the origin seeing
         // +Z would see the back of the eye; put the eye in front of it, facing it.
