@@ -11,10 +11,12 @@
 //! 2. **Blending** ([`blend`]): multi-band Laplacian-pyramid blending of the views into
 //!    `I_init` and a confidence map (the sum of the weights; 0 where unseen).
 //! 3. **Final maps** ([`build_maps`]), by [`TextureMethod`]:
-//!    * `full` — the delit photo colour where the confidence is high, elsewhere the
-//!      model albedo at the fitted coefficients tone-matched to the observed skin (a
-//!      low-frequency colour ratio, extrapolated across the seam), blended by the
-//!      feathered confidence; plus the procedural detail layer ([`detail`]);
+//!    * `full` — the model albedo at the fitted coefficients tone-matched to the
+//!      observed skin (a low-frequency colour ratio, extrapolated across the seam),
+//!      plus, where the photos saw the face (by the feathered confidence), what they
+//!      show beyond the model: the photo − model residual with its noise shrunk away
+//!      band by band (moles, brows, lips stay); plus the procedural detail layer
+//!      ([`detail`]);
 //!    * `unwrap-only` — `I_init` with its holes filled by pull-push (no model);
 //!    * `fit-only` — the model albedo at the fitted coefficients (the baseline).
 //!
@@ -152,7 +154,7 @@ pub struct TextureOptions {
     pub region_feather_rings: usize,
     /// Confidence at which the photo colour fully replaces the model (`full`).
     pub confidence_full: f32,
-    /// Soft threshold of the photo − model residual, in robust noise σ per band (`full`).
+    /// Garrote threshold of the photo − model residual, in robust noise σ per band (`full`).
     pub shrink_sigmas: f32,
     pub unwrap: UnwrapOptions,
     pub detail: DetailOptions,
@@ -167,7 +169,7 @@ impl Default for TextureOptions {
             levels: 6,
             region_feather_rings: 4,
             confidence_full: 0.3,
-            shrink_sigmas: 2.0,
+            shrink_sigmas: 3.0,
             unwrap: UnwrapOptions::default(),
             detail: DetailOptions::default(),
         }
@@ -407,9 +409,10 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
 ///   seam does not show.
 /// * The residual `photo − model′` holds what the model cannot say (moles, brows,
 ///   lips, the real tone at high frequency) and the photographs' noise. Each band of
-///   its Laplacian pyramid is soft-thresholded at `shrink_sigmas` times the band's
-///   robust noise level (1.4826 · median |band| over the trusted texels), which keeps
-///   strong, sparse features and drops the noise (wavelet shrinkage, Donoho 1995).
+///   its Laplacian pyramid is shrunk by the non-negative garrote `x · (1 − τ²/x²)⁺`
+///   (Breiman 1995; Gao 1998 for wavelets) at `τ = shrink_sigmas` times the band's
+///   robust noise level (1.4826 · median |band| over the trusted texels): strong,
+///   sparse features keep nearly their contrast, the noise goes.
 /// * `w` (the feathered confidence) blends it in: 0 where no view saw the texel.
 fn compose_full(
     photo: &Image<f32>,
@@ -503,7 +506,13 @@ fn compose_full(
         let mid = mags.len() / 2;
         let (_, med, _) = mags.select_nth_unstable_by(mid, f32::total_cmp);
         let tau = shrink_sigmas * 1.4826 * *med;
-        band.data_mut().par_iter_mut().for_each(|v| *v = v.signum() * (v.abs() - tau).max(0.0));
+        // Non-negative garrote: small coefficients go, large ones keep nearly their size
+        // (soft thresholding would take τ off every mole's contrast).
+        let tau2 = tau * tau;
+        band.data_mut().par_iter_mut().for_each(|v| {
+            let v2 = *v * *v;
+            *v = if v2 > tau2 { *v * (1.0 - tau2 / v2) } else { 0.0 };
+        });
     }
     let kept = pyramid::collapse(&lap);
     let mut out = toned;
