@@ -142,6 +142,79 @@ fn rig_has_52_blendshapes_eyes_and_a_jaw_that_moves_the_teeth() {
     let jaw = lower.morph_targets.iter().find(|t| t.name == "jawOpen").unwrap();
     let drop = jaw.position_deltas.iter().map(|d| -d[1]).fold(f32::MIN, f32::max);
     assert!(drop > 0.004, "jawOpen lowers the lower teeth by only {:.2} mm", 1000.0 * drop);
+    // The lips stay in front of the teeth: neutral, jawOpen and jawOpen + mouthClose,
+    // no mouth vertex lies more than 1 mm behind the front of the teeth near it (the
+    // template's own lips and teeth measured the same way set the allowance).
+    let head = &rig.head;
+    // The outer lips: mouth-region vertices within 6 mm of a lip landmark (48–67) whose
+    // normal faces forward.
+    let lm = model.landmarks_3d(&head.mesh.positions, None);
+    let normals = &head.mesh.normals;
+    let mouth: Vec<usize> = model
+        .regions
+        .vertices("mouth")
+        .unwrap()
+        .iter()
+        .map(|&v| v as usize)
+        .filter(|&v| normals[v][2] > 0.3 && (48..68).any(|l| dist(head.mesh.positions[v], lm[l]) < 0.006))
+        .collect();
+    assert!(mouth.len() > 50, "{} lip vertices", mouth.len());
+    // The teeth in a pose: the lower ones with their jaw targets at the same weights.
+    let teeth_at = |ws: &[(&str, f32)]| -> Vec<[f32; 3]> {
+        let mut out = Vec::new();
+        for n in ["teeth_upper", "teeth_lower"] {
+            let part = rig.parts.iter().find(|p| p.name == n).unwrap();
+            let mut pos = part.mesh.positions.clone();
+            for &(name, w) in ws {
+                if let Some(t) = part.morph_targets.iter().find(|t| t.name == name) {
+                    for (q, d) in pos.iter_mut().zip(&t.position_deltas) {
+                        for a in 0..3 {
+                            q[a] += w * d[a];
+                        }
+                    }
+                }
+            }
+            out.extend(pos);
+        }
+        out
+    };
+    let behind = |shape: &[[f32; 3]], teeth: &[[f32; 3]]| {
+        mouth
+            .iter()
+            .filter_map(|&v| {
+                let p = shape[v];
+                // Teeth points within 2 mm sideways and vertically of the lip point.
+                let front = teeth
+                    .iter()
+                    .filter(|t| (t[0] - p[0]).abs() < 0.002 && (t[1] - p[1]).abs() < 0.002)
+                    .map(|t| t[2])
+                    .fold(f32::MIN, f32::max);
+                (front > f32::MIN).then(|| front - p[2])
+            })
+            .fold(f32::MIN, f32::max)
+    };
+    let pose = |ws: &[(&str, f32)]| {
+        let mut p = head.mesh.positions.clone();
+        for &(name, w) in ws {
+            let t = head.morph_targets.iter().find(|t| t.name == name).unwrap();
+            for (q, d) in p.iter_mut().zip(&t.position_deltas) {
+                for a in 0..3 {
+                    q[a] += w * d[a];
+                }
+            }
+        }
+        p
+    };
+    for (name, ws) in [
+        ("neutral", vec![]),
+        ("jawOpen", vec![("jawOpen", 1.0)]),
+        ("jawOpen+mouthClose", vec![("jawOpen", 1.0), ("mouthClose", 1.0)]),
+        ("mouthSmile", vec![("mouthSmileLeft", 1.0), ("mouthSmileRight", 1.0)]),
+    ] {
+        let b = behind(&pose(&ws), &teeth_at(&ws));
+        println!("{name}: deepest lip point behind the teeth front: {:.2} mm", 1000.0 * b);
+        assert!(b < 0.001, "{name}: a lip vertex is {:.2} mm behind the teeth", 1000.0 * b);
+    }
     let seam = rig.report.completion.as_ref().unwrap().seam;
     assert!(seam.seam_dihedral_deg < 1.5 * seam.face_dihedral_deg, "{seam:?}");
     println!("{}", serde_json::to_string_pretty(&rig.report).unwrap());
