@@ -33,12 +33,13 @@ pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
     let Some(head) = nodes.first() else {
         return Err(PipelineError::Options("an avatar needs a head node".into()));
     };
-    let mut nodes = nodes.to_vec();
-    for n in &mut nodes {
+    let mut scene = Scene { nodes: nodes.to_vec(), ..Default::default() };
+    for n in &mut scene.nodes {
         if n.mesh.normals.is_empty() {
             n.mesh.compute_normals();
         }
     }
+    let nodes = &scene.nodes;
     let t = std::time::Instant::now();
     let mesh = &nodes[0].mesh;
     let (albedo, normal) = (&head.material.base_color_texture, &head.material.normal_texture);
@@ -63,10 +64,10 @@ pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
     }
     let t_obj = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    hifihead_export::write_scene(dir.join("avatar.glb"), &Scene { nodes: nodes.clone(), ..Default::default() })?;
+    hifihead_export::write_scene(dir.join("avatar.glb"), &scene)?;
     let t_glb = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    write_preview(&nodes, &dir.join("preview.png"))?;
+    write_preview(nodes, &dir.join("preview.png"))?;
     tracing::info!("export: obj + maps {:.3} s, glb {:.3} s, preview {:.3} s", t_obj, t_glb, t.elapsed().as_secs_f64());
     Ok(())
 }
