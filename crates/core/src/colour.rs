@@ -33,15 +33,67 @@ pub fn linear_from_srgb8_table() -> [f32; 256] {
     t
 }
 
-/// 8-bit sRGB code of a linear value (rounded).
+/// 8-bit sRGB code of a linear value (rounded): `round(255 · srgb_from_linear(v))`,
+/// NaN → 0. A binary search over the 255 linear values where the code steps up, found
+/// once from the curve itself, so the result is the same as evaluating the curve (no
+/// `powf` per value: a 2048² map is encoded several times per build).
 #[inline]
 pub fn srgb8_from_linear(v: f32) -> u8 {
+    if v.is_nan() || v <= 0.0 {
+        return 0;
+    }
+    if v >= 1.0 {
+        return 255;
+    }
+    srgb8_steps().partition_point(|&t| t <= v) as u8
+}
+
+/// The curve's rounded code, evaluated directly.
+fn srgb8_by_curve(v: f32) -> u8 {
     (srgb_from_linear(v) * 255.0 + 0.5) as u8
+}
+
+/// `steps[k − 1]`: the smallest non-negative f32 whose code is ≥ k (k = 1..=255),
+/// by bisection on the bit patterns (non-negative floats order as their bits).
+fn srgb8_steps() -> &'static [f32; 255] {
+    static STEPS: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    STEPS.get_or_init(|| {
+        let mut steps = [0.0f32; 255];
+        for (i, s) in steps.iter_mut().enumerate() {
+            let k = i as u8 + 1;
+            let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if srgb8_by_curve(f32::from_bits(mid)) >= k {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            *s = f32::from_bits(lo);
+        }
+        steps
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn srgb8_search_equals_the_curve() {
+        // Every 97th bit pattern from 0 to just past 1, the step values and their
+        // neighbours, and the special values.
+        let mut vals: Vec<f32> = (0..=1.01f32.to_bits()).step_by(97).map(f32::from_bits).collect();
+        for &s in srgb8_steps() {
+            vals.extend([s, f32::from_bits(s.to_bits() - 1), f32::from_bits(s.to_bits() + 1)]);
+        }
+        vals.extend([-1.0, -0.0, 2.0, f32::INFINITY, f32::NEG_INFINITY, f32::NAN]);
+        for v in vals {
+            assert_eq!(srgb8_from_linear(v), srgb8_by_curve(v), "value {v:e}");
+        }
+        assert_eq!(srgb8_from_linear(0.5), 188);
+    }
 
     #[test]
     fn known_values() {

@@ -28,20 +28,39 @@ pub fn head_node(mesh: &TriMesh, albedo: Option<&Image<f32>>, normal: Option<&Im
 /// Writes `avatar.obj` (the head node; with maps, `avatar.mtl` naming `albedo.png`
 /// (`map_Kd`) and `normal.png` (`norm`)), `albedo.png` and `normal.png` (its maps, when
 /// it has them), `avatar.glb` (all nodes; MikkTSpace tangents where there is a normal
-/// map) and `preview.png` into `dir`. `nodes[0]` is the head.
-pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
-    let Some(head) = nodes.first() else {
+/// map) and `preview.png` into `dir`. `nodes[0]` is the head. The three are written
+/// in parallel.
+pub fn write_avatar(dir: &Path, nodes: Vec<Node>) -> Result<()> {
+    if nodes.is_empty() {
         return Err(PipelineError::Options("an avatar needs a head node".into()));
-    };
-    let mut scene = Scene { nodes: nodes.to_vec(), ..Default::default() };
+    }
+    let mut scene = Scene { nodes, ..Default::default() };
     for n in &mut scene.nodes {
         if n.mesh.normals.is_empty() {
             n.mesh.compute_normals();
         }
     }
-    let nodes = &scene.nodes;
-    let t = std::time::Instant::now();
-    let mesh = &nodes[0].mesh;
+    let timed = |f: &dyn Fn() -> Result<()>| {
+        let t = std::time::Instant::now();
+        f().map(|()| t.elapsed().as_secs_f64())
+    };
+    let (head_files, (glb, preview)) = rayon::join(
+        || timed(&|| write_head_files(dir, &scene.nodes[0])),
+        || {
+            rayon::join(
+                || timed(&|| Ok(hifihead_export::write_scene(dir.join("avatar.glb"), &scene)?)),
+                || timed(&|| write_preview(&scene.nodes, &dir.join("preview.png"))),
+            )
+        },
+    );
+    let (t_obj, t_glb, t_preview) = (head_files?, glb?, preview?);
+    tracing::info!("export (in parallel): obj + maps {t_obj:.3} s, glb {t_glb:.3} s, preview {t_preview:.3} s");
+    Ok(())
+}
+
+/// `avatar.obj` (+ `avatar.mtl`), `albedo.png` and `normal.png` of the head node.
+fn write_head_files(dir: &Path, head: &Node) -> Result<()> {
+    let mesh = &head.mesh;
     let (albedo, normal) = (&head.material.base_color_texture, &head.material.normal_texture);
     if albedo.is_some() || normal.is_some() {
         let mtl = hifihead_export::obj::ObjMaterial {
@@ -62,13 +81,6 @@ pub fn write_avatar(dir: &Path, nodes: &[Node]) -> Result<()> {
         let bytes = n.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
         io::write_u8(dir.join("normal.png"), &bytes).map_err(PipelineError::write("export"))?;
     }
-    let t_obj = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    hifihead_export::write_scene(dir.join("avatar.glb"), &scene)?;
-    let t_glb = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    write_preview(nodes, &dir.join("preview.png"))?;
-    tracing::info!("export: obj + maps {:.3} s, glb {:.3} s, preview {:.3} s", t_obj, t_glb, t.elapsed().as_secs_f64());
     Ok(())
 }
 
@@ -79,7 +91,8 @@ pub fn write_preview(nodes: &[Node], path: &Path) -> Result<()> {
 }
 
 /// The opaque nodes (blended ones such as the cornea are left out) rendered at each
-/// yaw (degrees), framed on the first node, in one row.
+/// yaw (degrees), framed on the first node, in one row; 2×2 supersampling (3×3 costs
+/// twice as much and is not visibly better at these sizes).
 pub fn preview_sheet(nodes: &[Node], yaws_deg: &[f64], size: usize) -> Result<Image<f32>> {
     use hifihead_render::preview::{
         contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
@@ -105,7 +118,7 @@ pub fn preview_sheet(nodes: &[Node], yaws_deg: &[f64], size: usize) -> Result<Im
             }
         })
         .collect();
-    let opts = PreviewOptions::default();
+    let opts = PreviewOptions { supersample: 2, ..Default::default() };
     let mut views = Vec::new();
     for &yaw in yaws_deg {
         let (cam, pose) = frame_camera(&first.mesh.positions, size, yaw, 0.0, 30.0);

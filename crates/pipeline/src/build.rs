@@ -139,7 +139,6 @@ pub fn build_into(
 ) -> Result<BuildReport> {
     let mut warnings: Vec<String> = Vec::new();
     let mut rig_report: Option<hifihead_rig::RigReport> = None;
-    let mut rig_built: Option<hifihead_rig::Rig> = None;
     // 1. load
     let t = Instant::now();
     progress("loading the capture, the model and the face networks");
@@ -193,7 +192,7 @@ pub fn build_into(
 
     // 5. rig
     let t = Instant::now();
-    let nodes = if inputs.rig {
+    let rig_built = if inputs.rig {
         progress("rigging: head completion, 52 blendshapes, eyes, teeth");
         let photo = views.first().zip(fit.views.first()).map(|(v, vf)| hifihead_rig::Photo {
             image: &v.colour,
@@ -211,21 +210,24 @@ pub fn build_into(
             );
         }
         rig_report = Some(rig.report.clone());
-        rig_built = Some(rig);
-        rig_built.as_ref().map(|r| r.nodes()).unwrap_or_default()
+        Some(rig)
     } else {
-        vec![head_node(&mesh, Some(&maps.albedo), Some(&maps.normal))]
+        None
     };
     let t_rig = secs(t);
     // The rig's debug pictures are not part of the rig's time.
     if let (true, Some(rig)) = (inputs.debug, rig_built.as_ref()) {
         write_rig_debug(dir, rig)?;
     }
+    let nodes = match rig_built {
+        Some(rig) => rig.into_nodes(),
+        None => vec![head_node(&mesh, Some(&maps.albedo), Some(&maps.normal))],
+    };
 
     // 5. export
     let t = Instant::now();
     progress("writing the avatar");
-    write_avatar(dir, &nodes)?;
+    write_avatar(dir, nodes)?;
     write_json(&dir.join("landmarks3d.json"), &json!(fit.landmarks_3d), "export")?;
     let params = json!({
         "model": model.name,
@@ -357,8 +359,7 @@ fn write_rig_debug(dir: &Path, rig: &hifihead_rig::Rig) -> Result<()> {
     let mut tiles = Vec::new();
     for names in poses {
         let nodes: Vec<hifihead_export::Node> = rig
-            .nodes()
-            .iter()
+            .node_refs()
             .map(|n| {
                 let w: Vec<f32> =
                     n.morph_targets.iter().map(|t| if names.contains(&t.name.as_str()) { 1.0 } else { 0.0 }).collect();

@@ -131,7 +131,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     let albedo = model.albedo.as_ref().map(|a| a.linear_image(&[]));
     crate::avatar::write_avatar(
         &baseline_dir,
-        &[crate::avatar::head_node(&model.to_trimesh(&mean), albedo.as_ref(), None)],
+        vec![crate::avatar::head_node(&model.to_trimesh(&mean), albedo.as_ref(), None)],
     )?;
     tick("baseline", t);
 

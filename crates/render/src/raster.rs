@@ -146,14 +146,30 @@ pub(crate) fn raster_triangle(
     let step_x = [a[0] * SUB, a[1] * SUB, a[2] * SUB];
     let step_y = [b[0] * SUB, b[1] * SUB, b[2] * SUB];
     for y in py0..=py1 {
-        let mut e = row;
-        for x in px0..=px1 {
-            if (e[0] + bias[0]) | (e[1] + bias[1]) | (e[2] + bias[2]) >= 0 {
-                f(x, y, e);
+        // The columns where every edge function (with its bias) is ≥ 0, solved per edge
+        // in integers: the same pixels as testing each column of the bounding box, but
+        // long thin triangles (hair cards) no longer cost their whole bounding box.
+        let (mut lo, mut hi) = (0i64, px1 - px0);
+        for i in 0..3 {
+            let (r, s) = (row[i] + bias[i], step_x[i]);
+            // r + s·k ≥ 0 for column k = x − px0.
+            if s > 0 {
+                lo = lo.max((-r).div_euclid(s) + i64::from((-r).rem_euclid(s) != 0));
+            } else if s < 0 {
+                hi = hi.min(r.div_euclid(-s));
+            } else if r < 0 {
+                hi = -1;
             }
-            e[0] += step_x[0];
-            e[1] += step_x[1];
-            e[2] += step_x[2];
+        }
+        if lo <= hi {
+            let mut e = [row[0] + step_x[0] * lo, row[1] + step_x[1] * lo, row[2] + step_x[2] * lo];
+            for x in px0 + lo..=px0 + hi {
+                debug_assert!((e[0] + bias[0]) | (e[1] + bias[1]) | (e[2] + bias[2]) >= 0);
+                f(x, y, e);
+                e[0] += step_x[0];
+                e[1] += step_x[1];
+                e[2] += step_x[2];
+            }
         }
         row[0] += step_y[0];
         row[1] += step_y[1];
@@ -271,6 +287,64 @@ mod tests {
         let mut v = Vec::new();
         raster_triangle(&s, 0, w, 0, h, |x, y, _| v.push((x, y)));
         v
+    }
+
+    /// Every column of the bounding box tested against the three edge functions: the
+    /// definition `raster_triangle`'s per-row spans must reproduce.
+    fn covered_by_scan(p: [[f64; 2]; 3], w: i64, h: i64) -> Vec<(i64, i64, [i64; 3])> {
+        let mut s = snap(p);
+        if area2(&s) < 0 {
+            s.swap(1, 2);
+        }
+        let mut v = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let q = [x * SUB, y * SUB];
+                let mut e = [0i64; 3];
+                let mut inside = true;
+                for i in 0..3 {
+                    let (va, vb) = (s[(i + 1) % 3], s[(i + 2) % 3]);
+                    let (dx, dy) = (vb[0] - va[0], vb[1] - va[1]);
+                    e[i] = -dy * (q[0] - va[0]) + dx * (q[1] - va[1]);
+                    let bias = if dy < 0 || (dy == 0 && dx > 0) { 0 } else { -1 };
+                    inside &= e[i] + bias >= 0;
+                }
+                if inside && area2(&s) != 0 {
+                    v.push((x, y, e));
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn row_spans_equal_the_bounding_box_scan() {
+        let mut rng = hifihead_core::SplitMix64::new(11);
+        let mut uni = |lo: f64, hi: f64| lo + (hi - lo) * (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let (w, h) = (48i64, 40i64);
+        for k in 0..400 {
+            // Ordinary, long and thin (cards), pixel-aligned and partly outside triangles.
+            let mut p = [[uni(-8.0, 56.0), uni(-8.0, 48.0)]; 3];
+            p[1] = [uni(-8.0, 56.0), uni(-8.0, 48.0)];
+            p[2] = if k % 3 == 0 {
+                [p[1][0] + uni(-0.8, 0.8), p[1][1] + uni(-0.8, 0.8)]
+            } else {
+                [uni(-8.0, 56.0), uni(-8.0, 48.0)]
+            };
+            if k % 5 == 0 {
+                p = p.map(|q| q.map(|c| c.round()));
+            }
+            let mut s = snap(p);
+            if area2(&s) == 0 {
+                continue;
+            }
+            if area2(&s) < 0 {
+                s.swap(1, 2);
+            }
+            let mut got = Vec::new();
+            raster_triangle(&s, 0, w, 0, h, |x, y, e| got.push((x, y, e)));
+            assert_eq!(got, covered_by_scan(p, w, h), "triangle {k}: {p:?}");
+        }
     }
 
     #[test]

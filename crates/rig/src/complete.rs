@@ -10,7 +10,7 @@
 //! A \ D, the completed ones on B ∪ C \ D, and on D blends them with a smoothstep of
 //! the distance to A's border (0 at the border, 1 at 15 mm), so no seam shows.
 
-use nalgebra::{DMatrix, DVector};
+use faer::prelude::SpSolver;
 
 use hifihead_morph::model::region;
 use hifihead_morph::MorphableModel;
@@ -123,38 +123,31 @@ pub fn complete_head(
     let rows: Vec<usize> = (0..n).filter(|&v| b[v] || d[v]).step_by(opts.stride.max(1)).collect();
     // Normal equations of min Σ‖μ + U σα − f‖²/s² + ‖α‖².
     let s2 = opts.noise_m * opts.noise_m;
-    let mut jtj = DMatrix::<f64>::identity(k, k);
-    let mut jtr = DVector::<f64>::zeros(k);
     let sigma: Vec<f64> = model.shape.sigma.iter().map(|&s| s as f64).collect();
-    let mut row = vec![0.0f64; k];
-    for &v in &rows {
+    // J (rows scaled by 1/s) and r/s; JᵀJ by faer's GEMM, + I, then Cholesky.
+    let inv_s = 1.0 / s2.sqrt();
+    let m = 3 * rows.len();
+    let mut j = faer::Mat::<f64>::zeros(m, k);
+    let mut res = faer::Mat::<f64>::zeros(m, 1);
+    for (ri, &v) in rows.iter().enumerate() {
         let vr = model.shape.vertex_rows(v);
         for a in 0..3 {
             for c in 0..k {
-                row[c] = vr[a * k + c] as f64 * sigma[c];
+                j.write(3 * ri + a, c, vr[a * k + c] as f64 * sigma[c] * inv_s);
             }
-            let r = (fitted[v][a] - model.mean[v][a]) as f64;
-            for i in 0..k {
-                let ri = row[i] / s2;
-                if ri == 0.0 {
-                    continue;
-                }
-                jtr[i] += ri * r;
-                for j in i..k {
-                    jtj[(i, j)] += ri * row[j];
-                }
-            }
+            res.write(3 * ri + a, 0, (fitted[v][a] - model.mean[v][a]) as f64 * inv_s);
         }
     }
+    let mut jtj = j.transpose() * &j;
     for i in 0..k {
-        for j in 0..i {
-            jtj[(i, j)] = jtj[(j, i)];
-        }
+        jtj.write(i, i, jtj.read(i, i) + 1.0);
     }
+    let jtr = j.transpose() * &res;
     let alpha = jtj
-        .cholesky()
-        .ok_or_else(|| RigError::Solver("head completion: the ridge system is not positive definite".into()))?
+        .cholesky(faer::Side::Lower)
+        .map_err(|_| RigError::Solver("head completion: the ridge system is not positive definite".into()))?
         .solve(&jtr);
+    let alpha: Vec<f64> = (0..k).map(|i| alpha.read(i, 0)).collect();
     let coeffs: Vec<f32> = alpha.iter().map(|&x| x as f32).collect();
     let head = model.shape(&coeffs);
     let w = face_weights(model, opts)?;

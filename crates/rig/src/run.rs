@@ -2,6 +2,8 @@
 
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use hifihead_core::{Camera, Image, Pose, TriMesh};
 use hifihead_export::{AlphaMode, Material, MorphTarget, Node};
 use hifihead_morph::MorphableModel;
@@ -117,8 +119,19 @@ pub struct Rig {
 impl Rig {
     /// All nodes, head first.
     pub fn nodes(&self) -> Vec<Node> {
-        let mut v = vec![self.head.clone()];
-        v.extend(self.parts.iter().cloned());
+        self.node_refs().cloned().collect()
+    }
+
+    /// The head, then the parts, borrowed.
+    pub fn node_refs(&self) -> impl Iterator<Item = &Node> {
+        std::iter::once(&self.head).chain(&self.parts)
+    }
+
+    /// The head, then the parts, without copying them.
+    pub fn into_nodes(self) -> Vec<Node> {
+        let mut v = Vec::with_capacity(1 + self.parts.len());
+        v.push(self.head);
+        v.extend(self.parts);
         v
     }
 }
@@ -127,10 +140,44 @@ fn secs(t: Instant) -> f64 {
     (t.elapsed().as_secs_f64() * 1000.0).round() / 1000.0
 }
 
-fn normal_deltas(mesh: &TriMesh, deltas: &[[f32; 3]]) -> Vec<[f32; 3]> {
-    let moved: Vec<[f32; 3]> = mesh.positions.iter().zip(deltas).map(|(p, d)| crate::add3(*p, *d)).collect();
-    let n1 = hifihead_core::mesh::vertex_normals(&moved, &mesh.triangles);
-    n1.iter().zip(&mesh.normals).map(|(a, b)| crate::sub3(*a, *b)).collect()
+/// The change of `mesh`'s vertex normals (area-weighted, as
+/// `hifihead_core::mesh::vertex_normals`) when the vertices of `e` move by its deltas:
+/// only the vertices of triangles around a moved vertex change; the rest stay 0.
+fn normal_deltas(mesh: &TriMesh, around: &[Vec<u32>], e: &hifihead_morph::Expression) -> Vec<[f32; 3]> {
+    let n = mesh.positions.len();
+    let mut moved = mesh.positions.clone();
+    for (&i, d) in e.indices.iter().zip(&e.deltas) {
+        if let Some(p) = moved.get_mut(i as usize) {
+            *p = crate::add3(*p, *d);
+        }
+    }
+    let mut out = vec![[0.0f32; 3]; n];
+    let mut seen = vec![false; n];
+    let mut affected = Vec::new();
+    for &i in e.indices.iter().filter(|&&i| (i as usize) < n) {
+        for &t in &around[i as usize] {
+            for v in mesh.triangles[t as usize] {
+                if !std::mem::replace(&mut seen[v as usize], true) {
+                    affected.push(v);
+                }
+            }
+        }
+    }
+    for v in affected {
+        let mut acc = [0.0f64; 3];
+        for &t in &around[v as usize] {
+            let [a, b, c] = mesh.triangles[t as usize].map(|i| moved[i as usize]);
+            let e1 = [(b[0] - a[0]) as f64, (b[1] - a[1]) as f64, (b[2] - a[2]) as f64];
+            let e2 = [(c[0] - a[0]) as f64, (c[1] - a[1]) as f64, (c[2] - a[2]) as f64];
+            acc[0] += e1[1] * e2[2] - e1[2] * e2[1];
+            acc[1] += e1[2] * e2[0] - e1[0] * e2[2];
+            acc[2] += e1[0] * e2[1] - e1[1] * e2[0];
+        }
+        let l = (acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]).sqrt();
+        let n1 = if l > 0.0 { acc.map(|x| (x / l) as f32) } else { [0.0, 0.0, 1.0] };
+        out[v as usize] = crate::sub3(n1, mesh.normals[v as usize]);
+    }
+    out
 }
 
 /// Rigs the fitted head `fitted` (model topology, head frame, metres).
@@ -180,12 +227,18 @@ pub fn build_rig(
 
     let mesh = model.to_trimesh(&head_vertices);
     let n = mesh.positions.len();
+    let mut around: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        for &v in tri {
+            around[v as usize].push(t as u32);
+        }
+    }
     let morph_targets: Vec<MorphTarget> = exprs
-        .iter()
-        .map(|e| {
-            let d = dense_deltas(e, n);
-            let nd = normal_deltas(&mesh, &d);
-            MorphTarget { name: e.name.clone(), position_deltas: d, normal_deltas: nd }
+        .par_iter()
+        .map(|e| MorphTarget {
+            name: e.name.clone(),
+            position_deltas: dense_deltas(e, n),
+            normal_deltas: normal_deltas(&mesh, &around, e),
         })
         .collect();
     let head = Node {

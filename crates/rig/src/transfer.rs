@@ -29,6 +29,7 @@ use faer::prelude::SpSolver;
 use faer::sparse::SparseColMat;
 use faer::{Mat, Side};
 use hifihead_morph::Expression;
+use rayon::prelude::*;
 
 use crate::{Result, RigError};
 
@@ -81,24 +82,22 @@ fn frame(p: [[f64; 3]; 3]) -> Option<M3> {
     Some([e1, e2, n])
 }
 
-/// `A · B⁻¹` for column-stored 3×3 matrices (`m[col][row]`).
-fn mul_inv(a: &M3, b: &M3) -> Option<M3> {
-    // Inverse of B (columns b0, b1, b2): rows of B⁻¹ are (b1×b2, b2×b0, b0×b1) / det.
+/// `B⁻¹` of a column-stored 3×3 matrix (`m[col][row]`).
+fn inverse(b: &M3) -> Option<M3> {
+    // Rows of B⁻¹ are (b1×b2, b2×b0, b0×b1) / det.
     let det = dot(b[0], cross(b[1], b[2]));
     if det.abs() < 1e-30 {
         return None;
     }
     let r = [cross(b[1], b[2]), cross(b[2], b[0]), cross(b[0], b[1])];
-    // (A B⁻¹)[:, k] = Σ_i A[:, i] · B⁻¹[i, k] = Σ_i a_i r_i[k] / det
-    let mut out = [[0.0; 3]; 3];
-    for (k, col) in out.iter_mut().enumerate() {
-        for i in 0..3 {
-            for row in 0..3 {
-                col[row] += a[i][row] * r[i][k] / det;
-            }
-        }
-    }
-    Some(out)
+    // Column k of B⁻¹ holds element k of each row.
+    Some([0, 1, 2].map(|k| [r[0][k] / det, r[1][k] / det, r[2][k] / det]))
+}
+
+/// `A · B` for column-stored 3×3 matrices.
+fn mul(a: &M3, b: &M3) -> M3 {
+    // (A B)[:, k] = Σ_i A[:, i] B[i, k].
+    [0, 1, 2].map(|k| [0, 1, 2].map(|row| (0..3).map(|i| a[i][row] * b[k][i]).sum()))
 }
 
 /// Per-triangle operator of the target neutral: `a_j G_jᵀ` (2×3) and `a_j G_jᵀG_j` (2×2).
@@ -271,55 +270,115 @@ pub fn transfer_with_contacts(
         .sp_cholesky(Side::Lower)
         .map_err(|e| RigError::Solver(format!("deformation transfer: Cholesky of the Laplacian: {e:?}")))?;
 
-    // Right-hand sides: 3 per blendshape.
-    let ne = expressions.len();
-    let mut rhs = Mat::<f64>::zeros(nf, 3 * ne);
-    let mut deformed = src.clone();
-    for (k, e) in expressions.iter().enumerate() {
-        for (&v, d) in e.indices.iter().zip(&e.deltas) {
-            let s = src[v as usize];
-            deformed[v as usize] = [s[0] + d[0] as f64, s[1] + d[1] as f64, s[2] + d[2] as f64];
-        }
-        for ((j, op), l) in active.iter().zip(&local_l) {
+    // Right-hand sides, 3 per blendshape: b_k = b_fixed + Σ_j Dᵀ (a_j G_jᵀ) Q_jᵀ e_c.
+    // Q_j = I wherever blendshape k leaves triangle j alone, so b_k is the identity
+    // right-hand side (shared) plus, on the triangles touching k's support only,
+    // Dᵀ a_j G_jᵀ (Q_jᵀ − I) e_c. The source frames' inverses are shared as well.
+    let src_inv: Vec<Option<M3>> = active
+        .iter()
+        .map(|(j, _)| {
             let t = triangles[*j];
-            let (v0, v1, v2) = (t[0] as usize, t[1] as usize, t[2] as usize);
-            let q = match (frame([src[v0], src[v1], src[v2]]), frame([deformed[v0], deformed[v1], deformed[v2]])) {
-                (Some(f0), Some(f1)) => {
-                    mul_inv(&f1, &f0).unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+            frame([src[t[0] as usize], src[t[1] as usize], src[t[2] as usize]]).and_then(|f| inverse(&f))
+        })
+        .collect();
+    let mut base = vec![[0.0f64; 3]; nf];
+    for ((j, op), l) in active.iter().zip(&local_l) {
+        let t = triangles[*j];
+        for c in 0..3 {
+            // Q = I: h = e_c.
+            let g = [op.gt[0][c], op.gt[1][c]];
+            for r in 0..3 {
+                let ir = index[t[r] as usize];
+                if ir == usize::MAX {
+                    continue;
                 }
-                _ => [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            };
-            for c in 0..3 {
-                // h = Qᵀ e_c: row c of Q = (q[0][c], q[1][c], q[2][c]) (q stored by columns).
-                let h = [q[0][c], q[1][c], q[2][c]];
-                let g = [dot(op.gt[0], h), dot(op.gt[1], h)];
-                // b += Dᵀ g on the free vertices; fixed vertices move L_fb x_b to the rhs.
-                for r in 0..3 {
-                    let ir = index[t[r] as usize];
-                    if ir == usize::MAX {
-                        continue;
+                let mut val = D[0][r] * g[0] + D[1][r] * g[1];
+                for (cc, &vc) in t.iter().enumerate() {
+                    if index[vc as usize] == usize::MAX {
+                        val -= l[r][cc] * tgt[vc as usize][c];
                     }
-                    let mut val = D[0][r] * g[0] + D[1][r] * g[1];
-                    for (cc, &vc) in t.iter().enumerate() {
-                        if index[vc as usize] == usize::MAX {
-                            val -= l[r][cc] * tgt[vc as usize][c];
-                        }
-                    }
-                    rhs.write(ir, 3 * k + c, rhs.read(ir, 3 * k + c) + val);
                 }
+                base[ir][c] += val;
             }
         }
-        for &v in &e.indices {
-            deformed[v as usize] = src[v as usize];
+    }
+    // Active triangles around each vertex.
+    let mut around: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (a, (j, _)) in active.iter().enumerate() {
+        for &v in &triangles[*j] {
+            around[v as usize].push(a as u32);
         }
     }
-    let rhs0 = if contacts.is_empty() { None } else { Some(rhs.clone()) };
-    chol.solve_in_place(rhs.as_mut());
+    let updates: Vec<Vec<(usize, [f64; 3])>> = expressions
+        .par_iter()
+        .map(|e| {
+            let mut deformed = src.clone();
+            for (&v, d) in e.indices.iter().zip(&e.deltas) {
+                let s = src[v as usize];
+                deformed[v as usize] = [s[0] + d[0] as f64, s[1] + d[1] as f64, s[2] + d[2] as f64];
+            }
+            let mut seen = vec![false; active.len()];
+            let mut touched = Vec::new();
+            for &v in &e.indices {
+                for &a in &around[v as usize] {
+                    if !std::mem::replace(&mut seen[a as usize], true) {
+                        touched.push(a);
+                    }
+                }
+            }
+            let mut out = Vec::with_capacity(touched.len() * 3);
+            for a in touched {
+                let a = a as usize;
+                let (j, op) = &active[a];
+                let t = triangles[*j];
+                let p = t.map(|v| deformed[v as usize]);
+                let q = match (src_inv[a].as_ref(), frame(p)) {
+                    (Some(inv0), Some(f1)) => mul(&f1, inv0),
+                    _ => continue,
+                };
+                let mut g = [[0.0; 3]; 2];
+                for c in 0..3 {
+                    // (Qᵀ − I) e_c: row c of Q (q stored by columns) minus e_c.
+                    let mut h = [q[0][c], q[1][c], q[2][c]];
+                    h[c] -= 1.0;
+                    g[0][c] = dot(op.gt[0], h);
+                    g[1][c] = dot(op.gt[1], h);
+                }
+                for r in 0..3 {
+                    let ir = index[t[r] as usize];
+                    if ir != usize::MAX {
+                        out.push((ir, [0, 1, 2].map(|c| D[0][r] * g[0][c] + D[1][r] * g[1][c])));
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    let ne = expressions.len();
+    let mut rhs = Mat::<f64>::zeros(nf, 3 * ne);
+    for (k, upd) in updates.iter().enumerate() {
+        for (i, b) in base.iter().enumerate() {
+            for c in 0..3 {
+                rhs.write(i, 3 * k + c, b[c]);
+            }
+        }
+        for &(i, d) in upd {
+            for c in 0..3 {
+                rhs.write(i, 3 * k + c, rhs.read(i, 3 * k + c) + d[c]);
+            }
+        }
+    }
 
-    // Blendshapes with contacts: their own system, L + w Σ (e_a − e_b)(e_a − e_b)ᵀ.
-    for c in contacts {
-        let Some(k) = expressions.iter().position(|e| e.name == c.expression) else { continue };
-        let Some(rhs0) = rhs0.as_ref() else { continue };
+    // Blendshapes with contacts: their own system, L + w Σ (e_a − e_b)(e_a − e_b)ᵀ,
+    // solved in parallel with the plain ones.
+    let contact_rhs: Vec<(&Contact, usize, Mat<f64>)> = contacts
+        .iter()
+        .filter_map(|c| {
+            let k = expressions.iter().position(|e| e.name == c.expression)?;
+            Some((c, k, Mat::<f64>::from_fn(nf, 3, |i, col| rhs.read(i, 3 * k + col))))
+        })
+        .collect();
+    let contact_solve = |(c, k, mut b): (&Contact, usize, Mat<f64>)| -> Result<Option<(usize, Mat<f64>)>> {
         let e = &expressions[k];
         let mut def = src.clone();
         for (&v, d) in e.indices.iter().zip(&e.deltas) {
@@ -327,12 +386,6 @@ pub fn transfer_with_contacts(
             def[v as usize] = [s0[0] + d[0] as f64, s0[1] + d[1] as f64, s0[2] + d[2] as f64];
         }
         let mut trip = triplets.clone();
-        let mut b = Mat::<f64>::zeros(nf, 3);
-        for i in 0..nf {
-            for col in 0..3 {
-                b.write(i, col, rhs0.read(i, 3 * k + col));
-            }
-        }
         let mut used = 0usize;
         for &(a, bb) in &c.pairs {
             let (ia, ib) = (index.get(a as usize).copied(), index.get(bb as usize).copied());
@@ -350,7 +403,7 @@ pub fn transfer_with_contacts(
             }
         }
         if used == 0 {
-            continue;
+            return Ok(None);
         }
         let m = SparseColMat::<usize, f64>::try_new_from_triplets(nf, nf, &trip)
             .map_err(|e| RigError::Solver(format!("deformation transfer: contacts of {}: {e:?}", c.expression)))?;
@@ -358,6 +411,13 @@ pub fn transfer_with_contacts(
             .sp_cholesky(Side::Lower)
             .map_err(|e| RigError::Solver(format!("deformation transfer: contacts of {}: {e:?}", c.expression)))?;
         ch.solve_in_place(b.as_mut());
+        Ok(Some((k, b)))
+    };
+    let (with_contacts, ()) = rayon::join(
+        || contact_rhs.into_par_iter().map(contact_solve).collect::<Result<Vec<_>>>(),
+        || chol.solve_in_place(rhs.as_mut()),
+    );
+    for (k, b) in with_contacts?.into_iter().flatten() {
         for i in 0..nf {
             for col in 0..3 {
                 rhs.write(i, 3 * k + col, b.read(i, col));
