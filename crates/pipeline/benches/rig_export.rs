@@ -1,7 +1,9 @@
 //! Stage time of rig + export (issue 12's goal: ≤ 1 s) on real-sized input: a seeded
 //! identity of the default model as the fitted head, its 2048² `fit-only` albedo and
 //! detail normal map, the medium hairstyle, written as a whole avatar folder.
-//! `cargo bench -p hifihead-pipeline --bench rig_export` prints each run's breakdown.
+//! `cargo bench -p hifihead-pipeline --bench rig_export` prints each run's breakdown
+//! (export writes the OBJ + maps, the GLB and the preview in parallel; the GLB and the
+//! preview are then timed again each on its own).
 //! Needs the default model (`hifihead setup`); says so and stops without it.
 #![allow(clippy::unwrap_used)]
 
@@ -66,7 +68,7 @@ fn main() {
         let t_glb = t.elapsed().as_secs_f64();
         let t = Instant::now();
         hifihead_pipeline::avatar::write_preview(&nodes, &out.path().join("p.png")).unwrap();
-        println!("  glb alone {t_glb:.3}, preview alone {:.3}", t.elapsed().as_secs_f64());
+        println!("  breakdown, each alone: glb {t_glb:.3} s, preview {:.3} s", t.elapsed().as_secs_f64());
         println!(
             "run {run}: rig + export {:.3} s = rig {:.3} (completion {:.3}, transfer {:.3}, eyes {:.3}, mouth {:.3}, hair {:.3}; {} vertices) + export {:.3}",
             t_rig + t_export, t_rig, r.completion, r.transfer, r.eyes, r.mouth, r.hair, n, t_export

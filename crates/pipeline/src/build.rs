@@ -186,7 +186,7 @@ pub fn build_into(
         m => format!("texture ({}): unwrapping {} view(s)", m.name(), views.len()),
     });
     let mesh = model.to_trimesh(&fit.vertices);
-    let maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
+    let mut maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
     warnings.extend(maps.report.warnings.iter().cloned());
     let t_texture = secs(t);
 
@@ -202,8 +202,11 @@ pub fn build_into(
         });
         let rig_opts = hifihead_rig::RigOptions { hair: inputs.hair, ..Default::default() };
         let mut rig = hifihead_rig::build_rig(&model, &fit.vertices, photo, &rig_opts)?;
-        rig.head.material.base_color_texture = Some(maps.albedo.clone());
-        rig.head.material.normal_texture = Some(maps.normal.clone());
+        // The maps move into the head (nothing after export reads them).
+        rig.head.material.base_color_texture =
+            Some(std::mem::replace(&mut maps.albedo, hifihead_core::Image::new(0, 0, 3, 0.0)));
+        rig.head.material.normal_texture =
+            Some(std::mem::replace(&mut maps.normal, hifihead_core::Image::new(0, 0, 3, 0.0)));
         if inputs.hair == hifihead_rig::HairChoice::Auto && rig.report.hair.is_none() {
             warnings.push(
                 "hair: the front photo shows no hair on the scalp, so none was grown (--hair STYLE grows one)".into(),
@@ -215,10 +218,12 @@ pub fn build_into(
         None
     };
     let t_rig = secs(t);
-    // The rig's debug pictures are not part of the rig's time.
+    // The debug pictures are timed on their own, not as part of the rig or export.
+    let t = Instant::now();
     if let (true, Some(rig)) = (inputs.debug, rig_built.as_ref()) {
         write_rig_debug(dir, rig)?;
     }
+    let mut t_debug = secs(t);
     let nodes = match rig_built {
         Some(rig) => rig.into_nodes(),
         None => vec![head_node(&mesh, Some(&maps.albedo), Some(&maps.normal))],
@@ -238,10 +243,12 @@ pub fn build_into(
         "frame": "head frame of DESIGN §3 (metres, +Y up, +Z out of the face); camera_from_head maps it to each view's colour camera (OpenCV)",
     });
     write_json(&dir.join("params.json"), &params, "export")?;
+    let t_export = secs(t);
+    let t = Instant::now();
     if inputs.debug {
         write_debug(dir, &model, &selection, &fit, &maps)?;
     }
-    let t_export = secs(t);
+    t_debug += secs(t);
 
     let selected: Vec<serde_json::Value> = views
         .iter()
@@ -264,6 +271,7 @@ pub fn build_into(
             "texture": t_texture,
             "rig": t_rig,
             "export": t_export,
+            "debug": t_debug,
             "total": secs(t_all),
         },
         "selected_frames": selected,
