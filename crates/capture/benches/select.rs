@@ -1,28 +1,76 @@
 //! Per-step timing of frame selection on a 250-frame 640×480 synthetic capture
 //! (synthesised once into `target/select_eval/7-250/`): `cargo bench -p
-//! hifihead-capture --bench select`. Prints the `timings_s` breakdown of each run.
+//! hifihead-capture --bench select [-- RUNS]`.
+//!
+//! Two configurations run alternately in the same process, so that they share the
+//! machine's load: `exhaustive` (every frame decoded and analysed at full resolution:
+//! the path before the coarse pass, `coarse_step 1, coarse_denom 1`) and `fast` (the
+//! defaults: every 3rd frame at 1/2 scale, then full resolution near the group
+//! centres). Prints each run's `timings_s` breakdown and the ratio of the medians.
 #![allow(clippy::unwrap_used)]
 
 #[path = "../tests/support/mod.rs"]
 mod support;
 
-use hifihead_capture::select::{select_frames, SelectOptions};
+use hifihead_capture::select::{select_frames, SelectOptions, SelectTimings};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
 
 fn main() {
     let Some(a) = support::assets() else { return };
+    // `cargo bench` passes `--bench`; a bare number is the run count.
+    let runs: usize = std::env::args().skip(1).find_map(|s| s.parse().ok()).unwrap_or(3);
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../target/select_eval/7-250");
     if !dir.join("capture.json").is_file() {
         let _ = std::fs::remove_dir_all(&dir);
         support::synth(&a, 7, 250, &dir);
     }
     let cap = hifihead_capture::open_capture(&dir, &Default::default()).unwrap();
-    for run in 0..3 {
-        let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()).unwrap();
-        let t = sel.timings;
-        println!(
-            "run {run}: total {:.3} s = decode {:.3} + landmarks {:.3} ({} detector runs) + analysis (PnP, ICP, openness, blur) {:.3} + screening {:.4} + depth filter {:.3} ({} frames) + rigid {:.4} + views {:.3}; picks {:?}",
-            t.total, t.decode, t.landmarks, t.detector_runs, t.analysis, t.screening, t.depth, t.depth_filtered, t.rigid, t.views,
-            sel.views.iter().map(|v| (v.group.name(), v.frame)).collect::<Vec<_>>()
-        );
+    let configs = [
+        ("exhaustive", SelectOptions { coarse_step: 1, coarse_denom: 1, ..Default::default() }),
+        ("fast", SelectOptions::default()),
+    ];
+    let mut totals: Vec<Vec<SelectTimings>> = vec![Vec::new(); configs.len()];
+    for run in 0..runs {
+        for (k, (name, opts)) in configs.iter().enumerate() {
+            let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, opts).unwrap();
+            let t = sel.timings;
+            println!(
+                "{name:<10} run {run}: total {:.3} s = coarse decode {:.3} + landmarks {:.3} ({} detector runs) + coarse analysis (PnP, ICP, openness) {:.3} ({} frames) + refine {:.3} ({} frames) + screening {:.4} + depth filter {:.3} ({} frames) + rigid {:.4} + views {:.3}; picks {:?}",
+                t.total,
+                t.decode,
+                t.landmarks,
+                t.detector_runs,
+                t.analysis,
+                t.coarse_frames,
+                t.refine,
+                t.refined_frames,
+                t.screening,
+                t.depth,
+                t.depth_filtered,
+                t.rigid,
+                t.views,
+                sel.views.iter().map(|v| (v.group.name(), v.frame)).collect::<Vec<_>>()
+            );
+            totals[k].push(t);
+        }
+    }
+    let m = |k: usize, f: &dyn Fn(&SelectTimings) -> f64| median(totals[k].iter().map(f).collect());
+    println!("\nmedian of {runs} runs, seconds (exhaustive / fast = ratio):");
+    let steps: [(&str, &dyn Fn(&SelectTimings) -> f64); 7] = [
+        ("total", &|t| t.total),
+        ("decode", &|t| t.decode),
+        ("landmarks", &|t| t.landmarks),
+        ("analysis", &|t| t.analysis),
+        ("refine", &|t| t.refine),
+        ("depth filter", &|t| t.depth),
+        ("landmarks+analysis+refine+decode", &|t| t.decode + t.landmarks + t.analysis + t.refine),
+    ];
+    for (name, f) in steps {
+        let (e, q) = (m(0, f), m(1, f));
+        println!("  {name:<34} {e:>7.3} / {q:>7.3} = {:>5.1}×", if q > 0.0 { e / q } else { f64::NAN });
     }
 }

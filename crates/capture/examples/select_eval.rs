@@ -29,6 +29,21 @@ fn main() {
     if let Some(k) = std::env::var("SELECT_REDETECT").ok().and_then(|s| s.parse().ok()) {
         opts.tracker.redetect_every = k;
     }
+    if let Some(k) = std::env::var("SELECT_SHAPE").ok().and_then(|s| s.parse().ok()) {
+        opts.tracker.max_shape_residual = k;
+    }
+    if let Some(k) = std::env::var("SELECT_JUMP").ok().and_then(|s| s.parse().ok()) {
+        opts.tracker.max_jump = k;
+    }
+    if let Some(k) = std::env::var("SELECT_STEPK").ok().and_then(|s| s.parse().ok()) {
+        opts.coarse_step = k;
+    }
+    if let Some(k) = std::env::var("SELECT_DENOM").ok().and_then(|s| s.parse().ok()) {
+        opts.coarse_denom = k;
+    }
+    if let Some(k) = std::env::var("SELECT_KEEP").ok().and_then(|s| s.parse().ok()) {
+        opts.keep_per_group = k;
+    }
     let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &opts).unwrap();
 
     // PnP error over every frame with landmarks.
@@ -84,8 +99,8 @@ fn main() {
                 (17..68).map(|k| ((lm[k][0] - gl[k][0]).powi(2) + (lm[k][1] - gl[k][1]).powi(2)).sqrt()).sum::<f64>()
                     / 51.0;
             println!(
-                "  frame {:>3} gt y{:+6.1} p{:+6.1} | pnp(gt lm) y{:+6.1} p{:+6.1} rms {:.1} | pnp(dlib) y{:+6.1} p{:+6.1} rms {:.1} | lm err {d:.1}px | used y{:+6.1} p{:+6.1} icp {:.1}mm | ear {:.3} eyec {:.3} mar {:.3} blink {:.1} blur {:.5} gtblur {:.0}",
-                r.frame, t.yaw_deg, t.pitch_deg, pg.yaw_deg, pg.pitch_deg, pg.rms_px, pd.yaw_deg, pd.pitch_deg, pd.rms_px, r.pose.map_or(f64::NAN, |p| p.yaw_deg), r.pose.map_or(f64::NAN, |p| p.pitch_deg), r.icp_rms_m * 1000.0, r.eye_ratio, r.eye_contrast, r.mouth_ratio, t.blink, r.blur, t.blur
+                "  frame {:>3} {:?} {:?} {:?} gt y{:+6.1} p{:+6.1} | pnp(gt lm) y{:+6.1} p{:+6.1} rms {:.1} | pnp(dlib) y{:+6.1} p{:+6.1} rms {:.1} | lm err {d:.1}px | used y{:+6.1} p{:+6.1} icp {:.1}mm | ear {:.3} eyec {:.3} mar {:.3} blink {:.1} blur {:.5} gtblur {:.0}",
+                r.frame, r.pass, r.group, r.status, t.yaw_deg, t.pitch_deg, pg.yaw_deg, pg.pitch_deg, pg.rms_px, pd.yaw_deg, pd.pitch_deg, pd.rms_px, r.pose.map_or(f64::NAN, |p| p.yaw_deg), r.pose.map_or(f64::NAN, |p| p.pitch_deg), r.icp_rms_m * 1000.0, r.eye_ratio, r.eye_contrast, r.mouth_ratio, t.blink, r.blur, t.blur
             );
         }
     }
@@ -118,7 +133,8 @@ fn main() {
         flagged(&|r| truth[r.frame].blur > 0.0),
         flagged(&|r| truth[r.frame].blur > 0.0 && r.status == FrameStatus::Blurred),
     );
-    println!("  report: {}", serde_json::to_string(&sel.report()).unwrap());
+    println!("  screened: {}", serde_json::to_string(&sel.report().screened).unwrap());
+    println!("  timings: {}", serde_json::to_string(&sel.report().timings_s).unwrap());
     if let Some(p) = args.get(3) {
         let img = sheet::contact_sheet(&sel).unwrap();
         hifihead_core::io::write_u8(p, &img).unwrap();

@@ -195,6 +195,67 @@ impl Capture {
         self.load_colour_with(i, |p| Ok(hifihead_core::io::read_rgb8(p)?), decode_rgb8_bytes)
     }
 
+    /// Decodes the colour of frame `i` as 8-bit sRGB at 1/`denom` of the capture's
+    /// resolution (`denom` 1, 2, 4 or 8; each side rounded up). A JPEG is decoded at
+    /// that scale by the DCT itself (`jpeg-decoder`'s scaled inverse DCT: the entropy
+    /// decoding is the same, the inverse transform, upsampling and colour conversion
+    /// touch 1/`denom`² of the pixels); other formats are decoded in full and
+    /// box-averaged. Pixel `(x, y)` of the result covers the full-resolution pixels
+    /// `[x·denom, (x+1)·denom)`, so its centre is at `x·denom + (denom − 1)/2`
+    /// ([`reduced_to_full`]).
+    pub fn load_rgb8_reduced(&self, i: usize, denom: usize) -> Result<Image<u8>> {
+        let denom = match denom {
+            0 | 1 => return self.load_rgb8(i),
+            2 | 4 | 8 => denom,
+            d => {
+                return Err(CaptureError::invalid(
+                    &self.source,
+                    format!("reduced decoding by 1/{d}: the DCT scales by 1/2, 1/4 or 1/8 only"),
+                ))
+            }
+        };
+        let fr = self.frame_ref(i)?;
+        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+        let want = (w.div_ceil(denom), h.div_ceil(denom));
+        let (bytes, path) = match &fr.color {
+            ColorSrc::File(p) => {
+                let jpeg = p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    let e = e.to_ascii_lowercase();
+                    e == "jpg" || e == "jpeg"
+                });
+                if !jpeg {
+                    return Ok(box_reduce(&self.load_rgb8(i)?, denom));
+                }
+                (std::fs::read(p).map_err(|e| CaptureError::io(p, e))?, p.clone())
+            }
+            ColorSrc::Zip(name) => (self.read_entry(name)?, self.source.join(name)),
+        };
+        if !bytes.starts_with(&[0xFF, 0xD8]) {
+            let full = decode_rgb8_bytes(&bytes, &path)?;
+            if full.dims() != (w, h) {
+                return Err(CaptureError::invalid(
+                    &path,
+                    format!("colour is {}×{}, the capture's intrinsics are for {w}×{h}", full.width(), full.height()),
+                ));
+            }
+            return Ok(box_reduce(&full, denom));
+        }
+        let img = decode_jpeg_reduced(&bytes, &path, (w, h), denom)?;
+        if img.dims() != want {
+            return Err(CaptureError::invalid(
+                &path,
+                format!(
+                    "colour decodes to {}×{} at 1/{denom}, the capture's intrinsics ({w}×{h}) want {}×{}",
+                    img.width(),
+                    img.height(),
+                    want.0,
+                    want.1
+                ),
+            ));
+        }
+        Ok(img)
+    }
+
     /// The one colour loader behind [`Capture::load_color`] and [`Capture::load_rgb8`]:
     /// reads frame `i` from its file or archive entry with the given decoder and checks
     /// its size against the intrinsics.
@@ -280,6 +341,70 @@ pub(crate) fn decode_color_bytes(bytes: &[u8], path: &Path) -> Result<Image<f32>
 }
 
 /// Decodes JPEG/PNG bytes to 8-bit sRGB (3 channels), with the image-size limit.
+/// Full-resolution pixel coordinate of a coordinate in an image decoded at 1/`denom`
+/// ([`Capture::load_rgb8_reduced`]).
+pub fn reduced_to_full(v: f64, denom: usize) -> f64 {
+    v * denom as f64 + 0.5 * (denom as f64 - 1.0)
+}
+
+/// A JPEG decoded at 1/`denom` by the scaled inverse DCT (RGB or greyscale JPEGs).
+fn decode_jpeg_reduced(bytes: &[u8], path: &Path, (w, h): (usize, usize), denom: usize) -> Result<Image<u8>> {
+    let mut dec = jpeg_decoder::Decoder::new(std::io::Cursor::new(bytes));
+    dec.read_info().map_err(|e| CaptureError::decode(path, e))?;
+    let info = dec.info().ok_or_else(|| CaptureError::decode(path, "no JPEG header"))?;
+    if (info.width as usize, info.height as usize) != (w, h) {
+        return Err(CaptureError::invalid(
+            path,
+            format!("colour is {}×{}, the capture's intrinsics are for {w}×{h}", info.width, info.height),
+        ));
+    }
+    check_side(path, w, h)?;
+    let (sw, sh) =
+        dec.scale(w.div_ceil(denom) as u16, h.div_ceil(denom) as u16).map_err(|e| CaptureError::decode(path, e))?;
+    let pixels = dec.decode().map_err(|e| CaptureError::decode(path, e))?;
+    let info = dec.info().ok_or_else(|| CaptureError::decode(path, "no JPEG header"))?;
+    let (sw, sh) = (sw as usize, sh as usize);
+    let data = match info.pixel_format {
+        jpeg_decoder::PixelFormat::RGB24 => pixels,
+        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&v| [v, v, v]).collect(),
+        f => return Err(CaptureError::unsupported(path, format!("JPEG pixel format {f:?} (need RGB or greyscale)"))),
+    };
+    Ok(Image::from_vec(sw, sh, 3, data)?)
+}
+
+/// Box-average by `denom` (sides rounded up; the last row/column averages what exists).
+pub fn box_reduce(img: &Image<u8>, denom: usize) -> Image<u8> {
+    let (w, h) = img.dims();
+    let c = img.channels();
+    let d = denom.max(1);
+    let (tw, th) = (w.div_ceil(d).max(1), h.div_ceil(d).max(1));
+    let mut out = Image::new(tw, th, c, 0u8);
+    let src = img.data();
+    let mut acc = vec![0u32; tw * c];
+    let mut cnt = vec![0u32; tw];
+    for ty in 0..th {
+        acc.iter_mut().for_each(|a| *a = 0);
+        cnt.iter_mut().for_each(|a| *a = 0);
+        for y in ty * d..((ty + 1) * d).min(h) {
+            let row = &src[y * w * c..(y + 1) * w * c];
+            for x in 0..w {
+                let tx = x / d;
+                cnt[tx] += 1;
+                for k in 0..c {
+                    acc[tx * c + k] += row[x * c + k] as u32;
+                }
+            }
+        }
+        for tx in 0..tw {
+            let n = cnt[tx].max(1);
+            for k in 0..c {
+                out.set(tx, ty, k, ((acc[tx * c + k] + n / 2) / n) as u8);
+            }
+        }
+    }
+    out
+}
+
 pub(crate) fn decode_rgb8_bytes(bytes: &[u8], path: &Path) -> Result<Image<u8>> {
     let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()

@@ -25,6 +25,36 @@ use crate::dlib::dnn::{read_net, BoxOverlap, DnnNet, InputLayer, Layer, LossLaye
 use crate::error::FaceError;
 use crate::nn::{Activation, Conv, Tensor, Threads};
 
+/// The face width [`FaceDetector::detect_near`] resizes a region to: the detector's
+/// window is 80 px, so a face turned away or a little smaller than its hint still fits.
+pub const NEAR_FACE_PX: f64 = 120.0;
+
+/// Bilinear resize of an 8-bit image (pixel-centre mapping, as
+/// `Image::<f32>::resize_bilinear`).
+fn resize_u8_bilinear(img: &Image<u8>, width: usize, height: usize) -> Image<u8> {
+    let (w, h, c) = (img.width(), img.height(), img.channels());
+    let (sx, sy) = (w as f32 / width as f32, h as f32 / height as f32);
+    let mut out = Image::new(width, height, c, 0u8);
+    let src = img.data();
+    for y in 0..height {
+        let ys = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (h - 1) as f32);
+        let (y0, ay) = (ys.floor() as usize, ys - ys.floor());
+        let y1 = (y0 + 1).min(h - 1);
+        for x in 0..width {
+            let xs = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (w - 1) as f32);
+            let (x0, ax) = (xs.floor() as usize, xs - xs.floor());
+            let x1 = (x0 + 1).min(w - 1);
+            for k in 0..c {
+                let p = |xx: usize, yy: usize| src[(yy * w + xx) * c + k] as f32;
+                let v = (p(x0, y0) * (1.0 - ax) + p(x1, y0) * ax) * (1.0 - ay)
+                    + (p(x0, y1) * (1.0 - ax) + p(x1, y1) * ax) * ay;
+                out.set(x, y, k, v.round().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    out
+}
+
 /// A rectangle with dlib's inclusive conventions: width = `right - left + 1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DRect {
@@ -185,6 +215,42 @@ impl FaceDetector {
     /// `dlib.cnn_face_detection_model_v1(img, upsample)`.
     pub fn detect(&self, img: &Image<u8>, upsample: u32) -> Result<Vec<Detection>, FaceError> {
         self.detect_with_threshold(img, upsample, 0.0)
+    }
+
+    /// Faces near a known face box `hint` (a tracker re-detecting its face): the region
+    /// of twice the box's size around it is cropped and resized so that the box is
+    /// [`NEAR_FACE_PX`] wide (at most ×2), and detected at that one scale without
+    /// upsampling. The CNN's cost follows the pixel count, so this costs a fraction of
+    /// a whole-frame detection (a 150-px face in a 640×480 frame: 240×240 pixels
+    /// against 640×480 at upsample 0, 1280×960 at 1). Boxes are in `img`'s pixels.
+    pub fn detect_near(&self, img: &Image<u8>, hint: [i64; 4]) -> Result<Vec<Detection>, FaceError> {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let (bw, bh) = ((hint[2] - hint[0] + 1).max(1), (hint[3] - hint[1] + 1).max(1));
+        let (x0, y0) = ((hint[0] - bw / 2).clamp(0, w - 1), (hint[1] - bh / 2).clamp(0, h - 1));
+        let (x1, y1) = ((hint[2] + bw / 2).clamp(0, w - 1), (hint[3] + bh / 2).clamp(0, h - 1));
+        if x1 <= x0 || y1 <= y0 {
+            return Ok(Vec::new());
+        }
+        let (cw, ch) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
+        let crop = img
+            .crop(x0 as usize, y0 as usize, cw, ch)
+            .map_err(|e| FaceError::InvalidInput { what: "detector region", detail: e.to_string() })?;
+        let s = (NEAR_FACE_PX / bw.max(bh) as f64).min(2.0);
+        let (rw, rh) = (((cw as f64 * s).round() as usize).max(1), ((ch as f64 * s).round() as usize).max(1));
+        let region = resize_u8_bilinear(&crop, rw, rh);
+        let (sx, sy) = (cw as f64 / rw as f64, ch as f64 / rh as f64);
+        Ok(self
+            .detect(&region, 0)?
+            .into_iter()
+            .map(|d| {
+                let r = d.rect;
+                let map = |v: i64, sc: f64, o: i64| ((v as f64 + 0.5) * sc - 0.5).round() as i64 + o;
+                Detection {
+                    rect: [map(r[0], sx, x0), map(r[1], sy, y0), map(r[2], sx, x0), map(r[3], sy, y0)],
+                    score: d.score,
+                }
+            })
+            .collect())
     }
 
     /// [`detect`](Self::detect) with dlib's `adjust_threshold`.

@@ -21,6 +21,11 @@
 //! * *age*: more than [`TrackerOptions::redetect_every`] frames since the last detection
 //!   (0 = never).
 //!
+//! A re-detection first searches around the degraded track's box
+//! ([`Detect::detect_near`]: for the CNN detector a region of twice the box, at the one
+//! scale where the face is 120 px wide), and the whole frame only when that finds
+//! nothing.
+//!
 //! The detector and predictor come in through the small traits [`Detect`] and
 //! [`Landmarks`], implemented for [`FaceDetector`] (with its upsampling) and
 //! [`ShapePredictor`].
@@ -33,6 +38,15 @@ use hifihead_core::Image;
 /// Finds faces in a frame.
 pub trait Detect {
     fn detect_faces(&self, frame: &Image<u8>) -> Result<Vec<Detection>>;
+
+    /// Faces near `hint`, the box of the track being re-detected (boxes in `frame`'s
+    /// pixels). The default searches the whole frame; an implementation may search
+    /// around `hint` only ([`FaceDetector::detect_near`]) — the tracker searches the
+    /// whole frame when this finds nothing.
+    fn detect_near(&self, frame: &Image<u8>, hint: FaceBox) -> Result<Vec<Detection>> {
+        let _ = hint;
+        self.detect_faces(frame)
+    }
 }
 
 /// Fits landmarks in a box.
@@ -50,6 +64,10 @@ pub struct DetectorWithUpsample {
 impl Detect for DetectorWithUpsample {
     fn detect_faces(&self, frame: &Image<u8>) -> Result<Vec<Detection>> {
         self.detector.detect(frame, self.upsample)
+    }
+
+    fn detect_near(&self, frame: &Image<u8>, hint: FaceBox) -> Result<Vec<Detection>> {
+        self.detector.detect_near(frame, hint)
     }
 }
 
@@ -240,9 +258,16 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
 
     fn detect(&mut self, frame: &Image<u8>, reason: DetectReason) -> Result<Option<TrackedFace>> {
         self.detections += 1;
-        let dets = self.detector.detect_faces(frame)?;
         // Prefer the face nearest the lost track, else the most confident.
         let prev = self.state.as_ref().map(|s| box_around(&s.landmarks, &s.box_rel));
+        // A degraded track is looked for around where it was first (cheaper).
+        let mut dets = match prev {
+            Some(p) => self.detector.detect_near(frame, p)?,
+            None => Vec::new(),
+        };
+        if dets.is_empty() {
+            dets = self.detector.detect_faces(frame)?;
+        }
         let best = dets.iter().max_by(|a, b| {
             let key = |d: &Detection| (prev.map(|p| iou(&p, &d.rect)).unwrap_or(0.0), d.score);
             let (ka, kb) = (key(a), key(b));

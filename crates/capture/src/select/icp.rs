@@ -7,12 +7,11 @@
 //! points are off by 20–30 px at 40° yaw, and PnP then says 10–25°). The depth of the
 //! face does not care: the nose, brows and cheeks pin the rotation. Each iteration
 //! takes the depth samples (at most [`MAX_SAMPLES`], a regular grid over the box) into
-//! the head frame, pairs each with its nearest mean-face vertex (a hashed 1-cm grid),
+//! the head frame, pairs each with its nearest mean-face vertex (looked up in a 3-mm
+//! voxel table built once from a dense grid of 1-cm cells),
 //! keeps pairs closer than a threshold shrinking from 4 cm to 1 cm, and solves the
 //! linearised point-to-plane problem for a small rigid motion. The mean face is not the
 //! subject's, so a few millimetres of residual remain; the rotation is what matters.
-
-use std::collections::HashMap;
 
 use hifihead_core::{Camera, DepthMap, Pose};
 use hifihead_morph::MorphableModel;
@@ -27,7 +26,85 @@ const CELL_M: f64 = 0.01;
 pub struct FaceIcp {
     points: Vec<Vector3<f64>>,
     normals: Vec<Vector3<f64>>,
-    grid: HashMap<(i32, i32, i32), Vec<u32>>,
+    grid: CellGrid,
+    near: NearTable,
+}
+
+/// Edge of the voxels of [`NearTable`], metres.
+const VOXEL_M: f64 = 0.003;
+
+/// The nearest mean-face point of every voxel centre of a 3-mm lattice over the face's
+/// bounds grown by 1.5 cm (`u32::MAX`: none within the cell search's reach). A query
+/// takes the nearest to it of the ≤ 8 points stored at the voxel centres around it —
+/// within a fraction of a millimetre of the exact nearest point on the ≈ 3-mm vertex
+/// spacing of the face, at 8 distance evaluations instead of a 27-cell search.
+#[derive(Debug)]
+struct NearTable {
+    origin: Vector3<f64>,
+    dims: [usize; 3],
+    nearest: Vec<u32>,
+}
+/// The mean-face points binned into 1-cm cells: a dense box of cells over the points'
+/// bounds, each cell a range of `order` (compressed rows), so that a lookup is an index
+/// computation instead of a hash.
+#[derive(Debug)]
+struct CellGrid {
+    /// Cell coordinates of the first cell.
+    origin: [i32; 3],
+    dims: [usize; 3],
+    /// `start[c]..start[c + 1]` indexes `order` for cell `c`.
+    start: Vec<u32>,
+    order: Vec<u32>,
+}
+
+impl CellGrid {
+    fn new(points: &[Vector3<f64>]) -> Self {
+        let cells: Vec<(i32, i32, i32)> = points.iter().map(cell).collect();
+        let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
+        for c in &cells {
+            for (k, v) in [c.0, c.1, c.2].into_iter().enumerate() {
+                lo[k] = lo[k].min(v);
+                hi[k] = hi[k].max(v);
+            }
+        }
+        if cells.is_empty() {
+            return CellGrid { origin: [0; 3], dims: [0; 3], start: vec![0], order: Vec::new() };
+        }
+        let dims = [0, 1, 2].map(|k| (hi[k] - lo[k] + 1) as usize);
+        let index = |c: &(i32, i32, i32)| {
+            ((c.2 - lo[2]) as usize * dims[1] + (c.1 - lo[1]) as usize) * dims[0] + (c.0 - lo[0]) as usize
+        };
+        let total = dims[0] * dims[1] * dims[2];
+        let mut count = vec![0u32; total + 1];
+        for c in &cells {
+            count[index(c) + 1] += 1;
+        }
+        for i in 0..total {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut order = vec![0u32; cells.len()];
+        for (i, c) in cells.iter().enumerate() {
+            let k = index(c);
+            order[fill[k] as usize] = i as u32;
+            fill[k] += 1;
+        }
+        CellGrid { origin: lo, dims, start: count, order }
+    }
+
+    /// The points of cell `c` (empty outside the box).
+    fn cell(&self, c: (i32, i32, i32)) -> &[u32] {
+        let (x, y, z) = (c.0 - self.origin[0], c.1 - self.origin[1], c.2 - self.origin[2]);
+        if x < 0 || y < 0 || z < 0 {
+            return &[];
+        }
+        let (x, y, z) = (x as usize, y as usize, z as usize);
+        if x >= self.dims[0] || y >= self.dims[1] || z >= self.dims[2] {
+            return &[];
+        }
+        let k = (z * self.dims[1] + y) * self.dims[0] + x;
+        &self.order[self.start[k] as usize..self.start[k + 1] as usize]
+    }
 }
 
 /// The outcome of [`FaceIcp::refine`].
@@ -70,7 +147,6 @@ impl FaceIcp {
         }
         let mut points = Vec::with_capacity(chosen.len());
         let mut normals = Vec::with_capacity(chosen.len());
-        let mut grid: HashMap<(i32, i32, i32), Vec<u32>> = HashMap::new();
         for &i in &chosen {
             let p = mean[i as usize];
             let n = mesh.normals[i as usize];
@@ -79,21 +155,83 @@ impl FaceIcp {
             if n.norm().is_nan() || n.norm() <= 0.5 {
                 continue;
             }
-            grid.entry(cell(&p)).or_default().push(points.len() as u32);
             points.push(p);
             normals.push(n.normalize());
         }
-        Some(FaceIcp { points, normals, grid })
+        let grid = CellGrid::new(&points);
+        let mut icp = FaceIcp {
+            points,
+            normals,
+            grid,
+            near: NearTable { origin: Vector3::zeros(), dims: [0; 3], nearest: Vec::new() },
+        };
+        icp.near = icp.near_table();
+        Some(icp)
     }
 
+    fn near_table(&self) -> NearTable {
+        use rayon::prelude::*;
+        let (mut lo, mut hi) = (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN));
+        for p in &self.points {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        let margin = Vector3::repeat(0.015);
+        let origin = lo - margin;
+        let ext = hi + margin - origin;
+        let dims = [0, 1, 2].map(|k| (ext[k] / VOXEL_M).ceil() as usize + 1);
+        let plane = dims[0] * dims[1];
+        let nearest: Vec<u32> = (0..dims[2])
+            .into_par_iter()
+            .flat_map_iter(|z| {
+                (0..plane).map(move |k| {
+                    let (x, y) = (k % dims[0], k / dims[0]);
+                    let c = origin + Vector3::new(x as f64, y as f64, z as f64) * VOXEL_M;
+                    self.nearest_exact(&c).map_or(u32::MAX, |(i, _)| i as u32)
+                })
+            })
+            .collect();
+        NearTable { origin, dims, nearest }
+    }
+
+    /// Nearest point by [`NearTable`] (module documentation).
     fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f64)> {
+        let t = &self.near;
+        let f = (p - t.origin) / VOXEL_M;
+        let (fx, fy, fz) = (f[0].floor(), f[1].floor(), f[2].floor());
+        if fx < 0.0 || fy < 0.0 || fz < 0.0 {
+            return None;
+        }
+        let (x0, y0, z0) = (fx as usize, fy as usize, fz as usize);
+        if x0 + 1 >= t.dims[0] || y0 + 1 >= t.dims[1] || z0 + 1 >= t.dims[2] {
+            return None;
+        }
+        let mut best: Option<(usize, f64)> = None;
+        for dz in 0..2 {
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let i = t.nearest[((z0 + dz) * t.dims[1] + y0 + dy) * t.dims[0] + x0 + dx];
+                    if i == u32::MAX {
+                        continue;
+                    }
+                    let d = (self.points[i as usize] - p).norm_squared();
+                    if best.is_none_or(|b| d < b.1) {
+                        best = Some((i as usize, d));
+                    }
+                }
+            }
+        }
+        best.map(|(i, d)| (i, d.sqrt()))
+    }
+
+    /// Nearest point among the 27 cells around `p`'s.
+    fn nearest_exact(&self, p: &Vector3<f64>) -> Option<(usize, f64)> {
         let c = cell(p);
         let mut best: Option<(usize, f64)> = None;
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    let Some(list) = self.grid.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) else { continue };
-                    for &i in list {
+                    for &i in self.grid.cell((c.0 + dx, c.1 + dy, c.2 + dz)) {
                         let d = (self.points[i as usize] - p).norm_squared();
                         if best.is_none_or(|b| d < b.1) {
                             best = Some((i as usize, d));
@@ -134,7 +272,7 @@ impl FaceIcp {
         let mut t = Vector3::from(hc.translation);
         let schedule = [0.04, 0.03, 0.02, 0.015, 0.012, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01];
         let mut last = (f64::NAN, 0usize);
-        for &thr in &schedule {
+        for (it, &thr) in schedule.iter().enumerate() {
             let mut a = Matrix6::<f64>::zeros();
             let mut b = Vector6::<f64>::zeros();
             let (mut n, mut sse) = (0usize, 0.0);
@@ -164,6 +302,15 @@ impl FaceIcp {
             let dr = Rotation3::new(Vector3::new(delta[0], delta[1], delta[2])).into_inner();
             r = dr * r;
             t = dr * t + Vector3::new(delta[3], delta[4], delta[5]);
+            // Converged at the final threshold: a step under 0.005° and 5 µm changes
+            // nothing the selection reads.
+            if it >= 5
+                && thr == schedule[schedule.len() - 1]
+                && Vector3::new(delta[0], delta[1], delta[2]).norm() < 0.005f64.to_radians()
+                && Vector3::new(delta[3], delta[4], delta[5]).norm() < 5e-6
+            {
+                break;
+            }
         }
         let head_from_camera = Pose::from_rt(&r, [t[0], t[1], t[2]]);
         let camera_from_head = head_from_camera.inverse();

@@ -1,11 +1,17 @@
 //! Frame selection (paper §4): four clean views — front, left, right, up — out of a
 //! selfie video, with everything the fitting stage needs about them ([`Selection`]).
 //!
-//! ## Stage 1: coarse screening (every frame)
-//! 1. **Landmarks**: the face tracker (`hifihead_face::track`: CNN detection on the
-//!    first frame and when the fit degrades, the 68-point ERT seeded from the previous
-//!    frame) on the 8-bit colour, decoded in parallel batches. Frames without a face:
-//!    `no_face`.
+//! ## Stage 1: coarse screening, then full resolution near the group centres
+//! 1. **Landmarks, coarse pass**: every [`SelectOptions::coarse_step`]-th frame (3)
+//!    decoded at 1/[`SelectOptions::coarse_denom`] (1/2) of its resolution — a JPEG by
+//!    the scaled inverse DCT ([`crate::Capture::load_rgb8_reduced`]) — in parallel
+//!    batches, and the face tracker (`hifihead_face::track`: CNN detection on the first
+//!    frame and only when the fit degrades, the 68-point ERT seeded from the previous
+//!    sample's landmarks; the ERT reads the box it is given, so a half-size frame costs
+//!    it nothing more) on those. Frames without a face: `no_face`. When no sampled frame
+//!    has a face, every other frame is analysed the same way before the capture is
+//!    declared faceless. Frames the pass did not sample and the refinement (step 4)
+//!    does not reach are `skipped`.
 //! 2. **Head pose** by PnP against the morphable model's own 3-D landmarks on its mean
 //!    shape ([`ModelPnp`]): EPnP + robust Gauss–Newton on the inner points 17–67, then
 //!    the jaw contour 0–16 slid to the silhouette of that pose
@@ -13,7 +19,8 @@
 //!    refined on the frame's depth by point-to-plane ICP against the model's mean face
 //!    ([`icp`]; from the PnP pose and, unless that fit is already within 2.6 mm RMS,
 //!    from it turned by ±20° and ±40° of yaw about the depth's face centre, keeping the
-//!    lowest-RMS fit among those pairing ≥ 70 % of the most samples). On the synthetic
+//!    lowest-RMS fit among those pairing ≥ 70 % of the most samples; the mean face is
+//!    binned in a dense grid of 1-cm cells). On the synthetic
 //!    captures dlib's landmarks collapse towards frontal at 40° yaw and PnP alone is
 //!    off by ≈ 10° yaw on average; with the depth refinement ≈ 1° yaw, ≈ 3° pitch.
 //! 3. **Screening** ([`ScreeningThresholds`]; defaults):
@@ -33,13 +40,21 @@
 //! 4. **Grouping** ([`GroupThresholds`]): `front` |yaw| ≤ 10° and |pitch| ≤ 10°;
 //!    `left` (the subject turned to their left, yaw > 0) 20° ≤ yaw ≤ 60° and
 //!    |pitch| ≤ 15°; `right` the mirror; `up` 12° ≤ pitch ≤ 40° and |yaw| ≤ 12°; other
-//!    poses `between_groups`. Each group keeps the [`SelectOptions::keep_per_group`]
-//!    (20) frames nearest its centre — (0°, 0°), (±35°, 0°), (0°, +22°) in
-//!    (yaw, pitch) — the rest are `far_from_centre`.
+//!    poses `between_groups`. Steps 2–4 run on the coarse pass first; then, per group,
+//!    the ⌈[`SelectOptions::keep_per_group`] / step⌉ + 1 sampled frames nearest its
+//!    centre that passed are **refined**: they and the frames of their sampling cell
+//!    (the `step − 1` skipped frames around each) are decoded at full resolution, their
+//!    landmarks refitted from the sample's box (the predictor twice, the box moved with
+//!    the landmarks as the tracker does), their depth ICP started from the sample's
+//!    depth-refined pose (the PnP starts only when that fit is not within 2.6 mm RMS),
+//!    and steps 2–3 rerun on the refined measurements. Sampled frames that were not
+//!    refined are `far_from_centre` (or `between_groups`). Each group keeps the
+//!    `keep_per_group` (20) refined frames nearest its centre — (0°, 0°), (±35°, 0°),
+//!    (0°, +22°) in (yaw, pitch) — the rest are `far_from_centre`.
 //!
 //! ## Stage 2: selection (frames still in play only)
 //! 5. **Blur score** ([`blur`]): variance of the scale-normalised Laplacian-of-Gaussian
-//!    over the inner face (larger = sharper). Frames scoring below 0.6 × their group's
+//!    over the inner face (larger = sharper), on the full-resolution frames only. Frames scoring below 0.6 × their group's
 //!    median are `blurred`.
 //! 6. **Depth**: only for the frames tried below — clipped to
 //!    [`crate::depth_filter::DepthClip`] (0.2–1.0 m) and bilateral-grid filtered
@@ -158,6 +173,8 @@ pub enum FrameStatus {
     NonRigid,
     /// In a group, not needed (a sharper frame was picked) or not reached.
     Candidate,
+    /// Not analysed: between the coarse pass's samples and not near a group centre.
+    Skipped,
     Selected,
 }
 
@@ -175,6 +192,7 @@ impl FrameStatus {
             FrameStatus::NoDepth => "no_depth",
             FrameStatus::NonRigid => "non_rigid",
             FrameStatus::Candidate => "candidate",
+            FrameStatus::Skipped => "skipped",
             FrameStatus::Selected => "selected",
         }
     }
@@ -310,6 +328,10 @@ pub struct SelectOptions {
     pub batch: usize,
     /// Keep a thumbnail of every frame at most this wide (for [`sheet::contact_sheet`]).
     pub thumbnail_width: Option<usize>,
+    /// The coarse pass analyses every `coarse_step`-th frame (1: all of them).
+    pub coarse_step: usize,
+    /// ... decoded at 1/`coarse_denom` of the capture's resolution (1, 2, 4 or 8).
+    pub coarse_denom: usize,
 }
 
 impl Default for SelectOptions {
@@ -329,6 +351,8 @@ impl Default for SelectOptions {
             refine_pose_on_depth: true,
             batch: 8,
             thumbnail_width: None,
+            coarse_step: 3,
+            coarse_denom: 2,
         }
     }
 }
@@ -344,6 +368,10 @@ struct DetRef<'a>(&'a FaceDetector, u32);
 impl Detect for DetRef<'_> {
     fn detect_faces(&self, frame: &Image<u8>) -> hifihead_face::error::Result<Vec<Detection>> {
         self.0.detect(frame, self.1)
+    }
+
+    fn detect_near(&self, frame: &Image<u8>, hint: FaceBox) -> hifihead_face::error::Result<Vec<Detection>> {
+        self.0.detect_near(frame, hint)
     }
 }
 struct LmRef<'a>(&'a ShapePredictor);
@@ -404,11 +432,26 @@ impl<'a> ModelPnp<'a> {
     }
 }
 
+/// Which pass measured a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pass {
+    /// Not decoded for analysis.
+    NotAnalysed,
+    /// The coarse pass, at reduced resolution (no blur score).
+    Coarse,
+    /// At full resolution (the refinement near the group centres, or a coarse pass at
+    /// full resolution).
+    Full,
+}
+
 /// The screening record of one frame.
 #[derive(Clone, Debug)]
 pub struct FrameRecord {
     pub frame: usize,
     pub status: FrameStatus,
+    /// Which pass measured the values below.
+    pub pass: Pass,
     pub group: Option<Group>,
     /// The tracker's box the landmarks were fitted in.
     pub rect: Option<FaceBox>,
@@ -437,7 +480,8 @@ impl FrameRecord {
     fn new(frame: usize) -> Self {
         FrameRecord {
             frame,
-            status: FrameStatus::NoFace,
+            status: FrameStatus::Skipped,
+            pass: Pass::NotAnalysed,
             group: None,
             rect: None,
             landmarks: None,
@@ -450,6 +494,21 @@ impl FrameRecord {
             mouth_ratio: f64::NAN,
             blur: f64::NAN,
             thumbnail: None,
+        }
+    }
+
+    fn set_analysis(&mut self, a: Analysis, pass: Pass) {
+        self.pass = pass;
+        self.landmarks = Some(a.landmarks);
+        self.pose = a.pose;
+        self.pnp_pose = a.pnp_pose;
+        self.icp_rms_m = a.icp_rms_m;
+        self.eye_ratio = a.eye_ratio;
+        self.mouth_ratio = a.mouth_ratio;
+        self.eye_contrast = a.eye_contrast;
+        self.blur = a.blur;
+        if a.thumbnail.is_some() {
+            self.thumbnail = a.thumbnail;
         }
     }
 }
@@ -495,17 +554,22 @@ pub struct ScreenedCounts {
     pub blurred: usize,
     pub no_depth: usize,
     pub non_rigid: usize,
+    /// Not analysed (between the coarse samples, not near a group centre).
+    pub skipped: usize,
 }
 
 /// Wall-clock seconds per step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct SelectTimings {
-    /// Colour decoding (parallel batches).
+    /// Coarse pass: colour (reduced) and depth decoding, parallel batches.
     pub decode: f64,
     /// Tracker: detection + landmarks.
     pub landmarks: f64,
-    /// PnP, openness, blur score, thumbnails.
+    /// Coarse pass: PnP, depth ICP, openness, thumbnails.
     pub analysis: f64,
+    /// Stage 1b: full-resolution decode, landmarks, PnP, ICP, openness and blur score of
+    /// the frames near the group centres.
+    pub refine: f64,
     /// Screening and grouping.
     pub screening: f64,
     /// Depth decoding, clipping and filtering of the frames tried.
@@ -519,6 +583,9 @@ pub struct SelectTimings {
     pub detector_runs: usize,
     /// How many frames' depth was filtered.
     pub depth_filtered: usize,
+    /// Frames of the coarse pass and of the refinement.
+    pub coarse_frames: usize,
+    pub refined_frames: usize,
 }
 
 /// The result of [`select_frames`].
@@ -639,23 +706,36 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Box-averaged thumbnail at most `max_w` wide, and its scale.
-fn thumbnail(img: &Image<u8>, max_w: usize) -> (Image<u8>, f64) {
+/// Box-averaged thumbnail of a frame decoded at 1/`denom` of `full` (width, height):
+/// `full / f` pixels with `f = ⌈full width / max_w⌉`, whatever the decoded size, so
+/// that every frame's thumbnail has the same size; and its scale (thumbnail pixels per
+/// full-resolution pixel).
+fn thumbnail(img: &Image<u8>, denom: usize, full: (usize, usize), max_w: usize) -> (Image<u8>, f64) {
     let (w, h) = img.dims();
-    let f = w.div_ceil(max_w.max(1)).max(1);
-    let (tw, th) = ((w / f).max(1), (h / f).max(1));
+    let f = full.0.div_ceil(max_w.max(1)).max(1);
+    let (tw, th) = ((full.0 / f).max(1), (full.1 / f).max(1));
     let c = img.channels();
+    let d = denom.max(1);
     let mut t = Image::new(tw, th, c, 0u8);
+    // Source pixels of output pixel x: [x·f/d, (x+1)·f/d), at least one.
+    let span = |x: usize, n: usize| {
+        let a = (x * f / d).min(n - 1);
+        let b = ((x + 1) * f / d).clamp(a + 1, n);
+        a..b
+    };
     for y in 0..th {
+        let ys = span(y, h);
         for x in 0..tw {
+            let xs = span(x, w);
+            let cnt = (ys.len() * xs.len()) as u32;
             for k in 0..c {
                 let mut s = 0u32;
-                for dy in 0..f {
-                    for dx in 0..f {
-                        s += img.get((x * f + dx).min(w - 1), (y * f + dy).min(h - 1), k) as u32;
+                for yy in ys.clone() {
+                    for xx in xs.clone() {
+                        s += img.get(xx, yy, k) as u32;
                     }
                 }
-                t.set(x, y, k, (s / (f * f) as u32) as u8);
+                t.set(x, y, k, ((s + cnt / 2) / cnt) as u8);
             }
         }
     }
@@ -794,7 +874,9 @@ pub fn select_frames(
     }
     let pnp = ModelPnp::new(model)?;
     let n = capture.len();
-    let upsample = opts.detector_upsample.unwrap_or(if camera.width.min(camera.height) < 400 { 1 } else { 0 });
+    // The detector sees the coarse pass's reduced frames.
+    let coarse_side = camera.width.min(camera.height).div_ceil(opts.coarse_denom.max(1));
+    let upsample = opts.detector_upsample.unwrap_or(if coarse_side < 400 { 1 } else { 0 });
     let mut tracker = Tracker::new(DetRef(faces.detector, upsample), LmRef(faces.predictor), opts.tracker);
     let mut records: Vec<FrameRecord> = (0..n).map(FrameRecord::new).collect();
     let mut first_error: Option<CaptureError> = None;
@@ -805,85 +887,107 @@ pub fn select_frames(
     }
     let mut depth_failures = 0usize;
 
-    // Stage 1: landmarks, pose, openness, blur on every frame.
-    let all: Vec<usize> = (0..n).collect();
-    for chunk in all.chunks(opts.batch.max(1)) {
-        let t = Instant::now();
-        let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> =
-            chunk.par_iter().map(|&i| (capture.load_rgb8(i), icp.as_ref().map(|_| capture.load_depth(i)))).collect();
-        timings.decode += t.elapsed().as_secs_f64();
-        let mut work: Vec<(usize, Image<u8>, Option<DepthMap>, Vec<[f64; 2]>)> = Vec::new();
-        for (&i, (img, depth)) in chunk.iter().zip(decoded) {
-            let rec = &mut records[i];
-            let img = match img {
-                Ok(img) => img,
-                Err(e) => {
-                    rec.status = FrameStatus::Unreadable;
-                    tracing::warn!("selection: frame {i}: {e}");
-                    first_error.get_or_insert(e);
-                    tracker.reset();
-                    continue;
-                }
-            };
-            let depth = match depth {
-                Some(Ok(mut d)) => {
-                    if let Some(c) = &opts.clip {
-                        clip_depth(&mut d, c);
-                    }
-                    Some(d)
-                }
-                Some(Err(e)) => {
-                    tracing::warn!("selection: frame {i} depth: {e}");
-                    depth_failures += 1;
-                    None
-                }
-                None => None,
-            };
+    // Stage 1a: the coarse pass — every `coarse_step`-th frame at 1/`coarse_denom`.
+    let step = opts.coarse_step.max(1);
+    let denom = opts.coarse_denom.max(1);
+    let mut coarse: Vec<usize> = (0..n).step_by(step).collect();
+    let mut todo = coarse.clone();
+    // A capture whose sampled frames show no face gets every other frame analysed too
+    // before it is declared faceless.
+    while !todo.is_empty() {
+        for chunk in todo.chunks(opts.batch.max(1)) {
             let t = Instant::now();
-            let face = tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
-            timings.landmarks += t.elapsed().as_secs_f64();
-            if let Some(face) = face {
-                rec.detected = face.detected.is_some();
-                rec.rect = Some(face.rect);
-                rec.status = FrameStatus::Candidate;
-                let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
-                work.push((i, img, depth, lm));
-            } else if let Some(w) = opts.thumbnail_width {
-                rec.thumbnail = Some(thumbnail(&img, w));
+            let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> = chunk
+                .par_iter()
+                .map(|&i| (capture.load_rgb8_reduced(i, denom), icp.as_ref().map(|_| capture.load_depth(i))))
+                .collect();
+            timings.decode += t.elapsed().as_secs_f64();
+            let mut work: Vec<(usize, Image<u8>, Option<DepthMap>, Vec<[f64; 2]>)> = Vec::new();
+            for (&i, (img, depth)) in chunk.iter().zip(decoded) {
+                let rec = &mut records[i];
+                rec.pass = Pass::Coarse;
+                rec.status = FrameStatus::NoFace;
+                let img = match img {
+                    Ok(img) => img,
+                    Err(e) => {
+                        rec.status = FrameStatus::Unreadable;
+                        tracing::warn!("selection: frame {i}: {e}");
+                        first_error.get_or_insert(e);
+                        tracker.reset();
+                        continue;
+                    }
+                };
+                let depth = match depth {
+                    Some(Ok(mut d)) => {
+                        if let Some(c) = &opts.clip {
+                            clip_depth(&mut d, c);
+                        }
+                        Some(d)
+                    }
+                    Some(Err(e)) => {
+                        tracing::warn!("selection: frame {i} depth: {e}");
+                        depth_failures += 1;
+                        None
+                    }
+                    None => None,
+                };
+                let t = Instant::now();
+                let face = tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
+                timings.landmarks += t.elapsed().as_secs_f64();
+                if let Some(face) = face {
+                    rec.detected = face.detected.is_some();
+                    if std::env::var_os("SELECT_TRACE").is_some() && face.detected.is_some() {
+                        eprintln!(
+                            "TRACE frame {i} detect {:?} in {:.3}s rect {:?}",
+                            face.detected,
+                            t.elapsed().as_secs_f64(),
+                            face.rect
+                        );
+                    }
+                    let full = |v: i64| crate::reduced_to_full(v as f64, denom).round() as i64;
+                    rec.rect = Some(face.rect.map(full));
+                    rec.status = FrameStatus::Candidate;
+                    let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+                    work.push((i, img, depth, lm));
+                } else if let Some(w) = opts.thumbnail_width {
+                    rec.thumbnail = Some(thumbnail(&img, denom, (camera.width, camera.height), w));
+                }
             }
+            let t = Instant::now();
+            let results: Vec<(usize, Analysis)> = work
+                .par_iter()
+                .map(|(i, img, depth, lm)| {
+                    let input =
+                        FrameInput { image: img, denom, depth: depth.as_ref(), landmarks_image: lm, hint: None };
+                    (*i, analyse(&input, camera, &pnp, icp.as_ref(), opts))
+                })
+                .collect();
+            for (i, r) in results {
+                records[i].set_analysis(r, if denom == 1 { Pass::Full } else { Pass::Coarse });
+            }
+            timings.analysis += t.elapsed().as_secs_f64();
         }
-        let t = Instant::now();
-        let results: Vec<(usize, Analysis)> = work
-            .par_iter()
-            .map(|(i, img, depth, lm)| (*i, analyse(img, depth.as_ref(), lm, camera, &pnp, icp.as_ref(), opts)))
-            .collect();
-        for ((i, r), (_, _, _, lm)) in results.into_iter().zip(work) {
-            let rec = &mut records[i];
-            rec.pose = r.pose;
-            rec.pnp_pose = r.pnp_pose;
-            rec.icp_rms_m = r.icp_rms_m;
-            rec.eye_ratio = r.eye_ratio;
-            rec.mouth_ratio = r.mouth_ratio;
-            rec.eye_contrast = r.eye_contrast;
-            rec.blur = r.blur;
-            rec.thumbnail = r.thumbnail;
-            rec.landmarks = Some(lm);
+        if records.iter().any(|r| r.landmarks.is_some()) {
+            break;
         }
-        timings.analysis += t.elapsed().as_secs_f64();
+        todo = records.iter().filter(|r| r.pass == Pass::NotAnalysed).map(|r| r.frame).collect();
+        coarse.extend_from_slice(&todo);
     }
+    timings.coarse_frames = coarse.len();
     if depth_failures > 0 {
         warnings.push(format!("{depth_failures} frames' depth could not be decoded: their poses are PnP only"));
     }
     timings.detector_runs = tracker.detections();
     let unreadable = records.iter().filter(|r| r.status == FrameStatus::Unreadable).count();
-    if unreadable == n {
+    if unreadable == coarse.len() {
         if let Some(e) = first_error {
             return Err(SelectError::Capture(e));
         }
     }
     if unreadable > 0 {
         warnings.push(format!(
-            "{unreadable} of {n} frames could not be decoded and were skipped (first: {})",
+            "{unreadable} of {} analysed frames could not be decoded and were skipped (first: {})",
+            coarse.len(),
             first_error.as_ref().map(|e| e.to_string()).unwrap_or_default()
         ));
     }
@@ -891,17 +995,63 @@ pub fn select_frames(
         return Err(SelectError::NoFace {
             frames: n,
             tried: format!(
-                "CNN face detector (upsample {upsample}) on {} decoded frames, {} detector runs",
-                n - unreadable,
+                "CNN face detector (upsample {upsample}) on {} decoded frames (at 1/{denom} scale), {} detector runs",
+                coarse.len() - unreadable,
                 timings.detector_runs
             ),
         });
     }
 
-    // Screening and grouping.
+    // Screening of the coarse pass, and the frames to refine near each group's centre.
     let t = Instant::now();
-    screen(&mut records, opts);
+    screen_poses(&mut records, opts);
+    screen_expressions(&mut records, opts);
+    let refine = refine_set(&records, opts, step);
     timings.screening = t.elapsed().as_secs_f64();
+
+    // Stage 1b: full resolution on the frames near the group centres.
+    let t = Instant::now();
+    let refined: Vec<(usize, Result<Option<(Vec<[f64; 2]>, Analysis)>, SelectError>)> = refine
+        .par_iter()
+        .map(|&(i, seed)| {
+            (i, refine_frame(capture, i, &records[seed], faces.predictor, camera, &pnp, icp.as_ref(), opts))
+        })
+        .collect();
+    for (i, r) in refined {
+        let rec = &mut records[i];
+        match r {
+            Ok(Some((lm, a))) => {
+                rec.set_analysis(a, Pass::Full);
+                rec.landmarks = Some(lm);
+                rec.status = FrameStatus::Candidate;
+            }
+            Ok(None) => {
+                rec.pass = Pass::Full;
+                rec.status = FrameStatus::NoFace;
+            }
+            Err(e) => {
+                tracing::warn!("selection: refining frame {i}: {e}");
+                rec.pass = Pass::Full;
+                rec.status = FrameStatus::Unreadable;
+            }
+        }
+    }
+    timings.refined_frames = refine.len();
+    timings.refine = t.elapsed().as_secs_f64();
+
+    // Screening of the refined frames; the coarse frames that were not refined are
+    // farther from their group's centre (or between groups).
+    let t = Instant::now();
+    for r in records.iter_mut() {
+        if r.status == FrameStatus::Candidate && r.pass != Pass::Full {
+            r.status = if r.group.is_some() { FrameStatus::FarFromCentre } else { FrameStatus::BetweenGroups };
+        }
+    }
+    screen(&mut records, opts);
+    if opts.thumbnail_width.is_some() {
+        sheet_thumbnails(capture, &mut records, opts);
+    }
+    timings.screening += t.elapsed().as_secs_f64();
 
     // Stage 2: front, then the other groups.
     let members = |records: &[FrameRecord], g: Group| -> Vec<usize> {
@@ -1056,6 +1206,7 @@ pub fn select_frames(
             FrameStatus::Blurred => screened.blurred += 1,
             FrameStatus::NoDepth => screened.no_depth += 1,
             FrameStatus::NonRigid => screened.non_rigid += 1,
+            FrameStatus::Skipped => screened.skipped += 1,
             _ => {}
         }
     }
@@ -1069,6 +1220,8 @@ const ICP_GOOD_RMS_M: f64 = 0.0026;
 
 /// Per-frame measurements of stage 1 (run in parallel).
 struct Analysis {
+    /// The 68 landmarks at full resolution.
+    landmarks: Vec<[f64; 2]>,
     pose: Option<HeadPose>,
     pnp_pose: Option<HeadPose>,
     icp_rms_m: f64,
@@ -1079,21 +1232,58 @@ struct Analysis {
     thumbnail: Option<(Image<u8>, f64)>,
 }
 
+/// What [`analyse`] reads of one frame.
+struct FrameInput<'a> {
+    /// The colour as decoded, at 1/`denom` of the capture's resolution.
+    image: &'a Image<u8>,
+    denom: usize,
+    depth: Option<&'a DepthMap>,
+    /// The 68 landmarks in `image`'s pixels.
+    landmarks_image: &'a [[f64; 2]],
+    /// A depth-refined pose of a nearby frame: the first ICP start.
+    hint: Option<Pose>,
+}
+
+/// The ICP fit among `fits` (module documentation, step 2): among those pairing at
+/// least 70 % of the most samples, the lowest RMS.
+fn best_fit(fits: Vec<icp::IcpFit>) -> Option<icp::IcpFit> {
+    let most = fits.iter().map(|f| f.pairs).max().unwrap_or(0);
+    let mut best: Option<icp::IcpFit> = None;
+    for fit in fits.into_iter().filter(|f| f.pairs * 10 >= most * 7) {
+        if best.is_none_or(|bf| fit.rms_m < bf.rms_m) {
+            best = Some(fit);
+        }
+    }
+    best
+}
+
 fn analyse(
-    img: &Image<u8>,
-    depth: Option<&DepthMap>,
-    lm: &[[f64; 2]],
+    input: &FrameInput,
     camera: &Camera,
     pnp: &ModelPnp,
     icp: Option<&icp::FaceIcp>,
     opts: &SelectOptions,
 ) -> Analysis {
-    let (w, h) = img.dims();
-    let pnp_pose = pnp.estimate(lm, camera).ok();
+    let img = input.image;
+    let d = input.denom.max(1);
+    let lm_img = input.landmarks_image;
+    let lm: Vec<[f64; 2]> =
+        lm_img.iter().map(|p| [crate::reduced_to_full(p[0], d), crate::reduced_to_full(p[1], d)]).collect();
+    let (w, h) = (camera.width, camera.height);
+    let pnp_pose = pnp.estimate(&lm, camera).ok();
     let mut pose = pnp_pose;
     let mut icp_rms_m = f64::NAN;
-    if let (Some(p), Some(icp), Some(d)) = (pnp_pose, icp, depth) {
-        if let Some(b) = blur::landmark_box(lm, 0..68, 0.1, w, h) {
+    if let (Some(p), Some(icp), Some(depth)) = (pnp_pose, icp, input.depth) {
+        if let Some(b) = blur::landmark_box(&lm, 0..68, 0.1, w, h) {
+            let mut fits: Vec<icp::IcpFit> = Vec::new();
+            // A nearby frame's depth-refined pose is the best start (a few degrees off).
+            let mut done = false;
+            if let Some(hint) = input.hint {
+                if let Some(fit) = icp.refine(depth, camera, b, &hint) {
+                    done = fit.rms_m < ICP_GOOD_RMS_M;
+                    fits.push(fit);
+                }
+            }
             // PnP is biased towards frontal on turned faces: also start from the PnP
             // pose turned by ±20° and ±40° of yaw about the face centre, and keep the
             // best fit.
@@ -1102,32 +1292,22 @@ fn analyse(
             let t0 = nalgebra::Vector3::from(p.camera_from_head.translation);
             // The face centre: where PnP puts it, or better on the depth (PnP's distance
             // follows the landmarks' spread, which shrinks when they collapse).
-            let anchor = icp::depth_anchor(d, camera, b).unwrap_or(r0 * c + t0);
-            let mut best: Option<icp::IcpFit> = None;
-            let mut fits: Vec<icp::IcpFit> = Vec::new();
+            let anchor = icp::depth_anchor(depth, camera, b).unwrap_or(r0 * c + t0);
             for dyaw in [0.0f64, 20.0, -20.0, 40.0, -40.0] {
+                if done {
+                    break;
+                }
                 let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
                 let r = r0 * ry.into_inner();
                 let t = anchor - r * c;
                 let init = Pose::from_rt(&r, [t[0], t[1], t[2]]);
-                if let Some(fit) = icp.refine(d, camera, b, &init) {
+                if let Some(fit) = icp.refine(depth, camera, b, &init) {
                     // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
-                    let done = dyaw == 0.0 && fit.rms_m < ICP_GOOD_RMS_M;
+                    done = dyaw == 0.0 && fit.rms_m < ICP_GOOD_RMS_M;
                     fits.push(fit);
-                    if done {
-                        break;
-                    }
                 }
             }
-            // A wrong rotation pairs fewer samples, or as many at a worse distance: among
-            // the fits that pair at least 70 % of the most, the lowest RMS.
-            let most = fits.iter().map(|f| f.pairs).max().unwrap_or(0);
-            for fit in fits.into_iter().filter(|f| f.pairs * 10 >= most * 7) {
-                if best.is_none_or(|bf| fit.rms_m < bf.rms_m) {
-                    best = Some(fit);
-                }
-            }
-            if let Some(fit) = best {
+            if let Some(fit) = best_fit(fits) {
                 let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
                 pose = Some(HeadPose {
                     camera_from_head: fit.camera_from_head,
@@ -1141,20 +1321,151 @@ fn analyse(
         }
     }
     let (mut eye_ratio, mut mouth_ratio) = (f64::NAN, f64::NAN);
-    if let Ok(o) = openness(lm, &OpennessThresholds::default()) {
+    if let Ok(o) = openness(&lm, &OpennessThresholds::default()) {
         eye_ratio = 0.5 * (o.left_eye + o.right_eye);
         mouth_ratio = o.mouth;
     }
-    let blur = blur::inner_face_box(lm, w, h).map(|b| blur::log_variance(img, b)).unwrap_or(f64::NAN);
+    // The blur score is read at full resolution only (a reduced decode is a low-pass).
+    let blur = if d == 1 {
+        blur::inner_face_box(&lm, w, h).map(|b| blur::log_variance(img, b)).unwrap_or(f64::NAN)
+    } else {
+        f64::NAN
+    };
     Analysis {
+        landmarks: lm,
         pose,
         pnp_pose,
         icp_rms_m,
         eye_ratio,
         mouth_ratio,
-        eye_contrast: eye_contrast(img, lm),
+        eye_contrast: eye_contrast(img, lm_img),
         blur,
-        thumbnail: opts.thumbnail_width.map(|tw| thumbnail(img, tw)),
+        thumbnail: opts.thumbnail_width.map(|tw| thumbnail(img, d, (w, h), tw)),
+    }
+}
+
+/// Fits the 68 landmarks of frame `i` at full resolution from the coarse pass's fit of
+/// frame `seed` (the same frame or one at most `step / 2` frames away): the predictor
+/// in the seed's box, once when it is the seed's own frame, else a second time in the
+/// box moved and scaled with the landmarks (the tracker's catch-up).
+fn refit_landmarks(
+    predictor: &ShapePredictor,
+    img: &Image<u8>,
+    rect: FaceBox,
+    seed: &[[f64; 2]],
+    same_frame: bool,
+) -> hifihead_face::error::Result<Vec<[f64; 2]>> {
+    let centre_radius = |pts: &[[f64; 2]]| {
+        let k = pts.len().max(1) as f64;
+        let c = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0] / k, a[1] + p[1] / k]);
+        let r = (pts.iter().map(|p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sum::<f64>() / k).sqrt();
+        (c, r.max(1e-9))
+    };
+    let to64 = |v: Vec<[f32; 2]>| -> Vec<[f64; 2]> { v.into_iter().map(|p| [p[0] as f64, p[1] as f64]).collect() };
+    let first = to64(predictor.predict(img, rect)?);
+    if same_frame {
+        return Ok(first);
+    }
+    let ((c0, r0), (c1, r1)) = (centre_radius(seed), centre_radius(&first));
+    let s = r1 / r0;
+    let (bx, by) = (0.5 * (rect[0] + rect[2]) as f64, 0.5 * (rect[1] + rect[3]) as f64);
+    let (hw, hh) = (0.5 * (rect[2] - rect[0]) as f64 * s, 0.5 * (rect[3] - rect[1]) as f64 * s);
+    let (cx, cy) = (c1[0] + (bx - c0[0]) * s, c1[1] + (by - c0[1]) * s);
+    let moved =
+        [(cx - hw).round() as i64, (cy - hh).round() as i64, (cx + hw).round() as i64, (cy + hh).round() as i64];
+    Ok(to64(predictor.predict(img, moved)?))
+}
+
+/// Stage 1b for one frame: full-resolution colour and landmarks (seeded from `seed`,
+/// its coarse-pass neighbour), depth, and every measurement of [`analyse`] with the
+/// seed's depth-refined pose as the first ICP start. `Ok(None)` when the seed has no
+/// face.
+#[allow(clippy::too_many_arguments)]
+fn refine_frame(
+    capture: &Capture,
+    i: usize,
+    seed: &FrameRecord,
+    predictor: &ShapePredictor,
+    camera: &Camera,
+    pnp: &ModelPnp,
+    icp: Option<&icp::FaceIcp>,
+    opts: &SelectOptions,
+) -> Result<Option<(Vec<[f64; 2]>, Analysis)>, SelectError> {
+    let (Some(rect), Some(seed_lm)) = (seed.rect, seed.landmarks.as_ref()) else { return Ok(None) };
+    let img = capture.load_rgb8(i)?;
+    let depth = match icp {
+        Some(_) => match capture.load_depth(i) {
+            Ok(mut d) => {
+                if let Some(c) = &opts.clip {
+                    clip_depth(&mut d, c);
+                }
+                Some(d)
+            }
+            Err(e) => {
+                tracing::warn!("selection: frame {i} depth: {e}");
+                None
+            }
+        },
+        None => None,
+    };
+    let lm = refit_landmarks(predictor, &img, rect, seed_lm, seed.frame == i)
+        .map_err(|source| SelectError::Face { frame: i, source })?;
+    let hint = seed.icp_rms_m.is_finite().then(|| seed.pose.map(|p| p.camera_from_head)).flatten();
+    let input = FrameInput { image: &img, denom: 1, depth: depth.as_ref(), landmarks_image: &lm, hint };
+    let a = analyse(&input, camera, pnp, icp, opts);
+    Ok(Some((lm, a)))
+}
+
+/// The frames of stage 1b (module documentation, step 4): per group, the
+/// `ceil(keep_per_group / step) + 1` coarse-pass frames nearest its centre that passed
+/// the coarse screening, each with the frames of its sampling cell (the `step − 1`
+/// frames around it that the coarse pass skipped); frames already analysed at full
+/// resolution are not repeated. Returns `(frame, seed)` pairs in frame order, `seed`
+/// the coarse frame whose fit starts the frame's.
+fn refine_set(records: &[FrameRecord], opts: &SelectOptions, step: usize) -> Vec<(usize, usize)> {
+    let n = records.len();
+    let per_group = opts.keep_per_group.max(1).div_ceil(step) + 1;
+    let mut chosen: Vec<(usize, usize)> = Vec::new();
+    for g in Group::ALL {
+        let (cy, cp) = opts.groups.centre(g);
+        let d = |r: &FrameRecord| r.pose.map(|p| (p.yaw_deg - cy).hypot(p.pitch_deg - cp)).unwrap_or(f64::MAX);
+        let mut idx: Vec<usize> = records
+            .iter()
+            .filter(|r| r.group == Some(g) && r.status == FrameStatus::Candidate)
+            .map(|r| r.frame)
+            .collect();
+        idx.sort_by(|&a, &b| d(&records[a]).total_cmp(&d(&records[b])).then(a.cmp(&b)));
+        for &c in idx.iter().take(per_group) {
+            let lo = c.saturating_sub((step - 1) / 2);
+            let hi = (c + step / 2).min(n - 1);
+            for f in lo..=hi {
+                if records[f].pass != Pass::Full {
+                    chosen.push((f, c));
+                }
+            }
+        }
+    }
+    chosen.sort_unstable();
+    chosen.dedup_by_key(|p| p.0);
+    chosen
+}
+
+/// Thumbnails for the contact sheet of the frames no pass decoded (1/8-scale decode).
+fn sheet_thumbnails(capture: &Capture, records: &mut [FrameRecord], opts: &SelectOptions) {
+    let Some(tw) = opts.thumbnail_width else { return };
+    let w = capture.intrinsics.width;
+    let denom = [8usize, 4, 2, 1].into_iter().find(|&d| w.div_ceil(d) >= tw).unwrap_or(1);
+    let missing: Vec<usize> = records.iter().filter(|r| r.thumbnail.is_none()).map(|r| r.frame).collect();
+    let thumbs: Vec<(usize, Option<(Image<u8>, f64)>)> = missing
+        .par_iter()
+        .map(|&i| {
+            let full = (capture.intrinsics.width, capture.intrinsics.height);
+            let t = capture.load_rgb8_reduced(i, denom).ok().map(|img| thumbnail(&img, denom, full, tw));
+            (i, t)
+        })
+        .collect();
+    for (i, t) in thumbs {
+        records[i].thumbnail = t;
     }
 }
 
@@ -1263,6 +1574,39 @@ fn make_view(
 
 /// Screening and grouping of the records with a face (module documentation, steps 3–5).
 fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
+    screen_poses(records, opts);
+    screen_expressions(records, opts);
+    let gt = &opts.groups;
+    for r in records.iter_mut() {
+        if r.status == FrameStatus::Candidate && r.group.is_none() {
+            r.status = FrameStatus::BetweenGroups;
+        }
+    }
+    // Keep the frames nearest each group's centre, then screen the blurred.
+    for g in Group::ALL {
+        let (cy, cp) = gt.centre(g);
+        let mut idx: Vec<usize> = records
+            .iter()
+            .filter(|r| r.group == Some(g) && r.status == FrameStatus::Candidate)
+            .map(|r| r.frame)
+            .collect();
+        let d = |r: &FrameRecord| r.pose.map(|p| (p.yaw_deg - cy).hypot(p.pitch_deg - cp)).unwrap_or(f64::MAX);
+        idx.sort_by(|&a, &b| d(&records[a]).total_cmp(&d(&records[b])).then(a.cmp(&b)));
+        for &i in idx.iter().skip(opts.keep_per_group.max(1)) {
+            records[i].status = FrameStatus::FarFromCentre;
+        }
+        idx.truncate(opts.keep_per_group.max(1));
+        let med = median(idx.iter().map(|&i| records[i].blur).collect());
+        for &i in &idx {
+            if records[i].blur.is_nan() || records[i].blur < opts.blurred_below_median * med {
+                records[i].status = FrameStatus::Blurred;
+            }
+        }
+    }
+}
+
+/// Pose validity and the pose group of every record with a pose (step 3, 4).
+fn screen_poses(records: &mut [FrameRecord], opts: &SelectOptions) {
     let s = &opts.screening;
     // Pose validity.
     for r in records.iter_mut() {
@@ -1301,6 +1645,12 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
             }
         }
     }
+}
+
+/// Eyes closed and mouth open (step 3), relative to the medians of the frames still
+/// candidates.
+fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
+    let s = &opts.screening;
     // Expressions, relative to the medians over the valid-pose frames of the same group
     // (of all valid-pose frames for those between groups).
     let valid = |r: &FrameRecord| r.status == FrameStatus::Candidate;
@@ -1343,32 +1693,6 @@ fn screen(records: &mut [FrameRecord], opts: &SelectOptions) {
         for r in &mut records[lo..=hi] {
             if r.status == FrameStatus::Candidate {
                 r.status = status;
-            }
-        }
-    }
-    for r in records.iter_mut() {
-        if r.status == FrameStatus::Candidate && r.group.is_none() {
-            r.status = FrameStatus::BetweenGroups;
-        }
-    }
-    // Keep the frames nearest each group's centre, then screen the blurred.
-    for g in Group::ALL {
-        let (cy, cp) = gt.centre(g);
-        let mut idx: Vec<usize> = records
-            .iter()
-            .filter(|r| r.group == Some(g) && r.status == FrameStatus::Candidate)
-            .map(|r| r.frame)
-            .collect();
-        let d = |r: &FrameRecord| r.pose.map(|p| (p.yaw_deg - cy).hypot(p.pitch_deg - cp)).unwrap_or(f64::MAX);
-        idx.sort_by(|&a, &b| d(&records[a]).total_cmp(&d(&records[b])).then(a.cmp(&b)));
-        for &i in idx.iter().skip(opts.keep_per_group.max(1)) {
-            records[i].status = FrameStatus::FarFromCentre;
-        }
-        idx.truncate(opts.keep_per_group.max(1));
-        let med = median(idx.iter().map(|&i| records[i].blur).collect());
-        for &i in &idx {
-            if records[i].blur.is_nan() || records[i].blur < opts.blurred_below_median * med {
-                records[i].status = FrameStatus::Blurred;
             }
         }
     }

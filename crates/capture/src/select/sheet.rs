@@ -23,6 +23,7 @@ pub fn status_style(s: FrameStatus) -> ([u8; 3], &'static str) {
         FrameStatus::Blurred => ([230, 30, 30], "BLUR"),
         FrameStatus::NoDepth => ([160, 100, 40], "NO DEPTH"),
         FrameStatus::NonRigid => ([255, 150, 0], "RIGID"),
+        FrameStatus::Skipped => ([70, 70, 70], "SKIP"),
     }
 }
 
@@ -165,7 +166,7 @@ pub fn contact_sheet(sel: &Selection) -> Option<Image<u8>> {
     let pick_w = tw * zoom + 2 * pad;
     let pick_h = th * zoom + 2 * pad + 2 * label_h;
     let width = (cols * cell_w).max(4 * pick_w + 8).max(660);
-    let title_h = 14 + 4 * 12 + 6;
+    let title_h = 14 + 5 * 12 + 6;
     let height = title_h + pick_h + 8 + rows * cell_h + 4;
     let mut img = Image::new(width, height, 3, 48u8);
     // Title and legend.
@@ -185,6 +186,7 @@ pub fn contact_sheet(sel: &Selection) -> Option<Image<u8>> {
         FrameStatus::Blurred,
         FrameStatus::NoDepth,
         FrameStatus::NonRigid,
+        FrameStatus::Skipped,
         FrameStatus::Unreadable,
     ];
     for (k, s) in legend.iter().enumerate() {
@@ -193,7 +195,7 @@ pub fn contact_sheet(sel: &Selection) -> Option<Image<u8>> {
         fill(&mut img, x, y, 10, 8, c);
         draw_text(&mut img, x + 14, y, &format!("{name} ({})", s.name().replace('_', " ")), [230, 230, 230], 1);
     }
-    draw_text(&mut img, 4, 18 + 3 * 12, "LABEL: FRAME GROUP(F/L/R/U) OUTCOME. DOTS: LANDMARKS", [200, 200, 200], 1);
+    draw_text(&mut img, 4, 18 + 4 * 12, "LABEL: FRAME GROUP(F/L/R/U) OUTCOME. DOTS: LANDMARKS", [200, 200, 200], 1);
     // The picks, enlarged.
     for (k, v) in sel.views.iter().enumerate() {
         let Some(rec) = sel.frames.get(v.frame) else { continue };
