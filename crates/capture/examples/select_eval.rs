@@ -24,7 +24,10 @@ fn main() {
         support::synth(&a, seed, frames, &dir);
     }
     let truth = support::ground_truth(&dir);
-    let cap = hifihead_capture::open_capture(&dir, &Default::default()).unwrap();
+    let mut cap = hifihead_capture::open_capture(&dir, &Default::default()).unwrap();
+    if let Some(k) = std::env::var("SELECT_CUT").ok().and_then(|s| s.parse::<usize>().ok()) {
+        cap.frames.truncate(k);
+    }
     let mut opts = SelectOptions { thumbnail_width: Some(96), ..Default::default() };
     if let Some(k) = std::env::var("SELECT_REDETECT").ok().and_then(|s| s.parse().ok()) {
         opts.tracker.redetect_every = k;
@@ -40,6 +43,9 @@ fn main() {
     }
     if let Some(k) = std::env::var("SELECT_DENOM").ok().and_then(|s| s.parse().ok()) {
         opts.coarse_denom = k;
+    }
+    if let Some(k) = std::env::var("SELECT_LOSTK").ok().and_then(|s| s.parse().ok()) {
+        opts.tracker.lost_full_every = k;
     }
     if let Some(k) = std::env::var("SELECT_KEEP").ok().and_then(|s| s.parse().ok()) {
         opts.keep_per_group = k;

@@ -156,6 +156,36 @@ pub fn bilateral_grid(depth: &DepthMap, options: &BilateralOptions) -> DepthMap 
     out
 }
 
+/// [`bilateral_grid`] of the rectangle `region` (`[x0, y0, x1, y1)`, pixels) only: the
+/// region grown by the filter's reach (three grid cells) is filtered on its own grid and
+/// the region copied into a map that is NaN elsewhere. The region's own depth range
+/// sets the grid (and the cell alignment starts at its corner), so values differ from
+/// the whole-frame filter's by a small fraction of the range cell; what it saves is the
+/// grid of the whole frame, whose depth range (face to wall) makes it mostly empty.
+pub fn bilateral_grid_region(depth: &DepthMap, options: &BilateralOptions, region: [usize; 4]) -> DepthMap {
+    let (w, h) = depth.dims();
+    let mut out = DepthMap::new(w, h, 1, f32::NAN);
+    let [x0, y0, x1, y1] = [region[0].min(w), region[1].min(h), region[2].min(w), region[3].min(h)];
+    if x1 <= x0 || y1 <= y0 {
+        return out;
+    }
+    let ss = if options.sigma_space_px.is_finite() && options.sigma_space_px > 0.0 {
+        options.sigma_space_px
+    } else {
+        BilateralOptions::default().sigma_space_px
+    };
+    let m = (3.0 * ss).ceil() as usize + 1;
+    let (gx0, gy0, gx1, gy1) = (x0.saturating_sub(m), y0.saturating_sub(m), (x1 + m).min(w), (y1 + m).min(h));
+    let Ok(crop) = depth.crop(gx0, gy0, gx1 - gx0, gy1 - gy0) else { return out };
+    let f = bilateral_grid(&crop, options);
+    let (cw, o, src) = (gx1 - gx0, out.data_mut(), f.data());
+    for y in y0..y1 {
+        let (a, b) = (y * w, (y - gy0) * cw);
+        o[a + x0..a + x1].copy_from_slice(&src[b + x0 - gx0..b + x1 - gx0]);
+    }
+    out
+}
+
 /// [1 4 6 4 1]/16 along one strided line (zero outside).
 fn blur_line(grid: &mut [[f32; 2]], start: usize, stride: usize, len: usize) {
     let get = |g: &[[f32; 2]], i: isize| -> [f32; 2] {

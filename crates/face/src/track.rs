@@ -84,11 +84,21 @@ pub struct TrackerOptions {
     pub max_shape_residual: f64,
     pub max_jump: f64,
     pub redetect_every: usize,
+    /// While the face is lost, the whole frame is searched on every `lost_full_every`-th
+    /// frame only (1: every frame); the frames between search around where the face
+    /// was last seen ([`Detect::detect_near`]) and report no face when it is not there.
+    pub lost_full_every: usize,
 }
 
 impl Default for TrackerOptions {
     fn default() -> Self {
-        TrackerOptions { min_seed_iou: 0.6, max_shape_residual: 0.12, max_jump: 0.5, redetect_every: 0 }
+        TrackerOptions {
+            min_seed_iou: 0.6,
+            max_shape_residual: 0.12,
+            max_jump: 0.5,
+            redetect_every: 0,
+            lost_full_every: 1,
+        }
     }
 }
 
@@ -135,6 +145,10 @@ pub struct Tracker<D, L> {
     pub options: TrackerOptions,
     state: Option<State>,
     detections: usize,
+    /// Where the face was last seen (kept while it is lost).
+    last_box: Option<FaceBox>,
+    /// Frames since the face was lost.
+    lost_frames: usize,
 }
 
 /// Centroid and RMS radius of a point set.
@@ -201,7 +215,7 @@ fn median_jump(a: &[[f32; 2]], b: &[[f32; 2]]) -> f64 {
 
 impl<D: Detect, L: Landmarks> Tracker<D, L> {
     pub fn new(detector: D, predictor: L, options: TrackerOptions) -> Self {
-        Tracker { detector, predictor, options, state: None, detections: 0 }
+        Tracker { detector, predictor, options, state: None, detections: 0, last_box: None, lost_frames: 0 }
     }
 
     /// How many frames ran the detector so far.
@@ -212,6 +226,8 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
     /// Forget the track (the next frame detects).
     pub fn reset(&mut self) {
         self.state = None;
+        self.last_box = None;
+        self.lost_frames = 0;
     }
 
     /// Processes the next frame; `None` when no face was found.
@@ -249,6 +265,7 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
             return Ok(Err(DetectReason::Jump));
         }
         let face = TrackedFace { rect: seed2, landmarks: lm.clone(), detected: None, score: st.score };
+        self.last_box = Some(seed2);
         if let Some(s) = &mut self.state {
             s.landmarks = lm;
             s.since_detection += 1;
@@ -260,12 +277,15 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         self.detections += 1;
         // Prefer the face nearest the lost track, else the most confident.
         let prev = self.state.as_ref().map(|s| box_around(&s.landmarks, &s.box_rel));
-        // A degraded track is looked for around where it was first (cheaper).
-        let mut dets = match prev {
+        // A degraded or lost track is looked for around where it was first (cheaper);
+        // a lost one in the whole frame only every `lost_full_every` frames.
+        let near = prev.or(if reason == DetectReason::Lost { self.last_box } else { None });
+        let mut dets = match near {
             Some(p) => self.detector.detect_near(frame, p)?,
             None => Vec::new(),
         };
-        if dets.is_empty() {
+        let full = reason != DetectReason::Lost || self.lost_frames % self.options.lost_full_every.max(1) == 0;
+        if dets.is_empty() && full {
             dets = self.detector.detect_faces(frame)?;
         }
         let best = dets.iter().max_by(|a, b| {
@@ -275,8 +295,11 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         });
         let Some(det) = best else {
             self.state = None;
+            self.lost_frames += 1;
             return Ok(None);
         };
+        self.lost_frames = 0;
+        self.last_box = Some(det.rect);
         let lm = self.predictor.landmarks(frame, det.rect)?;
         let (c, r) = frame_of(&lm);
         let b = det.rect;

@@ -8,7 +8,10 @@
 //!    batches, and the face tracker (`hifihead_face::track`: CNN detection on the first
 //!    frame and only when the fit degrades, the 68-point ERT seeded from the previous
 //!    sample's landmarks; the ERT reads the box it is given, so a half-size frame costs
-//!    it nothing more) on those. Frames without a face: `no_face`. When no sampled frame
+//!    it nothing more) on those; a re-detection searches around the track's last box
+//!    first, and while the face is lost (turned away, out of frame) the whole frame is
+//!    searched on every 3rd sample only (`TrackerOptions::lost_full_every`), the
+//!    others around where it was last seen. Frames without a face: `no_face`. When no sampled frame
 //!    has a face, every other frame is analysed the same way before the capture is
 //!    declared faceless. Frames the pass did not sample and the refinement (step 4)
 //!    does not reach are `skipped`.
@@ -44,12 +47,11 @@
 //!    the ⌈[`SelectOptions::keep_per_group`] / step⌉ + 1 sampled frames nearest its
 //!    centre that passed are **refined**: they and the frames of their sampling cell
 //!    (the `step − 1` skipped frames around each) are decoded at full resolution, their
-//!    landmarks refitted from the sample's box (the predictor twice, the box moved with
-//!    the landmarks as the tracker does), their depth ICP started from the sample's
+//!    landmarks refitted in the sample's box (the predictor once), their depth ICP started from the sample's
 //!    depth-refined pose (the PnP starts only when that fit is not within 2.6 mm RMS),
 //!    and steps 2–3 rerun on the refined measurements. Sampled frames that were not
 //!    refined are `far_from_centre` (or `between_groups`). Each group keeps the
-//!    `keep_per_group` (20) refined frames nearest its centre — (0°, 0°), (±35°, 0°),
+//!    `keep_per_group` (15) refined frames nearest its centre — (0°, 0°), (±35°, 0°),
 //!    (0°, +22°) in (yaw, pitch) — the rest are `far_from_centre`.
 //!
 //! ## Stage 2: selection (frames still in play only)
@@ -98,7 +100,7 @@ use hifihead_morph::MorphableModel;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::depth_filter::{bilateral_grid, clip_depth, BilateralOptions, DepthClip};
+use crate::depth_filter::{bilateral_grid, bilateral_grid_region, clip_depth, BilateralOptions, DepthClip};
 use crate::{Capture, CaptureError};
 pub use rigid::{kabsch, ransac_rigid, RansacOptions, RigidFit};
 
@@ -339,7 +341,7 @@ impl Default for SelectOptions {
         SelectOptions {
             screening: ScreeningThresholds::default(),
             groups: GroupThresholds::default(),
-            keep_per_group: 20,
+            keep_per_group: 15,
             blurred_below_median: 0.6,
             clip: Some(DepthClip::default()),
             bilateral: Some(BilateralOptions::default()),
@@ -347,7 +349,7 @@ impl Default for SelectOptions {
             min_inlier_fraction: 0.6,
             min_correspondences: 8,
             detector_upsample: None,
-            tracker: TrackerOptions::default(),
+            tracker: TrackerOptions { lost_full_every: 3, ..TrackerOptions::default() },
             refine_pose_on_depth: true,
             batch: 8,
             thumbnail_width: None,
@@ -1064,24 +1066,32 @@ pub fn select_frames(
         v.sort_by(|&a, &b| records[b].blur.total_cmp(&records[a].blur).then(a.cmp(&b)));
         v
     };
-    let load_depth = |i: usize, timings: &mut SelectTimings| -> Result<DepthMap, SelectError> {
+    // A candidate's depth: clipped (kept for its view, filtered in full at the end) and
+    // filtered over its landmarks' box only (what lifting the landmarks reads).
+    let load_depth = |i: usize,
+                      lm: Option<&Vec<[f64; 2]>>,
+                      timings: &mut SelectTimings|
+     -> Result<(DepthMap, DepthMap), SelectError> {
         let t = Instant::now();
         let mut d = capture.load_depth(i)?;
         if let Some(c) = &opts.clip {
             clip_depth(&mut d, c);
         }
-        if let Some(b) = &opts.bilateral {
-            d = bilateral_grid(&d, b);
-        }
+        let (w, h) = d.dims();
+        let region = lm.and_then(|lm| blur::landmark_box(lm, 0..68, 0.1, w, h));
+        let f = match (&opts.bilateral, region) {
+            (Some(b), Some(r)) => bilateral_grid_region(&d, b, r),
+            (Some(b), None) => bilateral_grid(&d, b),
+            (None, _) => d.clone(),
+        };
         timings.depth += t.elapsed().as_secs_f64();
         timings.depth_filtered += 1;
-        Ok(d)
+        Ok((d, f))
     };
-    const MAX_OFF_FACE_M: f64 = 0.08;
     let mut views: Vec<SelectedView> = Vec::new();
     let mut front: Option<(usize, DepthMap, Vec<[f64; 3]>)> = None;
     for i in members(&records, Group::Front) {
-        let d = match load_depth(i, &mut timings) {
+        let (raw, d) = match load_depth(i, records[i].landmarks.as_ref(), &mut timings) {
             Ok(d) => d,
             Err(e) => {
                 warnings.push(format!("front candidate frame {i}: {e}"));
@@ -1099,7 +1109,7 @@ pub fn select_frames(
             continue;
         }
         records[i].status = FrameStatus::Selected;
-        front = Some((i, d, l3));
+        front = Some((i, raw, l3));
         break;
     }
     let Some((fi, fdepth, f3d)) = front else {
@@ -1108,7 +1118,6 @@ pub fn select_frames(
     };
     let front_pose = records[fi].pose.ok_or_else(|| SelectError::Invalid("front frame without a pose".into()))?;
     views.push(make_view(
-        capture,
         &records[fi],
         Group::Front,
         fdepth,
@@ -1116,8 +1125,7 @@ pub fn select_frames(
         front_pose,
         Pose::default(),
         (f3d[17..].iter().filter(|p| p[2].is_finite()).count(), 0.0),
-        &mut timings,
-    )?);
+    ));
     if let Some(v) = views.last_mut() {
         v.inliers = v.correspondences;
     }
@@ -1127,7 +1135,7 @@ pub fn select_frames(
         let cands = members(&records, g);
         let mut picked = false;
         for i in cands {
-            let d = match load_depth(i, &mut timings) {
+            let (raw, d) = match load_depth(i, records[i].landmarks.as_ref(), &mut timings) {
                 Ok(d) => d,
                 Err(e) => {
                     warnings.push(format!("{g} candidate frame {i}: {e}"));
@@ -1167,17 +1175,7 @@ pub fn select_frames(
             } else {
                 fit.b_from_a
             };
-            let mut v = make_view(
-                capture,
-                &records[i],
-                g,
-                d,
-                l3,
-                pose,
-                camera_from_front,
-                (pairs.len(), fit.rms_m),
-                &mut timings,
-            )?;
+            let mut v = make_view(&records[i], g, raw, l3, pose, camera_from_front, (pairs.len(), fit.rms_m));
             v.inliers = fit.inliers.len();
             views.push(v);
             picked = true;
@@ -1190,6 +1188,10 @@ pub fn select_frames(
     for (g, why) in missing {
         warnings.push(format!("no usable {g} view ({why}); {} views instead of 4", views.len()));
     }
+    // The picks in full: colour, the whole depth map filtered, landmarks lifted on it.
+    let t = Instant::now();
+    views.par_iter_mut().try_for_each(|v| finish_view(capture, v, camera, &pnp, opts))?;
+    timings.views += t.elapsed().as_secs_f64();
     if n == 1 {
         warnings.push("a one-frame capture: only a front view is possible".into());
     }
@@ -1213,6 +1215,10 @@ pub fn select_frames(
     timings.total = t_total.elapsed().as_secs_f64();
     Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
 }
+
+/// Lifted landmarks farther than this from the median depth of the inner ones are off
+/// the face (module documentation, step 7).
+const MAX_OFF_FACE_M: f64 = 0.08;
 
 /// An ICP fit from the PnP start with an RMS below this is accepted without trying the
 /// turned starts (right fits leave ≈ 2 mm against the mean face, wrong ones ≈ 4 mm).
@@ -1346,34 +1352,14 @@ fn analyse(
 
 /// Fits the 68 landmarks of frame `i` at full resolution from the coarse pass's fit of
 /// frame `seed` (the same frame or one at most `step / 2` frames away): the predictor
-/// in the seed's box, once when it is the seed's own frame, else a second time in the
-/// box moved and scaled with the landmarks (the tracker's catch-up).
+/// once, in the seed's box (the ERT is trained to converge from a detector's box, which
+/// is as far from the face as one frame of motion).
 fn refit_landmarks(
     predictor: &ShapePredictor,
     img: &Image<u8>,
     rect: FaceBox,
-    seed: &[[f64; 2]],
-    same_frame: bool,
 ) -> hifihead_face::error::Result<Vec<[f64; 2]>> {
-    let centre_radius = |pts: &[[f64; 2]]| {
-        let k = pts.len().max(1) as f64;
-        let c = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0] / k, a[1] + p[1] / k]);
-        let r = (pts.iter().map(|p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sum::<f64>() / k).sqrt();
-        (c, r.max(1e-9))
-    };
-    let to64 = |v: Vec<[f32; 2]>| -> Vec<[f64; 2]> { v.into_iter().map(|p| [p[0] as f64, p[1] as f64]).collect() };
-    let first = to64(predictor.predict(img, rect)?);
-    if same_frame {
-        return Ok(first);
-    }
-    let ((c0, r0), (c1, r1)) = (centre_radius(seed), centre_radius(&first));
-    let s = r1 / r0;
-    let (bx, by) = (0.5 * (rect[0] + rect[2]) as f64, 0.5 * (rect[1] + rect[3]) as f64);
-    let (hw, hh) = (0.5 * (rect[2] - rect[0]) as f64 * s, 0.5 * (rect[3] - rect[1]) as f64 * s);
-    let (cx, cy) = (c1[0] + (bx - c0[0]) * s, c1[1] + (by - c0[1]) * s);
-    let moved =
-        [(cx - hw).round() as i64, (cy - hh).round() as i64, (cx + hw).round() as i64, (cy + hh).round() as i64];
-    Ok(to64(predictor.predict(img, moved)?))
+    Ok(predictor.predict(img, rect)?.into_iter().map(|p| [p[0] as f64, p[1] as f64]).collect())
 }
 
 /// Stage 1b for one frame: full-resolution colour and landmarks (seeded from `seed`,
@@ -1391,7 +1377,7 @@ fn refine_frame(
     icp: Option<&icp::FaceIcp>,
     opts: &SelectOptions,
 ) -> Result<Option<(Vec<[f64; 2]>, Analysis)>, SelectError> {
-    let (Some(rect), Some(seed_lm)) = (seed.rect, seed.landmarks.as_ref()) else { return Ok(None) };
+    let Some(rect) = seed.rect else { return Ok(None) };
     let img = capture.load_rgb8(i)?;
     let depth = match icp {
         Some(_) => match capture.load_depth(i) {
@@ -1408,8 +1394,7 @@ fn refine_frame(
         },
         None => None,
     };
-    let lm = refit_landmarks(predictor, &img, rect, seed_lm, seed.frame == i)
-        .map_err(|source| SelectError::Face { frame: i, source })?;
+    let lm = refit_landmarks(predictor, &img, rect).map_err(|source| SelectError::Face { frame: i, source })?;
     let hint = seed.icp_rms_m.is_finite().then(|| seed.pose.map(|p| p.camera_from_head)).flatten();
     let input = FrameInput { image: &img, denom: 1, depth: depth.as_ref(), landmarks_image: &lm, hint };
     let a = analyse(&input, camera, pnp, icp, opts);
@@ -1538,9 +1523,10 @@ fn group_counts(records: &[FrameRecord], g: Group) -> String {
     format!("{} frames in the group: {}", in_group.len(), parts.join(", "))
 }
 
+/// A pick's view before [`finish_view`]: `depth` is the clipped, unfiltered map and
+/// `landmarks_3d` were lifted on the region-filtered one; no colour yet.
 #[allow(clippy::too_many_arguments)]
 fn make_view(
-    capture: &Capture,
     rec: &FrameRecord,
     group: Group,
     depth: DepthMap,
@@ -1548,20 +1534,14 @@ fn make_view(
     head_pose: HeadPose,
     camera_from_front: Pose,
     (correspondences, rms): (usize, f64),
-    timings: &mut SelectTimings,
-) -> Result<SelectedView, SelectError> {
-    let t = Instant::now();
-    let colour = capture.load_color(rec.frame)?;
-    let landmarks_2d = rec.landmarks.clone().unwrap_or_default();
-    let face_mask = face_mask(&landmarks_2d, &depth);
-    timings.views += t.elapsed().as_secs_f64();
-    Ok(SelectedView {
+) -> SelectedView {
+    SelectedView {
         frame: rec.frame,
         group,
-        colour,
+        colour: Image::new(0, 0, 3, 0.0),
         depth,
-        face_mask,
-        landmarks_2d,
+        face_mask: Image::new(0, 0, 1, 0),
+        landmarks_2d: rec.landmarks.clone().unwrap_or_default(),
         landmarks_3d,
         head_pose,
         camera_from_front,
@@ -1569,7 +1549,32 @@ fn make_view(
         inliers: 0,
         correspondences,
         rigid_rms_m: rms,
-    })
+    }
+}
+
+/// Completes a pick (run in parallel over the picks): its linear colour, the whole
+/// depth map bilateral-filtered, the landmarks lifted on that map (the occluded side of
+/// a side view dropped), the face mask.
+fn finish_view(
+    capture: &Capture,
+    v: &mut SelectedView,
+    camera: &Camera,
+    pnp: &ModelPnp,
+    opts: &SelectOptions,
+) -> Result<(), SelectError> {
+    v.colour = capture.load_color(v.frame)?;
+    if let Some(b) = &opts.bilateral {
+        v.depth = bilateral_grid(&v.depth, b);
+    }
+    let mut l3 = lift_landmarks(&v.depth, camera, &v.landmarks_2d, MAX_OFF_FACE_M);
+    for (l, p) in l3.iter_mut().enumerate() {
+        if !visible_in(v.group, &pnp.frontal[l]) {
+            *p = [f64::NAN; 3];
+        }
+    }
+    v.landmarks_3d = l3;
+    v.face_mask = face_mask(&v.landmarks_2d, &v.depth);
+    Ok(())
 }
 
 /// Screening and grouping of the records with a face (module documentation, steps 3–5).
