@@ -5,7 +5,7 @@
 //!    (contact sheet `OUT/capture/preview.png`).
 //! 2. **landmarks** — the tracker (CNN detection on the first frame and when the fit
 //!    degrades, 68-point ERT landmarks seeded from the previous frame) over every
-//!    frame, head pose by EPnP against the 3D template; compared with the projected
+//!    frame, head pose by EPnP against the model's own 3-D landmarks; compared with the projected
 //!    ground-truth landmarks and poses.
 //! 3. **build** — the main job on that capture (`crate::build::build_into`, what
 //!    `hifihead build OUT/capture -o OUT` does): selection, fit, refinement, the
@@ -113,7 +113,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     // 2. landmarks over every frame, against the ground truth
     let t = Instant::now();
     let truth = hifihead_capture::gt::read_ground_truth(&capture_dir)?;
-    let landmarks = track_capture(inputs.store, &capture_dir, &truth.frames)?;
+    let landmarks = track_capture(inputs.store, &model, &capture_dir, &truth.frames)?;
     tick("landmarks", t);
 
     // 3. the main job on the capture: `hifihead build OUT/capture -o OUT`.
@@ -221,6 +221,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
 /// Tracks the face through every frame of a synthetic capture and compares with `truth`.
 pub fn track_capture(
     store: &AssetStore,
+    model: &MorphableModel,
     capture_dir: &Path,
     truth: &[hifihead_capture::gt::FrameTruth],
 ) -> Result<LandmarkSummary> {
@@ -228,6 +229,9 @@ pub fn track_capture(
     let predictor = ShapePredictor::open(store.dlib_model(DlibModel::Landmarks68)?)?;
     let capture = hifihead_capture::open_capture(capture_dir, &Default::default())?;
     let camera = capture.intrinsics;
+    // Head pose by PnP against the model's own 68 landmarks (jaw contour slid to the
+    // pose's silhouette), as frame selection's first estimate (no depth refinement).
+    let pnp = hifihead_capture::select::ModelPnp::new(model)?;
     let mut tracker =
         Tracker::new(DetectorWithUpsample { detector, upsample: 0 }, predictor, TrackerOptions::default());
     let t = Instant::now();
@@ -248,7 +252,7 @@ pub fn track_capture(
                 n_err += 1;
             }
         }
-        if let Ok(pose) = hifihead_face::pose::estimate_pose_68(&lm, &camera) {
+        if let Ok(pose) = pnp.estimate(&lm, &camera) {
             yaw_err += (pose.yaw_deg - ft.yaw_deg).abs();
             pitch_err += (pose.pitch_deg - ft.pitch_deg).abs();
             n_pose += 1;
