@@ -284,7 +284,7 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
             Some(p) => self.detector.detect_near(frame, p)?,
             None => Vec::new(),
         };
-        let full = reason != DetectReason::Lost || self.lost_frames % self.options.lost_full_every.max(1) == 0;
+        let full = reason != DetectReason::Lost || self.lost_frames.is_multiple_of(self.options.lost_full_every.max(1));
         if dets.is_empty() && full {
             dets = self.detector.detect_faces(frame)?;
         }
