@@ -104,10 +104,11 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     let Some(a) = support::assets() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let mut report = Vec::new();
-    // Only seed 1 meets every check today (issue 9, open): on seed 2 the front pick
-    // (frame 6) has the mouth 43 % open in the truth and the inner-lip ratio misses it;
-    // on seed 3 the right pick is 8th sharpest of 20 because the 7 sharper frames fail
-    // the landmark rigidity test (dlib's landmarks drift on turned synthetic faces).
+    // Seed 1 only, to keep the test short. With the coarse pass (every 3rd frame at 1/2
+    // scale; `select_eval`, 250 frames): seeds 1 and 3 give four views that meet the
+    // checks below; seed 2 has no right view and its left pick is the 7th sharpest of 7
+    // (the sharper ones fail the landmark rigidity test), seed 7 no left view (15
+    // frames non-rigid): dlib's landmarks are 40–60 px off on turned synthetic faces.
     #[allow(clippy::single_element_loop)]
     for seed in [1u64] {
         let dir = tmp.path().join(format!("s{seed}"));
@@ -124,10 +125,11 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     }
     let (my, mp) = report.iter().fold((0.0, 0.0), |s, r| (s.0 + r.1, s.1 + r.2));
     let k = report.len() as f64;
-    // Goal ≤ 3° (issue 9). Measured with the depth refinement: seed 1 (150 frames)
-    // yaw 2.55°, pitch 5.41° (a pitch bias of the mean face against the subject); seed 7
-    // (250 frames) yaw 0.96°, pitch 3.02°. The pitch goal is not met yet: the bound
-    // guards against regressions.
+    // Goal ≤ 3° (issue 9), over the frames with a pose (coarse samples and refined
+    // frames). Measured (250 frames, `select_eval`): seed 1 yaw 1.98° pitch 2.86°, seed 2
+    // 0.77° / 6.67°, seed 3 2.73° / 2.38°, seed 7 0.88° / 3.31°; the pitch goal is not
+    // met on every seed (a bias of the mean face against the subject): the bound guards
+    // against regressions.
     assert!(my / k <= 3.0 && mp / k <= 6.0, "PnP error yaw {:.2}° pitch {:.2}° (goal ≤ 3°)", my / k, mp / k);
 }
 
