@@ -938,10 +938,9 @@ pub fn select_frames(
                 timings.landmarks += t.elapsed().as_secs_f64();
                 if let Some(face) = face {
                     rec.detected = face.detected.is_some();
-                    if std::env::var_os("SELECT_TRACE").is_some() && face.detected.is_some() {
-                        eprintln!(
-                            "TRACE frame {i} detect {:?} in {:.3}s rect {:?}",
-                            face.detected,
+                    if let Some(reason) = face.detected {
+                        tracing::debug!(
+                            "selection: frame {i}: detector ({reason:?}), {:.3} s, box {:?}",
                             t.elapsed().as_secs_f64(),
                             face.rect
                         );
