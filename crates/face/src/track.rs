@@ -21,6 +21,11 @@
 //! * *age*: more than [`TrackerOptions::redetect_every`] frames since the last detection
 //!   (0 = never).
 //!
+//! A re-detection first searches around the degraded track's box
+//! ([`Detect::detect_near`]: for the CNN detector a region of twice the box, at the one
+//! scale where the face is 120 px wide), and the whole frame only when that finds
+//! nothing.
+//!
 //! The detector and predictor come in through the small traits [`Detect`] and
 //! [`Landmarks`], implemented for [`FaceDetector`] (with its upsampling) and
 //! [`ShapePredictor`].
@@ -33,6 +38,15 @@ use hifihead_core::Image;
 /// Finds faces in a frame.
 pub trait Detect {
     fn detect_faces(&self, frame: &Image<u8>) -> Result<Vec<Detection>>;
+
+    /// Faces near `hint`, the box of the track being re-detected (boxes in `frame`'s
+    /// pixels). The default searches the whole frame; an implementation may search
+    /// around `hint` only ([`FaceDetector::detect_near`]) — the tracker searches the
+    /// whole frame when this finds nothing.
+    fn detect_near(&self, frame: &Image<u8>, hint: FaceBox) -> Result<Vec<Detection>> {
+        let _ = hint;
+        self.detect_faces(frame)
+    }
 }
 
 /// Fits landmarks in a box.
@@ -51,6 +65,10 @@ impl Detect for DetectorWithUpsample {
     fn detect_faces(&self, frame: &Image<u8>) -> Result<Vec<Detection>> {
         self.detector.detect(frame, self.upsample)
     }
+
+    fn detect_near(&self, frame: &Image<u8>, hint: FaceBox) -> Result<Vec<Detection>> {
+        self.detector.detect_near(frame, hint)
+    }
 }
 
 impl Landmarks for ShapePredictor {
@@ -66,11 +84,21 @@ pub struct TrackerOptions {
     pub max_shape_residual: f64,
     pub max_jump: f64,
     pub redetect_every: usize,
+    /// While the face is lost, the whole frame is searched on every `lost_full_every`-th
+    /// frame only (1: every frame); the frames between search around where the face
+    /// was last seen ([`Detect::detect_near`]) and report no face when it is not there.
+    pub lost_full_every: usize,
 }
 
 impl Default for TrackerOptions {
     fn default() -> Self {
-        TrackerOptions { min_seed_iou: 0.6, max_shape_residual: 0.12, max_jump: 0.5, redetect_every: 0 }
+        TrackerOptions {
+            min_seed_iou: 0.6,
+            max_shape_residual: 0.12,
+            max_jump: 0.5,
+            redetect_every: 0,
+            lost_full_every: 1,
+        }
     }
 }
 
@@ -117,6 +145,10 @@ pub struct Tracker<D, L> {
     pub options: TrackerOptions,
     state: Option<State>,
     detections: usize,
+    /// Where the face was last seen (kept while it is lost).
+    last_box: Option<FaceBox>,
+    /// Frames since the face was lost.
+    lost_frames: usize,
 }
 
 /// Centroid and RMS radius of a point set.
@@ -183,7 +215,7 @@ fn median_jump(a: &[[f32; 2]], b: &[[f32; 2]]) -> f64 {
 
 impl<D: Detect, L: Landmarks> Tracker<D, L> {
     pub fn new(detector: D, predictor: L, options: TrackerOptions) -> Self {
-        Tracker { detector, predictor, options, state: None, detections: 0 }
+        Tracker { detector, predictor, options, state: None, detections: 0, last_box: None, lost_frames: 0 }
     }
 
     /// How many frames ran the detector so far.
@@ -194,6 +226,8 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
     /// Forget the track (the next frame detects).
     pub fn reset(&mut self) {
         self.state = None;
+        self.last_box = None;
+        self.lost_frames = 0;
     }
 
     /// Processes the next frame; `None` when no face was found.
@@ -231,6 +265,7 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
             return Ok(Err(DetectReason::Jump));
         }
         let face = TrackedFace { rect: seed2, landmarks: lm.clone(), detected: None, score: st.score };
+        self.last_box = Some(seed2);
         if let Some(s) = &mut self.state {
             s.landmarks = lm;
             s.since_detection += 1;
@@ -240,9 +275,19 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
 
     fn detect(&mut self, frame: &Image<u8>, reason: DetectReason) -> Result<Option<TrackedFace>> {
         self.detections += 1;
-        let dets = self.detector.detect_faces(frame)?;
         // Prefer the face nearest the lost track, else the most confident.
         let prev = self.state.as_ref().map(|s| box_around(&s.landmarks, &s.box_rel));
+        // A degraded or lost track is looked for around where it was first (cheaper);
+        // a lost one in the whole frame only every `lost_full_every` frames.
+        let near = prev.or(if reason == DetectReason::Lost { self.last_box } else { None });
+        let mut dets = match near {
+            Some(p) => self.detector.detect_near(frame, p)?,
+            None => Vec::new(),
+        };
+        let full = reason != DetectReason::Lost || self.lost_frames.is_multiple_of(self.options.lost_full_every.max(1));
+        if dets.is_empty() && full {
+            dets = self.detector.detect_faces(frame)?;
+        }
         let best = dets.iter().max_by(|a, b| {
             let key = |d: &Detection| (prev.map(|p| iou(&p, &d.rect)).unwrap_or(0.0), d.score);
             let (ka, kb) = (key(a), key(b));
@@ -250,8 +295,11 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         });
         let Some(det) = best else {
             self.state = None;
+            self.lost_frames += 1;
             return Ok(None);
         };
+        self.lost_frames = 0;
+        self.last_box = Some(det.rect);
         let lm = self.predictor.landmarks(frame, det.rect)?;
         let (c, r) = frame_of(&lm);
         let b = det.rect;
