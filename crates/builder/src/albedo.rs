@@ -194,10 +194,12 @@ fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
         .sum()
 }
 
-/// One procedural albedo sample (linear RGB per texel).
-fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index: u64) -> Vec<f64> {
+/// One procedural albedo sample (linear RGB per texel); `melanin` replaces the drawn
+/// melanin (the draw is still made, so the other draws do not move).
+fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index: u64, melanin: Option<f32>) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xA1BE);
     let m: f32 = rng.gen_range(0.05..2.2);
+    let m = melanin.unwrap_or(m);
     let h: f32 = rng.gen_range(0.1..0.4);
     let hair = [rng.gen_range(0.01..0.25f32), 0.0, 0.0];
     let hair = [hair[0], hair[0] * rng.gen_range(0.55..0.8), hair[0] * rng.gen_range(0.3..0.6)];
@@ -229,6 +231,58 @@ fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index:
     out
 }
 
+/// The procedural skin generator over the model's UV layout (the population the
+/// albedo basis is built from), for drawing single albedos outside that population
+/// (`hifihead-synth`: another seed, a chosen melanin).
+pub struct ProceduralAlbedo {
+    size: usize,
+    texels: Vec<Texel>,
+    lips: Vec<f32>,
+    lids: Vec<f32>,
+}
+
+impl ProceduralAlbedo {
+    /// The texels of a `size`² UV map of the fine mesh with vertex positions `mean`
+    /// and the model's `regions` (nose; eyebrows from the generator's targets; the
+    /// lip and eyelid masks of the template).
+    pub fn new(tpl: &HeadTemplate, mean: &[[f32; 3]], regions: &RegionMasks, size: usize) -> Result<Self> {
+        let n = mean.len();
+        let get = |name: &str| regions.get(name).map(|m| m.weights.clone()).unwrap_or_else(|| vec![0.0; n]);
+        let (face, nose, mouth, eyes) = (get(region::FACE), get(region::NOSE), get(region::MOUTH), get(region::EYES));
+        let brows_c = tpl.generator.family_support("eyebrows");
+        let nc = tpl.coarse_count();
+        let bmax = brows_c[..nc].iter().copied().fold(0.0, f64::max).max(1e-12);
+        let brows_coarse: Vec<[f64; 3]> =
+            brows_c[..nc].iter().map(|&v| [((v / bmax - 0.3) / 0.4).clamp(0.0, 1.0), 0.0, 0.0]).collect();
+        let brows: Vec<f32> = tpl.subdivision.op.apply3(&brows_coarse).iter().map(|p| p[0] as f32).collect();
+        let vvals: Vec<[f32; 5]> = (0..n).map(|i| [face[i], nose[i], mouth[i], eyes[i], brows[i]]).collect();
+        let texels = rasterise(tpl, size, mean, &vvals);
+        if texels.is_empty() {
+            return Err(BuildError::Invalid("albedo: UV islands cover no texel".into()));
+        }
+        let lips_img = read_mask(tpl, "lips")?;
+        let lids_img = read_mask(tpl, "eyelids")?;
+        let lips: Vec<f32> = texels.iter().map(|t| sample_gray(&lips_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
+        let lids: Vec<f32> = texels.iter().map(|t| sample_gray(&lids_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
+        Ok(ProceduralAlbedo { size, texels, lips, lids })
+    }
+
+    /// Sample `index` of population `seed` as a linear-RGB `size`² image (texels the
+    /// UVs do not cover are 0); `melanin` (the generator draws U(0.05, 2.2)) replaces
+    /// the drawn one when given.
+    pub fn sample(&self, seed: u64, index: u64, melanin: Option<f32>) -> hifihead_core::Image<f32> {
+        let vals = albedo_sample(&self.texels, &self.lips, &self.lids, seed, index, melanin);
+        let mut img = hifihead_core::Image::new(self.size, self.size, 3, 0.0f32);
+        for (t, c) in self.texels.iter().zip(vals.chunks_exact(3)) {
+            let (x, y) = (t.index as usize % self.size, t.index as usize / self.size);
+            for k in 0..3 {
+                img.set(x, y, k, c[k] as f32);
+            }
+        }
+        img
+    }
+}
+
 /// Builds the procedural albedo basis and the 8-region UV label map.
 pub fn build_albedo(
     tpl: &HeadTemplate,
@@ -239,26 +293,13 @@ pub fn build_albedo(
     let size = opts.albedo_size as usize;
     let n = mean.len();
     let get = |name: &str| regions.get(name).map(|m| m.weights.clone()).unwrap_or_else(|| vec![0.0; n]);
-    let (face, nose, mouth, eyes) = (get(region::FACE), get(region::NOSE), get(region::MOUTH), get(region::EYES));
-    let brows_c = tpl.generator.family_support("eyebrows");
-    let nc = tpl.coarse_count();
-    let bmax = brows_c[..nc].iter().copied().fold(0.0, f64::max).max(1e-12);
-    let brows_coarse: Vec<[f64; 3]> =
-        brows_c[..nc].iter().map(|&v| [((v / bmax - 0.3) / 0.4).clamp(0.0, 1.0), 0.0, 0.0]).collect();
-    let brows: Vec<f32> = tpl.subdivision.op.apply3(&brows_coarse).iter().map(|p| p[0] as f32).collect();
-    let vvals: Vec<[f32; 5]> = (0..n).map(|i| [face[i], nose[i], mouth[i], eyes[i], brows[i]]).collect();
-    let texels = rasterise(tpl, size, mean, &vvals);
-    if texels.is_empty() {
-        return Err(BuildError::Invalid("albedo: UV islands cover no texel".into()));
-    }
-    let lips_img = read_mask(tpl, "lips")?;
-    let lids_img = read_mask(tpl, "eyelids")?;
-    let lips: Vec<f32> = texels.iter().map(|t| sample_gray(&lips_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
-    let lids: Vec<f32> = texels.iter().map(|t| sample_gray(&lids_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
+    let (mouth, eyes) = (get(region::MOUTH), get(region::EYES));
+    let generator = ProceduralAlbedo::new(tpl, mean, regions, size)?;
+    let ProceduralAlbedo { texels, lips, lids, .. } = &generator;
     use rayon::prelude::*;
     let samples: Vec<Vec<f64>> = (0..opts.albedo_samples as u64)
         .into_par_iter()
-        .map(|i| albedo_sample(&texels, &lips, &lids, opts.seed, i))
+        .map(|i| albedo_sample(texels, lips, lids, opts.seed, i, None))
         .collect();
     let d = 3 * texels.len();
     let ns = samples.len();
@@ -287,7 +328,7 @@ pub fn build_albedo(
     let eye_top = (0..n).filter(|&i| eyes[i] > 0.5).map(|i| mean[i][1]).fold(f32::NEG_INFINITY, f32::max);
     let mouth_bottom = (0..n).filter(|&i| mouth[i] > 0.5).map(|i| mean[i][1]).fold(f32::INFINITY, f32::min);
     let mut labels = vec![255u8; size * size];
-    for t in &texels {
+    for t in texels {
         let [f, no, mo, ey, _] = t.vals;
         let l = if f < 0.5 {
             255

@@ -231,13 +231,30 @@ impl SourceGenerator {
 
     /// Draws the parameters of identity `index` of population `seed`.
     pub fn sample_params(&self, seed: u64, index: u64) -> IdentityParams {
+        self.sample_params_spread(seed, index, 1.0)
+    }
+
+    /// [`Self::sample_params`] with the population widened by `spread` (1: the
+    /// model's own population, exactly): the face sliders' σ (0.2, neck 0.1) times
+    /// `spread`, and age, muscle and weight drawn from ranges `spread` times as wide
+    /// about their centres (clamped to 18–90 years and [0, 1]). Same draws, so the
+    /// same seed gives the same kind of person, further from the mean.
+    pub fn sample_params_spread(&self, seed: u64, index: u64, spread: f64) -> IdentityParams {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x1D_E4717);
         let male = rng.gen_bool(0.5);
         let gd: f64 = rng.gen_range(0.0..0.2);
         let gender = if male { 1.0 - gd } else { gd };
-        let age_years = rng.gen_range(25.0..65.0);
-        let muscle = rng.gen_range(0.25..0.75);
-        let weight = rng.gen_range(0.2..0.8);
+        let widen = |v: f64, lo: f64, hi: f64, min: f64, max: f64| {
+            if spread == 1.0 {
+                v
+            } else {
+                let c = 0.5 * (lo + hi);
+                (c + (v - c) * spread).clamp(min, max)
+            }
+        };
+        let age_years = widen(rng.gen_range(25.0..65.0), 25.0, 65.0, 18.0, 90.0);
+        let muscle = widen(rng.gen_range(0.25..0.75), 0.25, 0.75, 0.0, 1.0);
+        let weight = widen(rng.gen_range(0.2..0.8), 0.2, 0.8, 0.0, 1.0);
         let e: [f64; 3] = [
             -rng.gen_range(f64::EPSILON..1.0f64).ln(),
             -rng.gen_range(f64::EPSILON..1.0f64).ln(),
@@ -256,7 +273,7 @@ impl SourceGenerator {
             .iter()
             .map(|m| {
                 let s = if m.family == "neck" { 0.1 } else { 0.2 };
-                let c = normal(&mut rng) * s;
+                let c = normal(&mut rng) * s * spread;
                 let (mut l, mut r) =
                     if m.sided { (c + 0.04 * normal(&mut rng), c + 0.04 * normal(&mut rng)) } else { (c, 0.0) };
                 if m.one_sided {

@@ -147,7 +147,13 @@ impl HeadTemplate {
     /// Identity `index` of population `seed`: the coarse head (flat, metres) and the
     /// helper positions.
     pub fn identity(&self, seed: u64, index: u64) -> (Vec<f64>, Vec<[f64; 3]>) {
-        let p = self.generator.sample_params(seed, index);
+        self.identity_spread(seed, index, 1.0)
+    }
+
+    /// [`Self::identity`] from a population widened by `spread`
+    /// (`SourceGenerator::sample_params_spread`).
+    pub fn identity_spread(&self, seed: u64, index: u64, spread: f64) -> (Vec<f64>, Vec<[f64; 3]>) {
+        let p = self.generator.sample_params_spread(seed, index, spread);
         let x = self.generator.shape(&p);
         let n = self.coarse_count();
         let flat = x[..n].iter().flat_map(|p| p.iter().copied()).collect();

@@ -23,6 +23,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         normal_texture: normal.as_ref(),
         roughness: 0.5,
         f0: 0.028,
+        ..Default::default()
     };
     let mut views = Vec::new();
     // PREVIEW_SIZE and PREVIEW_FRONT_ONLY=1 for close-ups.

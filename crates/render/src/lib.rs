@@ -57,7 +57,7 @@ pub mod shapes;
 pub mod uv;
 
 pub use error::RenderError;
-pub use raster::{rasterize, Cull, NO_TRIANGLE, SUBPIXEL_BITS};
+pub use raster::{rasterize, rasterize_with, Cull, FragmentTest, NO_TRIANGLE, SUBPIXEL_BITS};
 
 /// The largest image side the renderer accepts (pixels), for every output it makes.
 pub const MAX_SIDE: usize = 16384;

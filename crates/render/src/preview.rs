@@ -7,13 +7,29 @@
 //! anti-aliasing by supersampling (s×s samples per pixel, box filter). Back faces
 //! are drawn with flipped normals (open meshes show their inside lit).
 //!
+//! Also, for synthetic photographs (`hifihead-synth`):
+//! * **alpha** ([`PreviewAlpha`]): `Mask` discards fragments whose texture alpha
+//!   (channel 3 of an RGBA texture) is below a cutoff, in the rasteriser itself
+//!   ([`crate::rasterize_with`]), so cards behind a discarded fragment show through;
+//!   `Blend` draws the nearest blended surface over the opaque image (one layer,
+//!   `behind·(1 − a) + a·diffuse + specular`, a glossy cornea);
+//! * **region-varying roughness** (a roughness map) and per-vertex colour;
+//! * **ambient occlusion** per vertex ([`vertex_occlusion`]: visibility over 2-D
+//!   shadow maps from directions on the sphere, cosine-weighted), which darkens the
+//!   environment light;
+//! * **soft shadows** of the directional lights ([`PreviewOptions::shadows`]: a
+//!   near-orthographic shadow map per light, 1024², 3×3 percentage-closer filtering
+//!   over ±2 map pixels);
+//! * **buffers** ([`preview_buffers`]): depth, normal and mesh index per pixel of any
+//!   camera, with the same alpha test (what a depth sensor sees).
+//!
 //! All lighting is in the camera frame (OpenCV axes: x right, y down, z forward).
 
 use rayon::prelude::*;
 
 use hifihead_core::{Camera, Image, Pose, TriMesh};
 
-use crate::raster::{rasterize, Cull, NO_TRIANGLE};
+use crate::raster::{rasterize_with, Cull, FragmentTest, NO_TRIANGLE};
 use crate::{RenderError, MAX_SIDE};
 
 /// Surface description of one mesh.
@@ -29,6 +45,30 @@ pub struct PreviewMaterial<'a> {
     pub roughness: f32,
     /// Specular reflectance at normal incidence (F0; skin ≈ 0.028, plastic 0.04).
     pub f0: f32,
+    /// Roughness map at the mesh's UVs (channel 1, G as in glTF's metallic-roughness
+    /// layout, when it has ≥ 2 channels, else channel 0); multiplies `roughness`.
+    pub roughness_texture: Option<&'a Image<f32>>,
+    /// Linear colour per vertex, multiplying the base colour (and texture).
+    pub vertex_colours: Option<&'a [[f32; 3]]>,
+    /// Ambient occlusion per vertex in [0, 1] (see [`vertex_occlusion`]): multiplies
+    /// the environment (SH) light.
+    pub vertex_occlusion: Option<&'a [f32]>,
+    /// How the texture's alpha is used.
+    pub alpha: PreviewAlpha,
+    /// Whether the mesh casts shadows (and occludes in [`vertex_occlusion`]).
+    pub casts_shadow: bool,
+}
+
+/// Transparency of a material.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PreviewAlpha {
+    Opaque,
+    /// Alpha test: fragments whose texture alpha (channel 3) is below the cutoff are
+    /// discarded (hair cards).
+    Mask(f32),
+    /// One blended layer with this opacity (times the texture alpha) over the opaque
+    /// image; its specular is added in full (a cornea).
+    Blend(f32),
 }
 
 impl Default for PreviewMaterial<'_> {
@@ -39,6 +79,11 @@ impl Default for PreviewMaterial<'_> {
             normal_texture: None,
             roughness: 0.5,
             f0: 0.04,
+            roughness_texture: None,
+            vertex_colours: None,
+            vertex_occlusion: None,
+            alpha: PreviewAlpha::Opaque,
+            casts_shadow: true,
         }
     }
 }
@@ -99,11 +144,23 @@ pub struct PreviewOptions {
     pub light: PreviewLight,
     /// Multiplier before the highlight roll-off.
     pub exposure: f32,
+    /// Soft shadows of the directional lights (shadow maps; off by default).
+    pub shadows: bool,
+    /// Apply the soft highlight roll-off above 0.8 (on by default; off gives linear
+    /// radiance, for a caller that applies its own camera response).
+    pub tone_map: bool,
 }
 
 impl Default for PreviewOptions {
     fn default() -> Self {
-        PreviewOptions { supersample: 3, background: [0.18, 0.19, 0.21], light: PreviewLight::studio(), exposure: 1.0 }
+        PreviewOptions {
+            supersample: 3,
+            background: [0.18, 0.19, 0.21],
+            light: PreviewLight::studio(),
+            exposure: 1.0,
+            shadows: false,
+            tone_map: true,
+        }
     }
 }
 
@@ -163,6 +220,109 @@ struct Prepared<'a> {
     material: PreviewMaterial<'a>,
 }
 
+/// All meshes in one camera frame: per-mesh data, the joined vertex and triangle
+/// lists, and the owner (mesh, triangle) of every joined triangle.
+struct Joined<'a> {
+    prepared: Vec<Prepared<'a>>,
+    pc: Vec<[f64; 3]>,
+    tris: Vec<[u32; 3]>,
+    owner: Vec<(u32, u32)>,
+}
+
+impl<'a> Joined<'a> {
+    /// `select` picks the meshes that take part (the others get no triangles).
+    fn new(
+        meshes: &[PreviewMesh<'a>],
+        camera_from_head: &Pose,
+        select: impl Fn(&PreviewMaterial) -> bool,
+    ) -> Result<Self, RenderError> {
+        let rot = camera_from_head.rotation_matrix();
+        let t = camera_from_head.translation;
+        let tp = |p: [f64; 3]| {
+            let q = rot * nalgebra::Vector3::from(p);
+            [q[0] + t[0], q[1] + t[1], q[2] + t[2]]
+        };
+        let tv = |p: [f64; 3]| {
+            let q = rot * nalgebra::Vector3::from(p);
+            [q[0], q[1], q[2]]
+        };
+        let mut j = Joined { prepared: Vec::new(), pc: Vec::new(), tris: Vec::new(), owner: Vec::new() };
+        for (mi, pm) in meshes.iter().enumerate() {
+            let m = pm.mesh;
+            m.validate().map_err(|source| RenderError::InvalidMesh { mesh: mi, source })?;
+            let mat = &pm.material;
+            for t in [mat.base_colour_texture, mat.normal_texture, mat.roughness_texture].into_iter().flatten() {
+                if t.width() == 0 || t.height() == 0 || t.channels() == 0 {
+                    return Err(RenderError::EmptyTexture { mesh: mi });
+                }
+            }
+            let n = m.positions.len();
+            if mat.vertex_colours.is_some_and(|c| c.len() != n) || mat.vertex_occlusion.is_some_and(|c| c.len() != n)
+            {
+                return Err(RenderError::InvalidMesh {
+                    mesh: mi,
+                    source: hifihead_core::CoreError::Param(format!(
+                        "per-vertex colour/occlusion must have one value per vertex ({n})"
+                    )),
+                });
+            }
+            let pc: Vec<[f64; 3]> = m.positions.iter().map(|p| tp(p.map(|v| v as f64))).collect();
+            let nh = if m.normals.len() == n {
+                m.normals.clone()
+            } else {
+                hifihead_core::mesh::vertex_normals(&m.positions, &m.triangles)
+            };
+            let normals = nh.iter().map(|n| normalise(tv(n.map(|v| v as f64)))).collect();
+            if select(mat) {
+                let base = j.pc.len() as u32;
+                j.pc.extend_from_slice(&pc);
+                for (ti, t) in m.triangles.iter().enumerate() {
+                    j.tris.push(t.map(|i| i + base));
+                    j.owner.push((mi as u32, ti as u32));
+                }
+            }
+            j.prepared.push(Prepared { pc, normals, mesh: m, material: *mat });
+        }
+        Ok(j)
+    }
+
+    /// Texture alpha of a fragment of joined triangle `id` at barycentrics `b`.
+    fn alpha(&self, id: u32, b: [f32; 3]) -> f64 {
+        let (mi, ti) = self.owner[id as usize];
+        let pm = &self.prepared[mi as usize];
+        texture_alpha(pm, ti as usize, b.map(|v| v as f64))
+    }
+
+    /// The fragment test of the alpha-masked meshes (`None` when there are none).
+    fn rasterize(&self, camera: &Camera) -> Image<u32> {
+        let masked = self.prepared.iter().any(|p| matches!(p.material.alpha, PreviewAlpha::Mask(_)));
+        let keep = |id: u32, b: [f32; 3]| {
+            let (mi, _) = self.owner[id as usize];
+            match self.prepared[mi as usize].material.alpha {
+                PreviewAlpha::Mask(cut) => self.alpha(id, b) >= cut as f64,
+                _ => true,
+            }
+        };
+        rasterize_with(&self.pc, &self.tris, camera, Cull::None, 1e-3, masked.then_some(&keep as FragmentTest))
+    }
+}
+
+/// Texture alpha (channel 3 of an RGBA base-colour texture; 1 otherwise) of mesh
+/// triangle `ti` at barycentrics `b`.
+fn texture_alpha(pm: &Prepared, ti: usize, b: [f64; 3]) -> f64 {
+    let m = pm.mesh;
+    match pm.material.base_colour_texture {
+        Some(tex) if tex.channels() >= 4 && m.has_uvs() => {
+            let q = m.uv_triangles[ti].map(|i| m.uvs[i as usize].map(|v| v as f64));
+            let uv = [b[0] * q[0][0] + b[1] * q[1][0] + b[2] * q[2][0], b[0] * q[0][1] + b[1] * q[1][1] + b[2] * q[2][1]];
+            let x = (uv[0] * tex.width() as f64 - 0.5) as f32;
+            let y = (uv[1] * tex.height() as f64 - 0.5) as f32;
+            tex.sample_bilinear(x, y, 3) as f64
+        }
+        _ => 1.0,
+    }
+}
+
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
@@ -189,6 +349,259 @@ fn sample(tex: &Image<f32>, uv: [f64; 2]) -> [f64; 3] {
     [g(0), g(1), g(2)]
 }
 
+/// Camera-frame depth along `d` (a pixel ray with d.z = 1) to the plane of the
+/// joined triangle `id`; NaN when parallel.
+fn plane_depth(pc: &[[f64; 3]], tri: [u32; 3], d: [f64; 3]) -> f64 {
+    let p = tri.map(|i| pc[i as usize]);
+    let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+    let den = dot(n, d);
+    if den.abs() < 1e-18 {
+        return f64::NAN;
+    }
+    dot(n, p[0]) / den * d[2]
+}
+
+/// A near-orthographic depth map of the shadow casters seen from a light.
+struct ShadowMap {
+    camera: Camera,
+    /// light-camera from the shading (camera or head) frame: rotation rows and translation.
+    rot: [[f64; 3]; 3],
+    trans: [f64; 3],
+    depth: Image<f32>,
+    /// Size of a shadow-map pixel at the scene (metres).
+    texel_m: f64,
+}
+
+impl ShadowMap {
+    /// Casters: the joined triangles of `j` (in its frame). `towards_light`: unit
+    /// direction to the light in that frame.
+    fn new(j: &Joined, towards_light: [f64; 3], size: usize) -> Option<ShadowMap> {
+        if j.tris.is_empty() {
+            return None;
+        }
+        let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+        for t in &j.tris {
+            for &i in t {
+                let p = j.pc[i as usize];
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+        }
+        let c = [0, 1, 2].map(|a| 0.5 * (lo[a] + hi[a]));
+        let r = (0..3).map(|a| (hi[a] - lo[a]).powi(2)).sum::<f64>().sqrt() / 2.0;
+        if !(r > 0.0 && r.is_finite()) {
+            return None;
+        }
+        // Light camera: +z looks along −towards_light.
+        let z = normalise(towards_light.map(|v| -v));
+        let helper = if z[1].abs() < 0.9 { [0.0, 1.0, 0.0] } else { [1.0, 0.0, 0.0] };
+        let x = normalise(cross(helper, z));
+        let y = cross(z, x);
+        let rm = nalgebra::Matrix3::new(x[0], x[1], x[2], y[0], y[1], y[2], z[0], z[1], z[2]);
+        let dist = 40.0 * r;
+        let rc = rm * nalgebra::Vector3::from(c);
+        let pose = Pose::from_rt(&rm, [-rc[0], -rc[1], dist - rc[2]]);
+        let f = 0.98 * (size as f64 / 2.0) * (dist - r) / r;
+        let half = (size as f64 - 1.0) / 2.0;
+        let camera = Camera::new(f, f, half, half, size, size);
+        let r = pose.rotation_matrix();
+        let lc: Vec<[f64; 3]> = j
+            .pc
+            .iter()
+            .map(|p| {
+                let q = r * nalgebra::Vector3::from(*p);
+                [q[0] + pose.translation[0], q[1] + pose.translation[1], q[2] + pose.translation[2]]
+            })
+            .collect();
+        let light_view = Joined { prepared: Vec::new(), pc: lc, tris: j.tris.clone(), owner: j.owner.clone() };
+        // The alpha test needs the meshes: reuse j's, with the light-frame positions.
+        let masked = j.prepared.iter().any(|p| matches!(p.material.alpha, PreviewAlpha::Mask(_)));
+        let keep = |id: u32, b: [f32; 3]| {
+            let (mi, _) = j.owner[id as usize];
+            match j.prepared[mi as usize].material.alpha {
+                PreviewAlpha::Mask(cut) => j.alpha(id, b) >= cut as f64,
+                _ => true,
+            }
+        };
+        let ids = rasterize_with(
+            &light_view.pc,
+            &light_view.tris,
+            &camera,
+            Cull::None,
+            1e-3,
+            masked.then_some(&keep as FragmentTest),
+        );
+        let mut depth = Image::new(size, size, 1, f32::NAN);
+        depth.data_mut().par_chunks_mut(size).enumerate().for_each(|(yy, row)| {
+            for (xx, out) in row.iter_mut().enumerate() {
+                let id = ids.get(xx, yy, 0);
+                if id != NO_TRIANGLE {
+                    let d = crate::render::pixel_ray(&camera, xx as f64, yy as f64);
+                    *out = plane_depth(&light_view.pc, light_view.tris[id as usize], d) as f32;
+                }
+            }
+        });
+        let r = pose.rotation_matrix();
+        let rot = [0, 1, 2].map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]]);
+        Some(ShadowMap { camera, rot, trans: pose.translation, depth, texel_m: dist / f })
+    }
+
+    /// Lit fraction in [0, 1] of point `p` (shading frame) with normal `n`: 3×3
+    /// percentage-closer filtering over ±`spread` shadow-map pixels (0: one tap).
+    fn lit(&self, p: [f64; 3], n: [f64; 3], spread: i64) -> f64 {
+        // Normal offset against acne on grazing surfaces.
+        let q = [0, 1, 2].map(|a| p[a] + n[a] * 1.5 * self.texel_m);
+        let q = [0, 1, 2].map(|i| dot(self.rot[i], q) + self.trans[i]);
+        if q[2] <= 1e-9 {
+            return 1.0;
+        }
+        let uv = [self.camera.fx * q[0] / q[2] + self.camera.cx, self.camera.fy * q[1] / q[2] + self.camera.cy];
+        let bias = 2.0 * self.texel_m + 5e-4;
+        let (mut lit, mut all) = (0.0, 0.0);
+        let taps: &[i64] = if spread > 0 { &[-1, 0, 1] } else { &[0] };
+        for &dy in taps {
+            for &dx in taps {
+                let (x, y) = ((uv[0].round() as i64 + dx * spread), (uv[1].round() as i64 + dy * spread));
+                all += 1.0;
+                if x < 0 || y < 0 || x >= self.camera.width as i64 || y >= self.camera.height as i64 {
+                    lit += 1.0;
+                    continue;
+                }
+                let z = self.depth.get(x as usize, y as usize, 0) as f64;
+                if !(z.is_finite() && z < q[2] - bias) {
+                    lit += 1.0;
+                }
+            }
+        }
+        lit / all
+    }
+}
+
+/// Ambient occlusion per vertex of every mesh (head frame): the cosine-weighted
+/// fraction of `directions` directions (a Fibonacci sphere) from which the vertex,
+/// lifted 1 mm along its normal, is not hidden by a shadow caster (`casts_shadow`,
+/// alpha-tested). Seen from a `size`² shadow map per direction. 1 where no
+/// direction faces the vertex.
+pub fn vertex_occlusion(
+    meshes: &[PreviewMesh],
+    directions: usize,
+    size: usize,
+) -> Result<Vec<Vec<f32>>, RenderError> {
+    let j = Joined::new(meshes, &Pose::IDENTITY, |m| m.casts_shadow && !matches!(m.alpha, PreviewAlpha::Blend(_)))?;
+    let k = directions.max(1);
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let dirs: Vec<[f64; 3]> = (0..k)
+        .map(|i| {
+            let y = 1.0 - 2.0 * (i as f64 + 0.5) / k as f64;
+            let r = (1.0 - y * y).max(0.0).sqrt();
+            let a = golden * i as f64;
+            [r * a.cos(), y, r * a.sin()]
+        })
+        .collect();
+    let maps: Vec<Option<ShadowMap>> = dirs.iter().map(|d| ShadowMap::new(&j, *d, size.max(16))).collect();
+    Ok(j
+        .prepared
+        .iter()
+        .map(|pm| {
+            pm.pc
+                .par_iter()
+                .zip(&pm.normals)
+                .map(|(p, n)| {
+                    let (mut vis, mut all) = (0.0, 0.0);
+                    for (d, m) in dirs.iter().zip(&maps) {
+                        let c = dot(*n, *d);
+                        if c <= 0.0 {
+                            continue;
+                        }
+                        all += c;
+                        let lifted = [0, 1, 2].map(|a| p[a] + n[a] * 1e-3);
+                        vis += c * m.as_ref().map_or(1.0, |m| m.lit(lifted, *n, 0));
+                    }
+                    if all > 0.0 {
+                        (vis / all) as f32
+                    } else {
+                        1.0
+                    }
+                })
+                .collect()
+        })
+        .collect())
+}
+
+/// What a depth camera sees, per pixel of `camera`.
+#[derive(Clone, Debug)]
+pub struct PreviewBuffers {
+    /// Camera-frame z (metres) of the nearest opaque or alpha-tested surface; NaN where none.
+    pub depth: Image<f32>,
+    /// Its interpolated vertex normal (camera frame, towards the camera); 0 where none.
+    pub normal: Image<f32>,
+    /// Index of the mesh seen ([`NO_TRIANGLE`] where none).
+    pub mesh: Image<u32>,
+}
+
+/// Depth, normal and mesh index of the non-blended meshes at the pixel centres of
+/// `camera` (alpha-tested like [`render_preview`]).
+pub fn preview_buffers(
+    meshes: &[PreviewMesh],
+    camera: &Camera,
+    camera_from_head: &Pose,
+) -> Result<PreviewBuffers, RenderError> {
+    let (w, h) = (camera.width, camera.height);
+    if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
+        return Err(RenderError::ImageSize { what: "preview buffers", width: w, height: h, limit: MAX_SIDE });
+    }
+    let j = Joined::new(meshes, camera_from_head, |m| !matches!(m.alpha, PreviewAlpha::Blend(_)))?;
+    let ids = j.rasterize(camera);
+    let mut depth = Image::new(w, h, 1, f32::NAN);
+    let mut normal = Image::new(w, h, 3, 0.0f32);
+    let mut mesh = Image::new(w, h, 1, NO_TRIANGLE);
+    for y in 0..h {
+        for x in 0..w {
+            let id = ids.get(x, y, 0);
+            if id == NO_TRIANGLE {
+                continue;
+            }
+            let (mi, ti) = j.owner[id as usize];
+            let pm = &j.prepared[mi as usize];
+            let d = crate::render::pixel_ray(camera, x as f64, y as f64);
+            let (b, n) = surface_at(pm, ti as usize, d);
+            let p = pm.mesh.triangles[ti as usize].map(|i| pm.pc[i as usize]);
+            let z: f64 = (0..3).map(|k| b[k] * p[k][2]).sum();
+            depth.set(x, y, 0, z as f32);
+            for c in 0..3 {
+                normal.set(x, y, c, n[c] as f32);
+            }
+            mesh.set(x, y, 0, mi);
+        }
+    }
+    Ok(PreviewBuffers { depth, normal, mesh })
+}
+
+/// Barycentrics of ray `d` on mesh triangle `ti` and the interpolated normal, turned
+/// towards the viewer on back faces.
+fn surface_at(pm: &Prepared, ti: usize, d: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let t = pm.mesh.triangles[ti];
+    let p = t.map(|i| pm.pc[i as usize]);
+    let wv = [dot(d, cross(p[1], p[2])), dot(d, cross(p[2], p[0])), dot(d, cross(p[0], p[1]))];
+    let ws = wv[0] + wv[1] + wv[2];
+    let b = if ws != 0.0 { wv.map(|v| v / ws) } else { [1.0 / 3.0; 3] };
+    let mut n = [0.0; 3];
+    for k in 0..3 {
+        let nv = pm.normals[t[k] as usize];
+        for c in 0..3 {
+            n[c] += b[k] * nv[c];
+        }
+    }
+    let mut n = normalise(n);
+    let face = cross(sub(p[1], p[0]), sub(p[2], p[0]));
+    if dot(face, d) > 0.0 {
+        n = n.map(|v| -v);
+    }
+    (b, n)
+}
+
 /// Renders meshes for a picture: linear RGB, `camera.width`×`camera.height`.
 pub fn render_preview(
     meshes: &[PreviewMesh],
@@ -206,56 +619,58 @@ pub fn render_preview(
             limit: MAX_SIDE,
         });
     }
-    let mut prepared = Vec::new();
-    let mut all_pc: Vec<[f64; 3]> = Vec::new();
-    let mut all_tris: Vec<[u32; 3]> = Vec::new();
-    let mut owner: Vec<(u32, u32)> = Vec::new();
-    for (mi, pm) in meshes.iter().enumerate() {
-        let m = pm.mesh;
-        m.validate().map_err(|source| RenderError::InvalidMesh { mesh: mi, source })?;
-        for t in [pm.material.base_colour_texture, pm.material.normal_texture].into_iter().flatten() {
-            if t.width() == 0 || t.height() == 0 {
-                return Err(RenderError::EmptyTexture { mesh: mi });
-            }
-        }
-        let pc: Vec<[f64; 3]> =
-            m.positions.iter().map(|p| camera_from_head.transform_point(p.map(|v| v as f64))).collect();
-        let nh = if m.normals.len() == m.positions.len() {
-            m.normals.clone()
-        } else {
-            hifihead_core::mesh::vertex_normals(&m.positions, &m.triangles)
-        };
-        let normals = nh.iter().map(|n| normalise(camera_from_head.transform_vector(n.map(|v| v as f64)))).collect();
-        let base = all_pc.len() as u32;
-        all_pc.extend_from_slice(&pc);
-        for (ti, t) in m.triangles.iter().enumerate() {
-            all_tris.push(t.map(|i| i + base));
-            owner.push((mi as u32, ti as u32));
-        }
-        prepared.push(Prepared { pc, normals, mesh: m, material: pm.material });
-    }
+    let opaque = Joined::new(meshes, camera_from_head, |m| !matches!(m.alpha, PreviewAlpha::Blend(_)))?;
+    let blended = Joined::new(meshes, camera_from_head, |m| matches!(m.alpha, PreviewAlpha::Blend(_)))?;
     let big = camera.resized(w * s, h * s);
-    let ids = rasterize(&all_pc, &all_tris, &big, Cull::None, 1e-3);
+    let ids = opaque.rasterize(&big);
+    let blend_ids = (!blended.tris.is_empty()).then(|| blended.rasterize(&big));
     let light = &opts.light;
     let lights: Vec<([f64; 3], [f64; 3])> =
         light.lights.iter().map(|l| (normalise(l.direction), l.irradiance)).collect();
+    let shadows: Vec<Option<ShadowMap>> = if opts.shadows {
+        let casters = Joined::new(meshes, camera_from_head, |m| {
+            m.casts_shadow && !matches!(m.alpha, PreviewAlpha::Blend(_))
+        })?;
+        lights.iter().map(|(l, _)| ShadowMap::new(&casters, *l, 1024)).collect()
+    } else {
+        Vec::new()
+    };
     let bw = w * s;
     let mut hi = Image::new(bw, h * s, 3, 0.0f32);
     hi.data_mut().par_chunks_mut(bw * 3).enumerate().for_each(|(y, row)| {
         for x in 0..bw {
             let id = ids.get(x, y, 0);
             let out = &mut row[x * 3..x * 3 + 3];
-            if id == NO_TRIANGLE {
-                out.copy_from_slice(&opts.background);
-                continue;
+            let d = crate::render::pixel_ray(&big, x as f64, y as f64);
+            let (mut c, z) = if id == NO_TRIANGLE {
+                (opts.background.map(|v| v as f64), f64::INFINITY)
+            } else {
+                let (mi, ti) = opaque.owner[id as usize];
+                let pm = &opaque.prepared[mi as usize];
+                let z = plane_depth(&opaque.pc, opaque.tris[id as usize], d);
+                let sh = shade_pixel(pm, ti as usize, d, light, &lights, &shadows);
+                ([sh.diffuse[0] + sh.specular[0], sh.diffuse[1] + sh.specular[1], sh.diffuse[2] + sh.specular[2]], z)
+            };
+            if let Some(bids) = &blend_ids {
+                let bid = bids.get(x, y, 0);
+                if bid != NO_TRIANGLE && plane_depth(&blended.pc, blended.tris[bid as usize], d) < z {
+                    let (mi, ti) = blended.owner[bid as usize];
+                    let pm = &blended.prepared[mi as usize];
+                    let sh = shade_pixel(pm, ti as usize, d, light, &lights, &shadows);
+                    let op = match pm.material.alpha {
+                        PreviewAlpha::Blend(o) => o.clamp(0.0, 1.0) as f64,
+                        _ => 1.0,
+                    } * sh.alpha;
+                    for k in 0..3 {
+                        c[k] = c[k] * (1.0 - op) + op * sh.diffuse[k] + sh.specular[k];
+                    }
+                }
             }
-            let (mi, ti) = owner[id as usize];
-            let pm = &prepared[mi as usize];
-            let c = shade_pixel(pm, ti as usize, crate::render::pixel_ray(&big, x as f64, y as f64), light, &lights);
             for k in 0..3 {
-                // Soft highlight roll-off above 0.8.
                 let v = c[k] * opts.exposure as f64;
-                out[k] = if v < 0.8 { v } else { 0.8 + 0.2 * (1.0 - (-(v - 0.8) / 0.2).exp()) } as f32;
+                // Soft highlight roll-off above 0.8.
+                out[k] = if !opts.tone_map || v < 0.8 { v } else { 0.8 + 0.2 * (1.0 - (-(v - 0.8) / 0.2).exp()) }
+                    as f32;
             }
         }
     });
@@ -280,36 +695,44 @@ pub fn render_preview(
     Ok(out)
 }
 
+/// A shaded sample: diffuse and specular radiance, and the texture alpha.
+struct Shaded {
+    diffuse: [f64; 3],
+    specular: [f64; 3],
+    alpha: f64,
+}
+
 fn shade_pixel(
     pm: &Prepared,
     ti: usize,
     d: [f64; 3],
     light: &PreviewLight,
     lights: &[([f64; 3], [f64; 3])],
-) -> [f64; 3] {
+    shadows: &[Option<ShadowMap>],
+) -> Shaded {
     let m = pm.mesh;
     let t = m.triangles[ti];
     let p = t.map(|i| pm.pc[i as usize]);
-    let wv = [dot(d, cross(p[1], p[2])), dot(d, cross(p[2], p[0])), dot(d, cross(p[0], p[1]))];
-    let ws = wv[0] + wv[1] + wv[2];
-    let b = if ws != 0.0 { wv.map(|v| v / ws) } else { [1.0 / 3.0; 3] };
     let view = normalise([-d[0], -d[1], -d[2]]);
-    let mut n = [0.0; 3];
-    for k in 0..3 {
-        let nv = pm.normals[t[k] as usize];
-        for c in 0..3 {
-            n[c] += b[k] * nv[c];
+    let (b, mut n) = surface_at(pm, ti, d);
+    let pos = [0, 1, 2].map(|c| b[0] * p[0][c] + b[1] * p[1][c] + b[2] * p[2][c]);
+    let geo_n = {
+        let f = normalise(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+        if dot(f, view) < 0.0 {
+            f.map(|v| -v)
+        } else {
+            f
         }
-    }
-    let mut n = normalise(n);
-    let face = cross(sub(p[1], p[0]), sub(p[2], p[0]));
-    // Back face: the geometric normal points away from the viewer.
-    let back = dot(face, view) < 0.0;
-    if back {
-        n = n.map(|v| -v);
-    }
+    };
     let mat = &pm.material;
     let mut albedo = mat.base_colour.map(|v| v as f64);
+    if let Some(vc) = mat.vertex_colours {
+        let c = [0, 1, 2].map(|k| (0..3).map(|j| b[j] * vc[t[j] as usize][k] as f64).sum::<f64>());
+        albedo = [albedo[0] * c[0], albedo[1] * c[1], albedo[2] * c[2]];
+    }
+    let ao = mat.vertex_occlusion.map_or(1.0, |o| (0..3).map(|j| b[j] * o[t[j] as usize] as f64).sum::<f64>());
+    let mut roughness = mat.roughness as f64;
+    let mut alpha_tex = 1.0;
     if m.has_uvs() {
         let ut = m.uv_triangles[ti];
         let q = ut.map(|i| m.uvs[i as usize].map(|v| v as f64));
@@ -317,6 +740,13 @@ fn shade_pixel(
         if let Some(tex) = mat.base_colour_texture {
             let a = sample(tex, uv);
             albedo = [albedo[0] * a[0], albedo[1] * a[1], albedo[2] * a[2]];
+            alpha_tex = texture_alpha(pm, ti, b);
+        }
+        if let Some(rt) = mat.roughness_texture {
+            let ch = if rt.channels() >= 2 { 1 } else { 0 };
+            let x = (uv[0] * rt.width() as f64 - 0.5) as f32;
+            let y = (uv[1] * rt.height() as f64 - 0.5) as f32;
+            roughness *= rt.sample_bilinear(x, y, ch) as f64;
         }
         if let Some(nt) = mat.normal_texture {
             // Face tangent frame from the UV derivatives: ∂P/∂u and ∂P/∂v.
@@ -343,18 +773,23 @@ fn shade_pixel(
     }
     // Diffuse: SH environment (Lambert, already includes 1/π) + directional lights.
     let basis = hifihead_core::sh::lambert_basis(n);
-    let mut rgb = [0.0; 3];
+    let mut diffuse = [0.0; 3];
+    let mut specular = [0.0; 3];
     for c in 0..3 {
         let e: f64 = (0..9).map(|k| light.sh[c * 9 + k] * basis[k]).sum();
-        rgb[c] = albedo[c] * e.max(0.0);
+        diffuse[c] = albedo[c] * e.max(0.0) * ao;
     }
     let nv = dot(n, view).max(1e-4);
-    let alpha = (mat.roughness.clamp(0.03, 1.0) as f64).powi(2);
+    let alpha = roughness.clamp(0.03, 1.0).powi(2);
     let a2 = alpha * alpha;
     let f0 = mat.f0 as f64;
-    for (l, e) in lights {
+    for (li, (l, e)) in lights.iter().enumerate() {
         let nl = dot(n, *l);
         if nl <= 0.0 {
+            continue;
+        }
+        let lit = shadows.get(li).and_then(|s| s.as_ref()).map_or(1.0, |s| s.lit(pos, geo_n, 2));
+        if lit <= 0.0 {
             continue;
         }
         let hv = normalise([l[0] + view[0], l[1] + view[1], l[2] + view[2]]);
@@ -369,10 +804,11 @@ fn shade_pixel(
         let fres = f0 + (1.0 - f0) * (1.0 - vh).powi(5);
         let spec = dist * vis * fres;
         for c in 0..3 {
-            rgb[c] += (albedo[c] * (1.0 - fres) / std::f64::consts::PI + spec) * e[c] * nl;
+            diffuse[c] += albedo[c] * (1.0 - fres) / std::f64::consts::PI * e[c] * nl * lit;
+            specular[c] += spec * e[c] * nl * lit;
         }
     }
-    rgb
+    Shaded { diffuse, specular, alpha: alpha_tex }
 }
 
 /// Places `views` (equal sizes) side by side in rows of `cols`.

@@ -208,6 +208,24 @@ pub fn rasterize<T: Real>(
     cull: Cull,
     near_m: f64,
 ) -> Image<u32> {
+    rasterize_with(camera_positions, triangles, camera, cull, near_m, None)
+}
+
+/// A fragment test: `keep(triangle, barycentrics)` with perspective-correct
+/// barycentrics of the pixel centre on the triangle (in its vertex order); a fragment
+/// it refuses is discarded before the depth test (alpha-tested cards).
+pub type FragmentTest<'a> = &'a (dyn Fn(u32, [f32; 3]) -> bool + Sync);
+
+/// [`rasterize`] with an optional fragment test (`None`: every fragment is kept,
+/// exactly as [`rasterize`]).
+pub fn rasterize_with<T: Real>(
+    camera_positions: &[[T; 3]],
+    triangles: &[[u32; 3]],
+    camera: &Camera,
+    cull: Cull,
+    near_m: f64,
+    keep: Option<FragmentTest<'_>>,
+) -> Image<u32> {
     let (w, h) = (camera.width, camera.height);
     let sv = project_vertices(camera_positions, camera, near_m);
     let bins = bin_triangles(&sv, triangles, w, h, cull);
@@ -224,7 +242,8 @@ pub fn rasterize<T: Real>(
             let mut v = [sv[t[0] as usize], sv[t[1] as usize], sv[t[2] as usize]];
             let mut p = [[v[0].x, v[0].y], [v[1].x, v[1].y], [v[2].x, v[2].y]];
             let mut ar = area2(&p);
-            if ar < 0 {
+            let swapped = ar < 0;
+            if swapped {
                 p.swap(1, 2);
                 v.swap(1, 2);
                 ar = -ar;
@@ -232,9 +251,18 @@ pub fn rasterize<T: Real>(
             let inv_area = 1.0 / ar as f32;
             let iz = [v[0].inv_z * inv_area, v[1].inv_z * inv_area, v[2].inv_z * inv_area];
             raster_triangle(&p, 0, w as i64, y0, y0 + rows as i64, |x, y, e| {
-                let inv_z = e[0] as f32 * iz[0] + e[1] as f32 * iz[1] + e[2] as f32 * iz[2];
+                let c = [e[0] as f32 * iz[0], e[1] as f32 * iz[1], e[2] as f32 * iz[2]];
+                let inv_z = c[0] + c[1] + c[2];
                 let k = (y - y0) as usize * w + x as usize;
                 if inv_z > zbuf[k] {
+                    if let Some(keep) = keep {
+                        let b = [c[0] / inv_z, c[1] / inv_z, c[2] / inv_z];
+                        // Back to the triangle's own vertex order.
+                        let b = if swapped { [b[0], b[2], b[1]] } else { b };
+                        if !keep(id, b) {
+                            return;
+                        }
+                    }
                     zbuf[k] = inv_z;
                     out[k] = id;
                 }

@@ -32,6 +32,7 @@
 //! Every random draw comes from a `ChaCha8Rng` seeded by (seed, frame): frames are
 //! rendered in parallel and the files are byte-identical for the same seed.
 
+pub mod look;
 pub mod orient;
 pub mod preview;
 pub mod sensor;
@@ -44,13 +45,16 @@ use std::time::Instant;
 use hifihead_capture::gt::{FrameTruth, GroundTruthWriter};
 use hifihead_capture::CaptureWriter;
 use hifihead_core::{Camera, DepthMap, Image, Pose};
-use hifihead_render::{render, Albedo, Outputs, RenderOptions, Scene, View};
+use hifihead_render::preview::{
+    preview_buffers, render_preview, DirectionalLight, PreviewLight, PreviewMaterial, PreviewMesh, PreviewOptions,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
 pub use orient::{Axis, MeshFrameOptions, Unit};
+pub use look::{LookOptions, Part};
 pub use subject::{read_subject, Subject, SubjectAlbedo};
 
 /// Errors of the generator, split by cause; lower-crate errors are kept as the source.
@@ -78,15 +82,9 @@ pub enum SynthError {
         #[source]
         source: hifihead_core::CoreError,
     },
-    /// The model's albedo basis does not make an image of its stated size.
-    #[error("synth: the model's albedo: {0}")]
-    ModelAlbedo(#[source] hifihead_core::CoreError),
     /// The renderer refused the scene.
     #[error("synth: {0}")]
     Render(#[from] hifihead_render::RenderError),
-    /// The renderer returned no normal buffer although one was asked for.
-    #[error("synth: render: the renderer returned no normal buffer")]
-    NoNormals,
     /// Writing the capture or its ground truth failed (the error names the file).
     #[error("synth: writing the capture: {0}")]
     Capture(#[from] hifihead_capture::CaptureError),
@@ -127,11 +125,32 @@ pub struct SynthOptions {
     pub lighting: u32,
     /// Also write `preview.png` (contact sheet).
     pub preview: bool,
+    /// Depth resolution (the sensor's own, same field of view as colour; registered
+    /// to colour by the capture reader). `None`: half the colour resolution.
+    pub depth_size: Option<(usize, usize)>,
+    /// Samples per pixel side of the colour render (anti-aliasing).
+    pub supersample: usize,
 }
 
 impl Default for SynthOptions {
     fn default() -> Self {
-        SynthOptions { seed: 0, frames: 250, width: 640, height: 480, lighting: 1, preview: false }
+        SynthOptions {
+            seed: 0,
+            frames: 250,
+            width: 640,
+            height: 480,
+            lighting: 1,
+            preview: false,
+            depth_size: None,
+            supersample: 2,
+        }
+    }
+}
+
+impl SynthOptions {
+    /// The depth resolution: [`SynthOptions::depth_size`] or half the colour's.
+    pub fn depth_dims(&self) -> (usize, usize) {
+        self.depth_size.unwrap_or(((self.width / 2).max(8), (self.height / 2).max(8)))
     }
 }
 
@@ -154,7 +173,9 @@ pub struct SynthReport {
 /// Per-capture random settings (drawn once from the seed).
 #[derive(Clone, Debug)]
 pub(crate) struct CaptureLook {
-    pub sh: [f32; 27],
+    /// The light: an SH environment (ambient with a brighter sky and a weak fill)
+    /// plus a key directional light with soft shadows (camera frame).
+    pub light: PreviewLight,
     pub wb: [f32; 3],
     pub wall_rgb: [f32; 3],
     pub wall_z: f64,
@@ -177,14 +198,25 @@ fn capture_look(seed: u64, lighting: u32) -> CaptureLook {
     let dir = [side * if rng.gen::<bool>() { 1.0 } else { -1.0 }, -rng.gen_range(0.3..0.9), -1.0];
     let warm: f64 = rng.gen_range(-0.08..0.08);
     let tint = [1.0 + warm, 1.0, 1.0 - warm];
-    let d = hifihead_core::sh::directional(dir, key);
-    let mut sh = [0f32; 27];
+    // Environment: 70 % uniform, 30 % from the sky (camera −y), cool-tinted.
+    let sky = hifihead_core::sh::directional([0.0, -1.0, -0.2], 0.3 * ambient * std::f64::consts::PI * 2.0);
+    let mut sh = [0f64; 27];
     for c in 0..3 {
-        sh[c * 9] = (hifihead_core::sh::AMBIENT_L00 * ambient * tint[c]) as f32;
+        let cool = [0.97, 1.0, 1.04][c];
+        sh[c * 9] = hifihead_core::sh::AMBIENT_L00 * 0.7 * ambient * cool;
         for k in 0..9 {
-            sh[c * 9 + k] += (d[k] * tint[c]) as f32;
+            sh[c * 9 + k] += sky[k] * cool;
         }
     }
+    // A weak fill from the other side, diffuse only (in the environment).
+    let fill = hifihead_core::sh::directional([-dir[0] * 1.5, -0.2, -1.0], 0.12 * key);
+    for c in 0..3 {
+        for k in 0..9 {
+            sh[c * 9 + k] += fill[k] * tint[c];
+        }
+    }
+    let key_light = DirectionalLight { direction: dir, irradiance: tint.map(|t| t * key) };
+    let light = PreviewLight { sh, lights: vec![key_light] };
     let n = |rng: &mut ChaCha8Rng| -> f64 {
         let u1: f64 = rng.gen_range(1e-12..1.0);
         let u2: f64 = rng.gen();
@@ -194,7 +226,7 @@ fn capture_look(seed: u64, lighting: u32) -> CaptureLook {
     let g: f32 = rng.gen_range(0.25..0.6);
     let wall_rgb = [g * rng.gen_range(0.85..1.1), g * rng.gen_range(0.85..1.05), g * rng.gen_range(0.8..1.1)];
     CaptureLook {
-        sh,
+        light,
         wb,
         wall_rgb,
         wall_z: rng.gen_range(1.5..2.2),
@@ -261,9 +293,16 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
             opts.width, opts.height
         )));
     }
+    let (dw, dh) = opts.depth_dims();
+    if dw < 8 || dh < 8 || dw > 8192 || dh > 8192 || ((dw * opts.height) as f64 / (dh * opts.width) as f64 - 1.0).abs() > 0.01 {
+        return Err(SynthError::InvalidOptions(format!(
+            "depth resolution {dw}×{dh} must be 8..=8192 per side with the colour's aspect ratio ({}×{})",
+            opts.width, opts.height
+        )));
+    }
     let cam = Camera::default_for_size(opts.width, opts.height);
     let look = capture_look(opts.seed, opts.lighting);
-    let writer = CaptureWriter::create(dir, cam, 0.001, Some(look.jpeg_quality))?;
+    let writer = CaptureWriter::create(dir, cam, DEPTH_UNIT_M, Some(look.jpeg_quality))?;
     let gt = GroundTruthWriter::create(dir)?;
     let model = subject.model.as_deref();
     let ex = |name: &str| model.and_then(|m| m.expression_index(name));
@@ -274,6 +313,13 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
     let n = opts.frames;
     let sheet = preview::sheet_frames(n);
     let torso = torso_mesh();
+    let dcam = cam.resized(dw, dh);
+    let wall = wall_mesh(&cam, &look);
+    let wall_tex = wall_texture(&look);
+    let neck_ring = neck_ring(&subject.mesh);
+    let skin_mean = mean_albedo(subject);
+    let sensor_model = sensor::DepthSensor::default();
+    let ss = opts.supersample.clamp(1, 4);
 
     let results: Vec<Result<(hifihead_capture::folder::FrameEntry, FrameTruth, Option<(Image<u8>, DepthMap)>)>> = (0
         ..n)
@@ -297,36 +343,134 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
                     }
                 }
             }
-            let albedo = match &subject.albedo {
-                SubjectAlbedo::Texture(t) => {
-                    Albedo::Texture { uvs: &subject.mesh.uvs, uv_triangles: &subject.mesh.uv_triangles, texture: t }
+            let mut head = subject.mesh.clone();
+            head.positions.clone_from(&positions);
+            head.compute_normals();
+            // Parts that follow the jaw.
+            let moved: Vec<Option<hifihead_core::TriMesh>> = subject
+                .parts
+                .iter()
+                .map(|p| {
+                    let d = p.jaw_open.as_ref().filter(|_| events.mouth[i] > 0.0)?;
+                    let mut m = p.mesh.clone();
+                    let w = events.mouth[i] as f32;
+                    for (q, o) in m.positions.iter_mut().zip(d) {
+                        for a in 0..3 {
+                            q[a] += w * o[a];
+                        }
+                    }
+                    m.compute_normals();
+                    Some(m)
+                })
+                .collect();
+            // Body (torso + neck) and the wall live in the camera frame: bring them
+            // into the head frame.
+            let head_from_camera = pose.inverse();
+            let to_head = |m: &hifihead_core::TriMesh| {
+                let mut t = m.clone();
+                for p in &mut t.positions {
+                    let q = head_from_camera.transform_point([p[0] as f64, p[1] as f64, p[2] as f64]);
+                    *p = [q[0] as f32, q[1] as f32, q[2] as f32];
                 }
-                SubjectAlbedo::PerVertex(c) => Albedo::PerVertex(c),
+                t.normals.clear();
+                t.compute_normals();
+                t
             };
-            let scene = Scene { positions: &positions, triangles: &subject.mesh.triangles, albedo };
-            let flicker = 1.0 + 0.03 * (i as f32 * 0.37).sin();
-            let sh = look.sh.map(|v| v * flicker);
-            let view = View { camera: cam, camera_from_head: pose, sh };
-            let ropts = RenderOptions {
-                outputs: Outputs { normal: true, ..Default::default() },
-                background: [0.0; 3],
-                cull: hifihead_render::Cull::None,
-                ..Default::default()
-            };
-            let mut frame = render(&scene, &view, &ropts)?;
-            // Shoulders: a clothed ellipsoid below the head that does not turn with it.
             let neck = pose.transform_point(pivot);
             let body_pose = Pose::from_translation([neck[0], neck[1] + 0.25, neck[2] + 0.08]);
-            let body_scene =
-                Scene { positions: &torso.positions, triangles: &torso.triangles, albedo: Albedo::Uniform(look.cloth) };
-            let body_view = View { camera: cam, camera_from_head: body_pose, sh };
-            if !subject.has_body {
-                let body = render(&body_scene, &body_view, &ropts)?;
-                composite(&mut frame, &body);
+            let body = (!subject.has_body).then(|| {
+                let mut t = torso.clone();
+                for p in &mut t.positions {
+                    let q = body_pose.transform_point([p[0] as f64, p[1] as f64, p[2] as f64]);
+                    *p = [q[0] as f32, q[1] as f32, q[2] as f32];
+                }
+                let top = body_pose.transform_point([0.0, -0.10, 0.0]);
+                (to_head(&t), neck_ring.as_ref().map(|r| neck_mesh(r, &head_from_camera, top)))
+            });
+            let wall_h = to_head(&wall);
+            let flicker = 1.0 + 0.03 * (i as f64 * 0.37).sin();
+            let mut light = look.light.clone();
+            light.sh = light.sh.map(|v| v * flicker);
+            for l in &mut light.lights {
+                l.irradiance = l.irradiance.map(|v| v * flicker);
             }
-            let normal = frame.normal.as_ref().ok_or(SynthError::NoNormals)?;
-            let (rgb, depth) =
-                sensor::make_frame(&cam, &frame.rgb, &frame.depth, normal, &look, &events, i, n, &mut rng);
+            let (albedo_tex, vcol) = match &subject.albedo {
+                SubjectAlbedo::Texture(t) => (Some(t), None),
+                SubjectAlbedo::PerVertex(c) => (None, Some(c.as_slice())),
+            };
+            let skin = PreviewMaterial {
+                base_colour: [1.0; 3],
+                base_colour_texture: albedo_tex.filter(|_| head.has_uvs()),
+                vertex_colours: vcol,
+                vertex_occlusion: (subject.occlusion.len() == head.positions.len()).then_some(&subject.occlusion[..]),
+                roughness: if subject.roughness.is_some() { 1.0 } else { 0.5 },
+                roughness_texture: subject.roughness.as_ref(),
+                f0: 0.028,
+                ..Default::default()
+            };
+            let mut meshes = vec![PreviewMesh { mesh: &head, material: skin }];
+            for (p, m) in subject.parts.iter().zip(&moved) {
+                meshes.push(PreviewMesh {
+                    mesh: m.as_ref().unwrap_or(&p.mesh),
+                    material: PreviewMaterial {
+                        base_colour: p.colour,
+                        base_colour_texture: p.texture.as_ref(),
+                        vertex_occlusion: (p.occlusion.len() == p.mesh.positions.len()).then_some(&p.occlusion[..]),
+                        roughness: p.roughness,
+                        f0: p.f0,
+                        alpha: p.alpha,
+                        ..Default::default()
+                    },
+                });
+            }
+            let hair_index = subject.parts.iter().position(|p| p.name == "hair").map(|k| k as u32 + 1);
+            if let Some((torso_h, neck_h)) = &body {
+                meshes.push(PreviewMesh {
+                    mesh: torso_h,
+                    material: PreviewMaterial { base_colour: look.cloth, roughness: 0.85, f0: 0.03, ..Default::default() },
+                });
+                if let Some(nk) = neck_h {
+                    meshes.push(PreviewMesh {
+                        mesh: nk,
+                        material: PreviewMaterial { base_colour: skin_mean, roughness: 0.55, f0: 0.028, ..Default::default() },
+                    });
+                }
+            }
+            let wall_index = meshes.len() as u32;
+            meshes.push(PreviewMesh {
+                mesh: &wall_h,
+                material: PreviewMaterial {
+                    base_colour: [1.0; 3],
+                    base_colour_texture: Some(&wall_tex),
+                    roughness: 0.9,
+                    f0: 0.02,
+                    casts_shadow: false,
+                    ..Default::default()
+                },
+            });
+            let popts = PreviewOptions {
+                supersample: ss,
+                background: [0.0; 3],
+                light,
+                exposure: 1.0,
+                shadows: true,
+                tone_map: false,
+            };
+            let linear = render_preview(&meshes, &cam, &pose, &popts)?;
+            let buf = preview_buffers(&meshes, &dcam, &pose)?;
+            // The subject's pixels (for auto-exposure), through the depth camera.
+            let fg: Vec<bool> = (0..opts.width * opts.height)
+                .map(|k| {
+                    let (x, y) = (k % opts.width, k / opts.width);
+                    let dx = (((x as f64 + 0.5) * dw as f64 / opts.width as f64) as usize).min(dw - 1);
+                    let dy = (((y as f64 + 0.5) * dh as f64 / opts.height as f64) as usize).min(dh - 1);
+                    let m = buf.mesh.get(dx, dy, 0);
+                    m != hifihead_render::NO_TRIANGLE && m != wall_index
+                })
+                .collect();
+            let hair: Vec<bool> = buf.mesh.data().iter().map(|&m| Some(m) == hair_index).collect();
+            let rgb = sensor::colour_frame(&linear, &fg, &look, &events, i, &mut rng);
+            let depth = sensor::depth_frame(&dcam, &buf.depth, &buf.normal, &hair, &sensor_model, &mut rng);
             let entry = writer.write_frame(i, &rgb, &depth, i as f64 / 30.0)?;
             // Landmarks projected from the model's embedding.
             let landmarks = model.filter(|m| m.landmarks.points.len() >= 68).map(|m| {
@@ -388,10 +532,10 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
     gt.write_landmarks3d(lm3d.as_deref())?;
     gt.write_frames(&truths)?;
     let mut notes = subject.notes.clone();
-    notes.push(
-        "depth noise: sigma_z = 0.0012 + 0.0019 (z - 0.4)^2 + 0.0001/sqrt(z) theta^2/(pi/2 - theta)^2 m (Nguyen et al. 2012); 1 mm quantisation"
-            .to_string(),
-    );
+    notes.push(format!(
+        "depth at {dw}x{dh} (colour {}x{}): noise sigma_z = 0.0012 + 0.0019 (z - 0.4)^2 + 0.0001/sqrt(z) theta^2/(pi/2 - theta)^2 m (Nguyen et al. 2012), spatially correlated; lateral edge jitter, flying pixels, projector shadow, grazing-angle and hair holes; 0.1 mm quantisation",
+        opts.width, opts.height
+    ));
     let subject_json = serde_json::json!({
         "kind": subject.kind,
         "vertices": subject.mesh.positions.len(),
@@ -401,6 +545,10 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
         "blendshapes": {"eyeBlink": blink_l.is_some() && blink_r.is_some(), "jawOpen": jaw.is_some()},
         "seed": opts.seed,
         "lighting": opts.lighting,
+        "look": subject.look,
+        "parts": subject.parts.iter().map(|p| p.name.clone()).collect::<Vec<_>>(),
+        "renderer": "hifihead_render::preview (GGX specular, roughness map, SH environment + key and fill lights with soft shadow maps, per-vertex ambient occlusion, alpha-tested hair, blended corneas); not the fitter's SH-Lambert model",
+        "depth": {"width": dw, "height": dh, "unit_m": DEPTH_UNIT_M, "registered_to_colour": "nearest neighbour by the capture reader"},
         "notes": notes,
     });
     gt.write_subject(&subject_json)?;
@@ -457,28 +605,153 @@ fn torso_mesh() -> hifihead_core::TriMesh {
     t
 }
 
-/// Puts the pixels of `other` that are nearer than `frame`'s into `frame`.
-fn composite(frame: &mut hifihead_render::Frame<f32>, other: &hifihead_render::Frame<f32>) {
-    let (w, h) = (frame.width(), frame.height());
+/// Depth quantisation of the written PNGs (0.1 mm, as the TrueDepth sample's).
+pub const DEPTH_UNIT_M: f64 = 0.0001;
+
+/// The background wall (camera frame): a 16 × 12 grid over 1.3 × the field of view at
+/// `wall_z`, tilted by `wall_tilt` (z = wall_z · (1 + t₀ u + t₁ v) at normalised
+/// image coordinates (u, v)), UVs over the grid.
+fn wall_mesh(cam: &Camera, look: &CaptureLook) -> hifihead_core::TriMesh {
+    let (nx, ny) = (16usize, 12usize);
+    let (hu, hv) = (1.3 * (cam.width as f64 / 2.0) / cam.fx, 1.3 * (cam.height as f64 / 2.0) / cam.fy);
+    let mut pos = Vec::new();
+    let mut uvs = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let (s, t) = (i as f64 / nx as f64, j as f64 / ny as f64);
+            let (u, v) = (-hu + 2.0 * hu * s, -hv + 2.0 * hv * t);
+            let z = look.wall_z * (1.0 + look.wall_tilt[0] * u + look.wall_tilt[1] * v);
+            pos.push([(u * z) as f32, (v * z) as f32, z as f32]);
+            uvs.push([s as f32, t as f32]);
+        }
+    }
+    let mut tris = Vec::new();
+    let w = nx as u32 + 1;
+    for j in 0..ny as u32 {
+        for i in 0..nx as u32 {
+            let a = j * w + i;
+            tris.push([a, a + 1, a + w]);
+            tris.push([a + 1, a + w + 1, a + w]);
+        }
+    }
+    let mut m = hifihead_core::TriMesh::new(pos, tris);
+    m.uv_triangles = m.triangles.clone();
+    m.uvs = uvs;
+    m.compute_normals();
+    m
+}
+
+/// The wall's albedo: its colour with a soft wave pattern and thin vertical stripes.
+fn wall_texture(look: &CaptureLook) -> Image<f32> {
+    let (w, h) = (256usize, 192usize);
+    let mut img = Image::new(w, h, 3, 0.0f32);
     for y in 0..h {
         for x in 0..w {
-            let zo = other.depth.get(x, y, 0);
-            if !zo.is_finite() {
-                continue;
-            }
-            let z = frame.depth.get(x, y, 0);
-            if z.is_finite() && z <= zo {
-                continue;
-            }
-            frame.depth.set(x, y, 0, zo);
+            let (u, v) = (x as f64 / w as f64 * 2.6 - 1.3, y as f64 / h as f64 * 2.0 - 1.0);
+            let pattern = 0.85
+                + 0.1 * ((u * 7.0).sin() * (v * 5.0).cos()) as f32
+                + if (u * 3.0 + 10.0).fract() < 0.08 { 0.1 } else { 0.0 };
             for c in 0..3 {
-                frame.rgb.set(x, y, c, other.rgb.get(x, y, c));
-                if let (Some(n), Some(no)) = (frame.normal.as_mut(), other.normal.as_ref()) {
-                    n.set(x, y, c, no.get(x, y, c));
+                img.set(x, y, c, look.wall_rgb[c] * pattern);
+            }
+        }
+    }
+    img
+}
+
+/// The bottom of a head mesh's neck (head frame): the centre and half-widths (x, z)
+/// of the vertices within 1.5 cm of its lowest point, and that height. `None` for a
+/// mesh without a neck (its lowest part is wider than 16 cm).
+fn neck_ring(mesh: &hifihead_core::TriMesh) -> Option<([f64; 3], [f64; 2])> {
+    let (lo, _) = mesh.bounds()?;
+    let ring: Vec<&[f32; 3]> = mesh.positions.iter().filter(|p| p[1] < lo[1] + 0.015).collect();
+    if ring.is_empty() {
+        return None;
+    }
+    let (mut a, mut b) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for p in &ring {
+        for k in 0..3 {
+            a[k] = a[k].min(p[k] as f64);
+            b[k] = b[k].max(p[k] as f64);
+        }
+    }
+    let half = [(b[0] - a[0]) / 2.0, (b[2] - a[2]) / 2.0];
+    (half[0] < 0.08).then_some(([(a[0] + b[0]) / 2.0, lo[1] as f64, (a[2] + b[2]) / 2.0], half))
+}
+
+/// A neck that joins the head's neck to the shoulders: an elliptic tube (0.95 × the
+/// ring's half-widths) from 3 cm up inside the head's neck (head frame, following
+/// the head) down to `shoulder_top` (camera frame), returned in the head frame.
+fn neck_mesh(ring: &([f64; 3], [f64; 2]), head_from_camera: &Pose, shoulder_top: [f64; 3]) -> hifihead_core::TriMesh {
+    let (c, half) = *ring;
+    let top = [c[0], c[1] + 0.03, c[2]];
+    let bottom = head_from_camera.transform_point(shoulder_top);
+    let (seg, rings) = (20usize, 6usize);
+    let mut pos = Vec::new();
+    for j in 0..=rings {
+        let t = j as f64 / rings as f64;
+        // Flaring a little towards the shoulders.
+        let grow = 0.95 * (1.0 + 0.25 * t * t);
+        let centre = [0, 1, 2].map(|k| top[k] + (bottom[k] - top[k]) * t);
+        for i in 0..seg {
+            let a = std::f64::consts::TAU * i as f64 / seg as f64;
+            pos.push([
+                (centre[0] + grow * half[0] * a.cos()) as f32,
+                centre[1] as f32,
+                (centre[2] + grow * half[1] * a.sin()) as f32,
+            ]);
+        }
+    }
+    let mut tris = Vec::new();
+    let m = seg as u32;
+    for j in 0..rings as u32 {
+        for i in 0..m {
+            let (a, b) = (j * m + i, j * m + (i + 1) % m);
+            tris.push([a, b, a + m]);
+            tris.push([b, b + m, a + m]);
+        }
+    }
+    let mut t = hifihead_core::TriMesh::new(pos, tris);
+    t.compute_normals();
+    t
+}
+
+/// The mean skin colour of the lowest 4 cm of a subject's mesh (the neck's colour):
+/// the albedo at the UV centroids (texture) or the vertices (per-vertex) there.
+fn mean_albedo(subject: &Subject) -> [f32; 3] {
+    let mut acc = [0f64; 3];
+    let mut n = 0usize;
+    let m = &subject.mesh;
+    let low = m.bounds().map_or(f32::MAX, |(lo, _)| lo[1] + 0.04);
+    match &subject.albedo {
+        SubjectAlbedo::Texture(t) if m.has_uvs() => {
+            for (tri, ut) in m.triangles.iter().zip(&m.uv_triangles) {
+                if tri.iter().all(|&v| m.positions[v as usize][1] < low) {
+                    let uv = ut.iter().fold([0f32; 2], |a, &i| [a[0] + m.uvs[i as usize][0] / 3.0, a[1] + m.uvs[i as usize][1] / 3.0]);
+                    let (x, y) = (uv[0] * t.width() as f32 - 0.5, uv[1] * t.height() as f32 - 0.5);
+                    for k in 0..3 {
+                        acc[k] += t.sample_bilinear(x, y, k.min(t.channels() - 1)) as f64;
+                    }
+                    n += 1;
+                }
+            }
+        }
+        SubjectAlbedo::Texture(_) => {}
+        SubjectAlbedo::PerVertex(c) => {
+            for (px, p) in c.iter().zip(&m.positions) {
+                if p[1] < low {
+                    for k in 0..3 {
+                        acc[k] += px[k] as f64;
+                    }
+                    n += 1;
                 }
             }
         }
     }
+    if n == 0 {
+        return [0.5, 0.35, 0.3];
+    }
+    acc.map(|v| (v / n as f64) as f32)
 }
 
 /// Pose of a frame for callers that want the trajectory alone.

@@ -1,6 +1,6 @@
 //! The contact sheet of `synth --preview`: for 12 evenly spaced frames, the colour
 //! thumbnail, a flag strip above it (blue: blink, green: mouth open, red: motion
-//! blur; grey otherwise) and the depth colour-mapped below it (0.3 m blue → 0.7 m red,
+//! blur; grey otherwise) and the depth (at its own resolution) colour-mapped below it (0.3 m blue → 0.7 m red,
 //! farther dark grey, holes black); the ground-truth landmarks are yellow dots.
 
 use std::path::Path;
@@ -67,7 +67,9 @@ pub fn contact_sheet(path: &Path, thumbs: &[(usize, (Image<u8>, DepthMap))], tru
             for x in 0..tw {
                 let (sx, sy) = ((x * s).min(w - 1), (y * s).min(h - 1));
                 sheet.pixel_mut(ox + x, oy + strip + y).copy_from_slice(col.pixel(sx, sy));
-                let dc = depth_colour(dep.get(sx, sy, 0));
+                // Depth may be at the sensor's own (lower) resolution.
+                let (dw, dh) = dep.dims();
+                let dc = depth_colour(dep.get((sx * dw / w).min(dw - 1), (sy * dh / h).min(dh - 1), 0));
                 sheet.pixel_mut(ox + x, oy + strip + th + 2 + y).copy_from_slice(&dc);
             }
         }

@@ -14,6 +14,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::{CaptureLook, Events};
 
+
 /// An approximately standard-normal sample from one 64-bit draw (Irwin–Hall, 4 terms).
 #[inline]
 pub fn fast_normal(rng: &mut ChaCha8Rng) -> f32 {
@@ -66,122 +67,233 @@ fn box_blur_dir(img: &Image<f32>, len: f64, angle: f64) -> Image<f32> {
     out
 }
 
-/// Turns a rendered frame into what a phone would record: 8-bit sRGB colour and depth in metres.
-pub(crate) fn make_frame(
-    cam: &Camera,
+/// The colour camera: auto-exposure on the subject (`foreground`, one flag per
+/// pixel), white balance with a slow drift, directional motion blur on flagged
+/// frames, vignetting, read + shot noise, 8-bit sRGB. `rgb` is linear radiance.
+pub(crate) fn colour_frame(
     rgb: &Image<f32>,
-    depth: &Image<f32>,
-    normal: &Image<f32>,
+    foreground: &[bool],
     look: &CaptureLook,
     events: &Events,
     i: usize,
-    _n: usize,
     rng: &mut ChaCha8Rng,
-) -> (Image<u8>, DepthMap) {
+) -> Image<u8> {
     let (w, h) = rgb.dims();
-    // Background wall: colour and depth.
-    let mut col = rgb.clone();
-    let mut z_true = depth.clone();
-    let (mut fg_lum, mut fg_n) = (0f64, 0usize);
-    for y in 0..h {
-        for x in 0..w {
-            let u = (x as f64 - cam.cx) / cam.fx;
-            let v = (y as f64 - cam.cy) / cam.fy;
-            if depth.get(x, y, 0).is_finite() {
-                let p = rgb.pixel(x, y);
-                fg_lum += (0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]) as f64;
-                fg_n += 1;
-                continue;
-            }
-            let zw = look.wall_z * (1.0 + look.wall_tilt[0] * u + look.wall_tilt[1] * v);
-            z_true.set(x, y, 0, zw as f32);
-            let pattern = 0.85
-                + 0.1 * ((u * 7.0).sin() * (v * 5.0).cos()) as f32
-                + if (u * 3.0 + 10.0).fract() < 0.08 { 0.1 } else { 0.0 };
-            for c in 0..3 {
-                col.set(x, y, c, look.wall_rgb[c] * pattern);
-            }
+    // Metering: half on the subject, half on the whole frame (a phone's face-priority
+    // auto-exposure brightens a dark face only part of the way).
+    let (mut fg_lum, mut fg_n, mut all_lum) = (0f64, 0usize, 0f64);
+    for (k, &f) in foreground.iter().enumerate() {
+        let p = rgb.pixel(k % w, k / w);
+        let l = (0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]) as f64;
+        all_lum += l;
+        if f {
+            fg_lum += l;
+            fg_n += 1;
         }
     }
-    // Auto-exposure on the face, white balance with a slow drift, vignetting.
-    let mean = if fg_n > 0 { (fg_lum / fg_n as f64) as f32 } else { look.exposure_target };
-    let gain = (look.exposure_target / mean.max(1e-3)).clamp(0.5, 3.0);
+    let all = (all_lum / foreground.len().max(1) as f64) as f32;
+    let mean = if fg_n > 0 { 0.5 * (fg_lum / fg_n as f64) as f32 + 0.5 * all } else { all };
+    let gain = (look.exposure_target / mean.max(1e-3)).clamp(0.5, 2.5);
     let wb: [f32; 3] = [0, 1, 2].map(|c| look.wb[c] * (1.0 + 0.01 * (i as f32 * 0.05 + c as f32 * 2.0).sin()));
     let (bl, ba) = events.blur[i];
-    if bl > 0.0 {
-        col = box_blur_dir(&col, bl, ba);
-    }
+    let blurred;
+    let col = if bl > 0.0 {
+        blurred = box_blur_dir(rgb, bl, ba);
+        &blurred
+    } else {
+        rgb
+    };
     let table = srgb_table();
     let mut out = Image::new(w, h, 3, 0u8);
-    let r2max = (cam.cx * cam.cx + cam.cy * cam.cy) as f32;
+    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
+    let r2max = cx * cx + cy * cy;
     for y in 0..h {
         for x in 0..w {
-            let dx = x as f32 - cam.cx as f32;
-            let dy = y as f32 - cam.cy as f32;
+            let dx = x as f32 - cx;
+            let dy = y as f32 - cy;
             let vig = 1.0 - 0.25 * (dx * dx + dy * dy) / r2max;
             let p = col.pixel(x, y);
             let o = out.pixel_mut(x, y);
             for c in 0..3 {
                 let v = (p[c] * gain * wb[c] * vig).max(0.0);
+                // Highlights roll off softly above 0.85 (the camera's tone curve).
+                let v = if v < 0.85 { v } else { 0.85 + 0.15 * (1.0 - (-(v - 0.85) / 0.15).exp()) };
                 let sd = (0.0001 + 0.002 * v).sqrt();
                 let v = (v + sd * fast_normal(rng)).clamp(0.0, 1.0);
                 o[c] = table[(v * 4095.0 + 0.5) as usize];
             }
         }
     }
-    // Depth.
-    let mut d = z_true.clone();
-    let get = |x: usize, y: usize| z_true.get(x, y, 0);
+    out
+}
+
+/// Parameters of the depth sensor model (see [`depth_frame`]).
+#[derive(Clone, Copy, Debug)]
+pub struct DepthSensor {
+    /// Projector–camera baseline (metres, along +x): the background beside a
+    /// foreground edge that the projector cannot see is a hole.
+    pub baseline_m: f64,
+    /// Fraction of the projector-shadow pixels that are holes.
+    pub shadow_holes: f64,
+    /// Spacing (pixels) of the grid the axial noise is interpolated from (the dot
+    /// pattern: the noise is spatially correlated, as in the TrueDepth sample).
+    pub noise_cell_px: usize,
+    /// Share of the axial σ that is white (per pixel) rather than correlated.
+    pub white_share: f64,
+    /// σ (pixels) of the lateral jitter of depth edges.
+    pub edge_jitter_px: f64,
+    /// Fraction of edge pixels that mix the two depths (flying pixels).
+    pub flying: f64,
+    /// Noise multiplier and hole fraction on hair.
+    pub hair_noise: f64,
+    pub hair_holes: f64,
+}
+
+impl Default for DepthSensor {
+    fn default() -> Self {
+        DepthSensor {
+            baseline_m: 0.01,
+            shadow_holes: 0.6,
+            noise_cell_px: 4,
+            white_share: 0.25,
+            edge_jitter_px: 0.7,
+            flying: 0.3,
+            hair_noise: 4.0,
+            hair_holes: 0.12,
+        }
+    }
+}
+
+/// The depth sensor: true camera-frame z per pixel of the depth camera (`z_true`, NaN
+/// where nothing), the surface normal (camera frame) and the per-pixel `hair` flag →
+/// measured depth in metres (NaN = invalid). In order: lateral edge jitter (a pixel
+/// within 2 px of a > 15 mm jump reads the depth `edge_jitter_px`-σ pixels away,
+/// `flying` of them a random mix of the two depths); projector shadow (background
+/// pixels within `f·b·(1/z_fg − 1/z_bg)` pixels on the −x side of a foreground edge,
+/// `shadow_holes` of them invalid); grazing-angle holes (θ > 72°, certain beyond 82°);
+/// hair (`hair_holes` invalid, σ × `hair_noise`); 0.2 % speckle dropouts (2×2); axial
+/// noise σ_z(z, θ) of [`depth_sigma_m`], of which `white_share` white and the rest
+/// bilinearly interpolated from a `noise_cell_px` grid; 0.1 mm quantisation.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn depth_frame(
+    cam: &Camera,
+    z_true: &Image<f32>,
+    normal: &Image<f32>,
+    hair: &[bool],
+    sensor: &DepthSensor,
+    rng: &mut ChaCha8Rng,
+) -> DepthMap {
+    let (w, h) = z_true.dims();
+    let get = |x: i64, y: i64| -> f32 {
+        if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+            f32::NAN
+        } else {
+            z_true.get(x as usize, y as usize, 0)
+        }
+    };
+    // Correlated noise grid.
+    let cell = sensor.noise_cell_px.max(1);
+    let (gw, gh) = (w / cell + 2, h / cell + 2);
+    let grid: Vec<f32> = (0..gw * gh).map(|_| fast_normal(rng)).collect();
+    let corr = |x: usize, y: usize| -> f32 {
+        let (fx, fy) = (x as f32 / cell as f32, y as f32 / cell as f32);
+        let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
+        let (tx, ty) = (fx - x0 as f32, fy - y0 as f32);
+        let g = |i: usize, j: usize| grid[j.min(gh - 1) * gw + i.min(gw - 1)];
+        // Bilinear interpolation shrinks the variance; 1/√(mean weight²) restores it.
+        let v = (g(x0, y0) * (1.0 - tx) + g(x0 + 1, y0) * tx) * (1.0 - ty)
+            + (g(x0, y0 + 1) * (1.0 - tx) + g(x0 + 1, y0 + 1) * tx) * ty;
+        let k = ((1.0 - tx).powi(2) + tx * tx) * ((1.0 - ty).powi(2) + ty * ty);
+        v / k.max(1e-3).sqrt()
+    };
+    let mut d = DepthMap::new(w, h, 1, f32::NAN);
+    let mut speckle = vec![false; w * h];
+    for _ in 0..(w * h / 2000) {
+        let (x, y) = (rng.gen_range(0..w), rng.gen_range(0..h));
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            if x + dx < w && y + dy < h {
+                speckle[(y + dy) * w + x + dx] = true;
+            }
+        }
+    }
+    let ws = sensor.white_share.clamp(0.0, 1.0) as f32;
+    let wc = (1.0 - ws * ws).sqrt();
     for y in 0..h {
         for x in 0..w {
-            let z = get(x, y);
-            // Edge: the neighbour with the largest jump.
-            let mut nb = z;
-            for (nx, ny) in [(x.wrapping_sub(1), y), (x + 1, y), (x, y.wrapping_sub(1)), (x, y + 1)] {
-                if nx < w && ny < h {
-                    let zn = get(nx, ny);
-                    if (zn - z).abs() > (nb - z).abs() {
+            let (xi, yi) = (x as i64, y as i64);
+            let z0 = get(xi, yi);
+            let r: f64 = rng.gen();
+            // Edges: the largest jump within 2 px.
+            let mut nb = z0;
+            for dy in -2i64..=2 {
+                for dx in -2i64..=2 {
+                    let zn = get(xi + dx, yi + dy);
+                    if zn.is_finite() && (!nb.is_finite() || (zn - z0).abs() > (nb - z0).abs()) {
                         nb = zn;
                     }
                 }
             }
-            let r: f32 = rng.gen();
-            if (nb - z).abs() > 0.015 {
-                if r < 0.35 {
-                    d.set(x, y, 0, f32::NAN);
-                    continue;
-                } else if r < 0.6 {
+            let edge = z0.is_finite() && nb.is_finite() && (nb - z0).abs() > 0.015;
+            let mut z = z0;
+            if edge {
+                let jx = (sensor.edge_jitter_px as f32 * fast_normal(rng)).round() as i64;
+                let jy = (sensor.edge_jitter_px as f32 * fast_normal(rng)).round() as i64;
+                let zj = get(xi + jx, yi + jy);
+                if zj.is_finite() {
+                    z = zj;
+                }
+                if r < sensor.flying {
                     let u: f32 = rng.gen();
-                    d.set(x, y, 0, z + u * (nb - z));
+                    z = z0 + u * (nb - z0);
+                }
+            }
+            if !z.is_finite() {
+                continue;
+            }
+            // Projector shadow: a nearer surface up to `reach` pixels to the −x side.
+            if r < sensor.shadow_holes {
+                let mut shadowed = false;
+                for k in 1..=12i64 {
+                    let zn = get(xi - k, yi);
+                    if zn.is_finite() && zn < z - 0.02 {
+                        let reach = cam.fx * sensor.baseline_m * (1.0 / zn as f64 - 1.0 / z as f64);
+                        if (k as f64) <= reach {
+                            shadowed = true;
+                            break;
+                        }
+                    }
+                }
+                if shadowed {
                     continue;
                 }
             }
-            // Grazing angle.
-            let theta = if depth.get(x, y, 0).is_finite() {
-                let n = normal.pixel(x, y);
+            let n = normal.pixel(x, y);
+            let theta = if n.iter().any(|v| *v != 0.0) {
                 let rx = (x as f64 - cam.cx) / cam.fx;
                 let ry = (y as f64 - cam.cy) / cam.fy;
                 let l = (rx * rx + ry * ry + 1.0).sqrt();
-                let c = ((n[0] as f64 * rx + n[1] as f64 * ry + n[2] as f64) / l).abs().min(1.0);
-                c.acos()
+                ((n[0] as f64 * rx + n[1] as f64 * ry + n[2] as f64) / l).abs().min(1.0).acos()
             } else {
                 0.2
             };
             let deg = theta.to_degrees();
-            if deg > 72.0 && (r as f64) < ((deg - 72.0) / 10.0) {
-                d.set(x, y, 0, f32::NAN);
+            let r2: f64 = rng.gen();
+            if deg > 72.0 && r2 < (deg - 72.0) / 10.0 {
                 continue;
             }
-            if r > 0.995 || (z > 1.2 && r > 0.9) {
-                d.set(x, y, 0, f32::NAN);
+            let on_hair = hair.get(y * w + x).copied().unwrap_or(false);
+            if (on_hair && r2 < sensor.hair_holes) || speckle[y * w + x] || (z > 1.2 && r2 > 0.9) {
                 continue;
             }
-            let sd = depth_sigma_m(z as f64, theta) as f32;
-            let zn = z + sd * fast_normal(rng);
-            d.set(x, y, 0, (zn * 1000.0).round() / 1000.0);
+            let mut sd = depth_sigma_m(z as f64, theta) as f32;
+            if on_hair {
+                sd *= sensor.hair_noise as f32;
+            }
+            let zn = z + sd * (wc * corr(x, y) + ws * fast_normal(rng));
+            d.set(x, y, 0, (zn * 10_000.0).round() / 10_000.0);
         }
     }
-    (out, d)
+    d
 }
 
 #[cfg(test)]

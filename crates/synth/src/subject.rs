@@ -7,8 +7,17 @@ use hifihead_morph::MorphableModel;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use hifihead_builder::albedo::ProceduralAlbedo;
+
+use crate::look::{LookOptions, Part};
 use crate::orient::MeshFrameOptions;
 use crate::{Result, SynthError};
+
+/// How much wider than the model's own population the source identities' sliders
+/// are drawn ([`hifihead_builder::HeadTemplate::identity_spread`]).
+pub const SOURCE_SPREAD: f64 = 1.6;
+/// Side of the subjects' albedo and roughness maps.
+pub const ALBEDO_SIZE: usize = 512;
 
 /// Surface colour of a subject (linear RGB).
 #[derive(Clone, Debug)]
@@ -39,6 +48,14 @@ pub struct Subject {
     pub pivot: [f64; 3],
     /// Whether the mesh already has shoulders (then no shoulder proxy is drawn).
     pub has_body: bool,
+    /// Eyes, corneas, teeth, tongue, hair (model subjects; see [`crate::look`]).
+    pub parts: Vec<Part>,
+    /// GGX roughness map of the skin in the mesh's UVs (`None`: uniform 0.5).
+    pub roughness: Option<Image<f32>>,
+    /// Ambient occlusion per head vertex (1 = open sky), with the parts in place.
+    pub occlusion: Vec<f32>,
+    /// The seeded appearance options (written to `gt/subject.json`).
+    pub look: LookOptions,
 }
 
 /// Albedo detail the model's basis cannot represent (so that a texture stage is not
@@ -50,6 +67,17 @@ pub fn add_out_of_span_albedo(
     tex: &mut Image<f32>,
     mesh: &TriMesh,
     face_weight: &[f32],
+    rng: &mut ChaCha8Rng,
+) -> String {
+    add_out_of_span_albedo_with(tex, mesh, face_weight, [12, 80, 4], rng)
+}
+
+/// [`add_out_of_span_albedo`] with `[moles, freckles, blotches]` counts.
+pub fn add_out_of_span_albedo_with(
+    tex: &mut Image<f32>,
+    mesh: &TriMesh,
+    face_weight: &[f32],
+    counts: [usize; 3],
     rng: &mut ChaCha8Rng,
 ) -> String {
     let (w, h) = tex.dims();
@@ -81,19 +109,20 @@ pub fn add_out_of_span_albedo(
             }
         }
     };
-    for _ in 0..12 {
+    let [moles, freckles, blotches] = counts;
+    for _ in 0..moles {
         let (c, r, k) = (face[rng.gen_range(0..face.len())], rng.gen_range(1.2..2.5), rng.gen_range(0.35..0.6));
         spot(tex, c, r, [k, k * 0.85, k * 0.8]);
     }
-    for _ in 0..80 {
+    for _ in 0..freckles {
         let (c, r, k) = (face[rng.gen_range(0..face.len())], rng.gen_range(0.7..1.3), rng.gen_range(0.8..0.9));
         spot(tex, c, r, [k, k * 0.92, k * 0.88]);
     }
-    for _ in 0..4 {
+    for _ in 0..blotches {
         let (c, r, a) = (face[rng.gen_range(0..face.len())], rng.gen_range(8.0..20.0), rng.gen_range(0.5..1.0));
         spot(tex, c, r, [1.0 + 0.10 * a, 1.0 - 0.08 * a, 1.0 - 0.06 * a]);
     }
-    "12 moles, 80 freckles, 4 redness blotches in the face region".into()
+    format!("{moles} moles, {freckles} freckles, {blotches} redness blotches in the face region")
 }
 
 fn normal_sample(rng: &mut ChaCha8Rng) -> f64 {
@@ -152,14 +181,18 @@ impl Subject {
     /// A new identity from the default model's own source generator (MakeHuman macro
     /// and face targets, `hifihead_builder::HeadTemplate`), drawn from
     /// population seed `2^32 + seed` — a different population from the one the model
-    /// was built from — subdivided to the model's mesh, plus 8 out-of-span bumps and
-    /// a random albedo as in [`Subject::random_from_model`].
+    /// was built from — with the sliders' spread widened [`SOURCE_SPREAD`] times
+    /// beyond the model's population, subdivided to the model's mesh, plus 8
+    /// out-of-span bumps; the albedo is the same generator's procedural skin
+    /// (`hifihead_builder::albedo::ProceduralAlbedo`, population seed `2^32 + seed`,
+    /// melanin from the Fitzpatrick type) plus detail ([`crate::look`]); the parts
+    /// as in [`Subject::random_from_model`].
     pub fn source_identity(
         model: Arc<MorphableModel>,
         template: &hifihead_builder::HeadTemplate,
         seed: u64,
     ) -> Result<Subject> {
-        let (coarse, _) = template.identity((1u64 << 32) + seed, 0);
+        let (coarse, _) = template.identity_spread((1u64 << 32) + seed, 0, SOURCE_SPREAD);
         let fine = template.subdivide_flat(&coarse);
         if fine.len() != 3 * model.vertex_count() {
             return Err(SynthError::InvalidSubject(format!(
@@ -169,7 +202,9 @@ impl Subject {
             )));
         }
         let shape: Vec<[f32; 3]> = fine.chunks_exact(3).map(|c| [c[0] as f32, c[1] as f32, c[2] as f32]).collect();
-        let mut s = Self::random_from_model(model, seed)?;
+        let generator = ProceduralAlbedo::new(template, &model.mean, &model.regions, ALBEDO_SIZE)
+            .map_err(|e| SynthError::InvalidSubject(format!("the procedural albedo generator: {e}")))?;
+        let mut s = Self::model_subject(model, seed, Some(&generator))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0B0B_5EED);
         let face_w: Vec<f32> = s
             .model
@@ -186,9 +221,14 @@ impl Subject {
         s.notes.retain(|n| !n.starts_with("random identity") && !n.starts_with("out-of-span"));
         s.notes.insert(
             0,
-            format!("source identity {} of the default model's generator (population seed 2^32 + {seed})", 0),
+            format!(
+                "source identity {} of the default model's generator (population seed 2^32 + {seed}), sliders' spread {SOURCE_SPREAD}x the model population's (face sliders sigma 0.2 -> {:.2}; age, muscle, weight ranges {SOURCE_SPREAD}x as wide)",
+                0,
+                0.2 * SOURCE_SPREAD
+            ),
         );
         s.notes.insert(1, format!("out-of-span detail: {}", bumps.join("; ")));
+        s.dress()?;
         Ok(s)
     }
 
@@ -222,6 +262,14 @@ impl Subject {
     }
 
     pub fn random_from_model(model: Arc<MorphableModel>, seed: u64) -> Result<Subject> {
+        let mut s = Self::model_subject(model, seed, None)?;
+        s.dress()?;
+        Ok(s)
+    }
+
+    /// A random identity of `model` with its skin (from `generator` when given, the
+    /// crate's own otherwise) and parts; occlusion not yet computed.
+    fn model_subject(model: Arc<MorphableModel>, seed: u64, generator: Option<&ProceduralAlbedo>) -> Result<Subject> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005E_ED5B_1EC7_u64);
         let k = model.shape_components();
         let coeffs: Vec<f32> = (0..k).map(|_| (0.8 * normal_sample(&mut rng)).clamp(-2.5, 2.5) as f32).collect();
@@ -241,39 +289,86 @@ impl Subject {
         let mesh = model.to_trimesh(&shape);
         let face: Vec<u32> = (0..shape.len() as u32).filter(|&i| face_w[i as usize] > 0.5).collect();
         let face = Some(face);
-        let albedo = match &model.albedo {
-            Some(a) if mesh.has_uvs() => {
-                let ka = a.basis.components();
-                let ac: Vec<f32> = (0..ka).map(|_| (0.8 * normal_sample(&mut rng)).clamp(-2.5, 2.5) as f32).collect();
-                let vals = a.image(&ac);
-                let s = a.size as usize;
-                let lin: Vec<f32> = match a.encoding {
-                    hifihead_morph::ColourEncoding::Linear => vals.iter().map(|v| v.clamp(0.0, 1.0)).collect(),
-                    hifihead_morph::ColourEncoding::Srgb => {
-                        vals.iter().map(|v| hifihead_core::colour::linear_from_srgb(v.clamp(0.0, 1.0))).collect()
-                    }
-                };
-                let mut tex = Image::from_vec(s, s, 3, lin).map_err(SynthError::ModelAlbedo)?;
-                let mut arng = ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_BED0_5EED);
-                let spots = add_out_of_span_albedo(&mut tex, &mesh, &face_w, &mut arng);
-                notes.push(format!(
-                    "albedo: model albedo basis ({s}², {ka} components, synthetic = {}) plus out-of-span detail: {spots}",
-                    a.synthetic
-                ));
-                SubjectAlbedo::Texture(tex)
-            }
-            _ => {
-                notes.push("albedo: the model has no albedo basis; procedural per-vertex skin".into());
-                SubjectAlbedo::PerVertex(procedural_skin(&mesh, &mut rng))
-            }
+        let look = LookOptions::draw(seed);
+        let lm = model.landmarks_3d(&shape, None);
+        let mut arng = ChaCha8Rng::seed_from_u64(seed ^ 0x00A1_BED0_5EED);
+        let (albedo, roughness) = if mesh.has_uvs() {
+            let (mut tex, source) = match generator {
+                Some(g) => {
+                    let m = look.melanin(&mut arng);
+                    (
+                        g.sample((1u64 << 32) + seed, 0, Some(m)),
+                        format!(
+                            "the default model's procedural skin generator, population seed 2^32 + {seed} (outside the albedo basis' population), melanin {m:.2} for Fitzpatrick type {}",
+                            look.fitzpatrick
+                        ),
+                    )
+                }
+                None => {
+                    let tone = crate::look::skin_tone(&mut arng, Some(look.fitzpatrick));
+                    let mut t = Image::new(ALBEDO_SIZE, ALBEDO_SIZE, 3, 0.0f32);
+                    crate::look::paint_skin(&mut t, &mesh, &tone);
+                    (t, format!("the synth crate's own skin tone generator, Fitzpatrick type {}", look.fitzpatrick))
+                }
+            };
+            let spots =
+                add_out_of_span_albedo_with(&mut tex, &mesh, &face_w, [look.moles, look.freckles, 4], &mut arng);
+            let painted = crate::look::paint_face_detail(&mut tex, &mesh, &lm, &look, generator.is_none(), &mut arng);
+            notes.push(format!(
+                "albedo: {source} (never the model's albedo basis) plus out-of-span detail: {spots}; painted: {}",
+                painted.join(", ")
+            ));
+            (SubjectAlbedo::Texture(tex), Some(crate::look::roughness_map(&mesh, &lm, look.beard_shadow, ALBEDO_SIZE)))
+        } else {
+            notes.push("albedo: the model has no UV layout; procedural per-vertex skin".into());
+            let tone = crate::look::skin_tone(&mut arng, Some(look.fitzpatrick));
+            (SubjectAlbedo::PerVertex(mesh.positions.iter().map(|p| crate::look::skin_colour(&tone, *p)).collect()), None)
         };
+        let (parts, part_notes) = crate::look::model_parts(&model, &shape, &look, seed);
+        notes.extend(part_notes);
         for name in ["eyeBlinkLeft", "eyeBlinkRight", "jawOpen"] {
             if model.expression_index(name).is_none() {
                 notes.push(format!("the model has no {name} blendshape: that effect is skipped"));
             }
         }
         let pivot = crate::trajectory::pivot_of(&mesh);
-        Ok(Subject { kind: "model".into(), mesh, albedo, face, model: Some(model), notes, pivot, has_body: false })
+        Ok(Subject {
+            kind: "model".into(),
+            mesh,
+            albedo,
+            face,
+            model: Some(model),
+            notes,
+            pivot,
+            has_body: false,
+            parts,
+            roughness,
+            occlusion: Vec::new(),
+            look,
+        })
+    }
+
+    /// Computes the ambient occlusion of the head and its parts, as placed
+    /// ([`hifihead_render::preview::vertex_occlusion`], 32 directions, 384² maps; the
+    /// teeth and tongue keep their fixed dimming).
+    pub fn dress(&mut self) -> Result<()> {
+        use hifihead_render::preview::{vertex_occlusion, PreviewMaterial, PreviewMesh};
+        let mut meshes = vec![PreviewMesh { mesh: &self.mesh, material: PreviewMaterial::default() }];
+        for p in &self.parts {
+            meshes.push(PreviewMesh {
+                mesh: &p.mesh,
+                material: PreviewMaterial { base_colour_texture: p.texture.as_ref(), alpha: p.alpha, ..Default::default() },
+            });
+        }
+        let ao = vertex_occlusion(&meshes, 32, 384)?;
+        let mut it = ao.into_iter();
+        self.occlusion = it.next().unwrap_or_default();
+        for (p, o) in self.parts.iter_mut().zip(it) {
+            if !(p.name.starts_with("teeth") || p.name == "tongue") {
+                p.occlusion = o;
+            }
+        }
+        Ok(())
     }
 
     /// An external mesh with the default [`MeshFrameOptions`] (everything detected):
@@ -330,17 +425,23 @@ impl Subject {
         );
         notes.push("an external mesh has no landmark embedding or ARKit blendshapes: landmarks are null, blink and mouth-open are skipped".into());
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA1BED0);
+        let look = LookOptions::draw(seed);
         let albedo = match texture {
             Some(t) if mesh.has_uvs() => {
                 notes.push(format!("albedo: the mesh's own texture ({}×{})", t.width(), t.height()));
                 SubjectAlbedo::Texture(t)
             }
             _ => {
-                notes.push("albedo: procedural per-vertex skin (the mesh has no texture)".into());
-                SubjectAlbedo::PerVertex(procedural_skin(&mesh, &mut rng))
+                notes.push(format!(
+                    "albedo: procedural per-vertex skin, Fitzpatrick type {} (the mesh has no texture)",
+                    look.fitzpatrick
+                ));
+                let tone = crate::look::skin_tone(&mut rng, Some(look.fitzpatrick));
+                SubjectAlbedo::PerVertex(mesh.positions.iter().map(|p| crate::look::skin_colour(&tone, *p)).collect())
             }
         };
-        Ok(Subject {
+        notes.push("an external mesh gets no eyes, teeth or hair (they need the model's topology)".into());
+        let mut s = Subject {
             kind: "mesh".into(),
             mesh,
             albedo,
@@ -349,7 +450,13 @@ impl Subject {
             notes,
             pivot: [0.0, 0.0, 0.0],
             has_body,
-        })
+            parts: Vec::new(),
+            roughness: None,
+            occlusion: Vec::new(),
+            look,
+        };
+        s.dress()?;
+        Ok(s)
     }
 }
 
@@ -399,20 +506,11 @@ pub fn read_subject(path: &std::path::Path) -> Result<(TriMesh, Option<Image<f32
     Ok((mesh, tex))
 }
 
-/// A procedural skin tone (linear RGB) with smooth low-frequency variation.
+/// A procedural skin tone (linear RGB per vertex) with smooth low-frequency
+/// variation ([`crate::look::skin_tone`] with a free melanin draw).
 pub fn procedural_skin(mesh: &TriMesh, rng: &mut ChaCha8Rng) -> Vec<[f32; 3]> {
-    // Two-chromophore-ish tone: melanin darkens all channels (blue most), haemoglobin reddens.
-    let mel: f32 = rng.gen_range(0.15..0.8);
-    let hb: f32 = rng.gen_range(0.2..0.6);
-    let base = [0.75 - 0.45 * mel, 0.55 - 0.40 * mel - 0.10 * hb, 0.45 - 0.38 * mel - 0.12 * hb];
-    let f: [f32; 3] = [rng.gen_range(40.0..80.0), rng.gen_range(40.0..80.0), rng.gen_range(40.0..80.0)];
-    mesh.positions
-        .iter()
-        .map(|p| {
-            let v = 1.0 + 0.06 * ((p[0] * f[0]).sin() * (p[1] * f[1]).cos() + 0.5 * (p[2] * f[2]).sin());
-            [(base[0] * v).clamp(0.02, 1.0), (base[1] * v).clamp(0.02, 1.0), (base[2] * v).clamp(0.02, 1.0)]
-        })
-        .collect()
+    let tone = crate::look::skin_tone(rng, None);
+    mesh.positions.iter().map(|p| crate::look::skin_colour(&tone, *p)).collect()
 }
 
 #[cfg(test)]

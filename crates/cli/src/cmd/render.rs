@@ -64,6 +64,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
                     normal_texture: m.normal_texture.as_ref(),
                     roughness: m.roughness,
                     f0: 0.04,
+                    ..Default::default()
                 },
             }
         })

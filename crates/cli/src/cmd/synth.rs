@@ -27,6 +27,13 @@ pub struct Args {
     /// Also write a contact-sheet PNG (`preview.png`).
     #[arg(long)]
     pub preview: bool,
+    /// Depth resolution WIDTHxHEIGHT (the sensor's own, same field of view as the
+    /// colour; same aspect ratio). Default: half the colour resolution.
+    #[arg(long)]
+    pub depth_resolution: Option<String>,
+    /// Colour samples per pixel side (anti-aliasing; 1 is fastest).
+    #[arg(long, default_value_t = 2)]
+    pub supersample: usize,
     /// Replace an existing output folder.
     #[arg(long)]
     pub force: bool,
@@ -98,6 +105,8 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         height,
         lighting: args.lighting,
         preview: args.preview,
+        depth_size: args.depth_resolution.as_deref().map(parse_resolution).transpose()?,
+        supersample: args.supersample,
     };
     // Written to a temporary sibling, renamed when complete (DESIGN §10).
     let out = hifihead_pipeline::output::OutputDir::begin(&args.out, args.force).map_err(CliError::pipeline)?;

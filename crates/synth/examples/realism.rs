@@ -1,0 +1,61 @@
+//! Issue 15, point 6: dlib against the ground truth on the frontal frames of
+//! synthetic captures, the detector's score on them and on real photos, and a contact
+//! sheet of synthetic frontal crops (ground truth yellow, dlib red) beside the real
+//! photos (dlib red).
+//!
+//! `cargo run --release -p hifihead-synth --example realism -- OUT.png CAPTURE... [--real IMAGE...]`
+#![allow(clippy::unwrap_used)]
+
+#[path = "../tests/support/realism.rs"]
+mod realism;
+
+use std::path::PathBuf;
+
+use hifihead_face::detect::FaceDetector;
+use hifihead_face::shape::ShapePredictor;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let out = PathBuf::from(&args[0]);
+    let split = args.iter().position(|a| a == "--real").unwrap_or(args.len());
+    let caps = &args[1..split];
+    let reals = if split < args.len() { &args[split + 1..] } else { &[][..] };
+    let store = hifihead_assets::AssetStore::open(None).unwrap();
+    let det = FaceDetector::open(store.dlib_model(hifihead_assets::DlibModel::FaceDetector).unwrap()).unwrap();
+    let sp = ShapePredictor::open(store.dlib_model(hifihead_assets::DlibModel::Landmarks68).unwrap()).unwrap();
+    let side = 240;
+    let mut views = Vec::new();
+    println!("| capture | frontal frames | no face | mean px | eyes px | score mean | score min |");
+    println!("|---|---|---|---|---|---|---|");
+    for c in caps {
+        let dir = PathBuf::from(c);
+        let e = realism::frontal_errors(&dir, &det, &sp);
+        println!(
+            "| {c} | {} | {} | {:.2} | {:.2} | {:.3} | {:.3} |",
+            e.frames, e.missed, e.mean_px, e.eyes_px, e.score_mean, e.score_min
+        );
+        let gt = hifihead_capture::gt::read_ground_truth(&dir).unwrap();
+        let k = e.found.len();
+        for (frame, f) in [0, k / 2, k.saturating_sub(1)].iter().filter_map(|&j| e.found.get(j)) {
+            let img = realism::colour(&dir, *frame);
+            let truth = gt.frames[*frame].landmarks.clone().unwrap();
+            let pts: Vec<[f64; 2]> = f.points.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+            views.push(realism::crop(&img, f.rect, &[(&truth, [255, 230, 0]), (&pts, [230, 30, 30])], side));
+        }
+    }
+    for r in reals {
+        let img = hifihead_core::io::read_rgb8(r).unwrap();
+        match realism::detect(&det, &sp, &img) {
+            Some(f) => {
+                println!("real {r}: score {:.3}, box {:?}", f.score, f.rect);
+                let pts: Vec<[f64; 2]> = f.points.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+                views.push(realism::crop(&img, f.rect, &[(&pts, [230, 30, 30])], side));
+            }
+            None => println!("real {r}: no face"),
+        }
+    }
+    if !views.is_empty() {
+        hifihead_core::io::write_u8(&out, &realism::tile(&views, 4)).unwrap();
+        println!("wrote {}", out.display());
+    }
+}
