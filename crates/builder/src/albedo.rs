@@ -196,7 +196,14 @@ fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
 
 /// One procedural albedo sample (linear RGB per texel); `melanin` replaces the drawn
 /// melanin (the draw is still made, so the other draws do not move).
-fn albedo_sample(texels: &[Texel], lips: &[f32], lids: &[f32], seed: u64, index: u64, melanin: Option<f32>) -> Vec<f64> {
+fn albedo_sample(
+    texels: &[Texel],
+    lips: &[f32],
+    lids: &[f32],
+    seed: u64,
+    index: u64,
+    melanin: Option<f32>,
+) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xA1BE);
     let m: f32 = rng.gen_range(0.05..2.2);
     let m = melanin.unwrap_or(m);

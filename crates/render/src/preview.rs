@@ -257,8 +257,7 @@ impl<'a> Joined<'a> {
                 }
             }
             let n = m.positions.len();
-            if mat.vertex_colours.is_some_and(|c| c.len() != n) || mat.vertex_occlusion.is_some_and(|c| c.len() != n)
-            {
+            if mat.vertex_colours.is_some_and(|c| c.len() != n) || mat.vertex_occlusion.is_some_and(|c| c.len() != n) {
                 return Err(RenderError::InvalidMesh {
                     mesh: mi,
                     source: hifihead_core::CoreError::Param(format!(
@@ -314,7 +313,8 @@ fn texture_alpha(pm: &Prepared, ti: usize, b: [f64; 3]) -> f64 {
     match pm.material.base_colour_texture {
         Some(tex) if tex.channels() >= 4 && m.has_uvs() => {
             let q = m.uv_triangles[ti].map(|i| m.uvs[i as usize].map(|v| v as f64));
-            let uv = [b[0] * q[0][0] + b[1] * q[1][0] + b[2] * q[2][0], b[0] * q[0][1] + b[1] * q[1][1] + b[2] * q[2][1]];
+            let uv =
+                [b[0] * q[0][0] + b[1] * q[1][0] + b[2] * q[2][0], b[0] * q[0][1] + b[1] * q[1][1] + b[2] * q[2][1]];
             let x = (uv[0] * tex.width() as f64 - 0.5) as f32;
             let y = (uv[1] * tex.height() as f64 - 0.5) as f32;
             tex.sample_bilinear(x, y, 3) as f64
@@ -407,14 +407,13 @@ impl ShadowMap {
         let half = (size as f64 - 1.0) / 2.0;
         let camera = Camera::new(f, f, half, half, size, size);
         let r = pose.rotation_matrix();
-        let lc: Vec<[f64; 3]> = j
-            .pc
-            .iter()
-            .map(|p| {
-                let q = r * nalgebra::Vector3::from(*p);
-                [q[0] + pose.translation[0], q[1] + pose.translation[1], q[2] + pose.translation[2]]
-            })
-            .collect();
+        let lc: Vec<[f64; 3]> =
+            j.pc.iter()
+                .map(|p| {
+                    let q = r * nalgebra::Vector3::from(*p);
+                    [q[0] + pose.translation[0], q[1] + pose.translation[1], q[2] + pose.translation[2]]
+                })
+                .collect();
         let light_view = Joined { prepared: Vec::new(), pc: lc, tris: j.tris.clone(), owner: j.owner.clone() };
         // The alpha test needs the meshes: reuse j's, with the light-frame positions.
         let masked = j.prepared.iter().any(|p| matches!(p.material.alpha, PreviewAlpha::Mask(_)));
@@ -484,11 +483,7 @@ impl ShadowMap {
 /// lifted 1 mm along its normal, is not hidden by a shadow caster (`casts_shadow`,
 /// alpha-tested). Seen from a `size`² shadow map per direction. 1 where no
 /// direction faces the vertex.
-pub fn vertex_occlusion(
-    meshes: &[PreviewMesh],
-    directions: usize,
-    size: usize,
-) -> Result<Vec<Vec<f32>>, RenderError> {
+pub fn vertex_occlusion(meshes: &[PreviewMesh], directions: usize, size: usize) -> Result<Vec<Vec<f32>>, RenderError> {
     let j = Joined::new(meshes, &Pose::IDENTITY, |m| m.casts_shadow && !matches!(m.alpha, PreviewAlpha::Blend(_)))?;
     let k = directions.max(1);
     let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
@@ -501,8 +496,7 @@ pub fn vertex_occlusion(
         })
         .collect();
     let maps: Vec<Option<ShadowMap>> = dirs.iter().map(|d| ShadowMap::new(&j, *d, size.max(16))).collect();
-    Ok(j
-        .prepared
+    Ok(j.prepared
         .iter()
         .map(|pm| {
             pm.pc
@@ -628,9 +622,8 @@ pub fn render_preview(
     let lights: Vec<([f64; 3], [f64; 3])> =
         light.lights.iter().map(|l| (normalise(l.direction), l.irradiance)).collect();
     let shadows: Vec<Option<ShadowMap>> = if opts.shadows {
-        let casters = Joined::new(meshes, camera_from_head, |m| {
-            m.casts_shadow && !matches!(m.alpha, PreviewAlpha::Blend(_))
-        })?;
+        let casters =
+            Joined::new(meshes, camera_from_head, |m| m.casts_shadow && !matches!(m.alpha, PreviewAlpha::Blend(_)))?;
         lights.iter().map(|(l, _)| ShadowMap::new(&casters, *l, 1024)).collect()
     } else {
         Vec::new()
@@ -669,8 +662,8 @@ pub fn render_preview(
             for k in 0..3 {
                 let v = c[k] * opts.exposure as f64;
                 // Soft highlight roll-off above 0.8.
-                out[k] = if !opts.tone_map || v < 0.8 { v } else { 0.8 + 0.2 * (1.0 - (-(v - 0.8) / 0.2).exp()) }
-                    as f32;
+                out[k] =
+                    if !opts.tone_map || v < 0.8 { v } else { 0.8 + 0.2 * (1.0 - (-(v - 0.8) / 0.2).exp()) } as f32;
             }
         }
     });
@@ -905,5 +898,76 @@ mod tests {
         let from_right = [1.0, 0.0, -1.0];
         assert!(shade(right, from_right) > shade(flat, from_right) + 0.02, "+X of the map must tilt along +u");
         assert!(shade(right, above) < shade(up, above));
+    }
+
+    /// A square quad facing the camera (−z towards it: camera at the origin looking +z)
+    /// at depth `z`, half-size `r`, with UVs.
+    fn quad(z: f32, r: f32) -> TriMesh {
+        let mut m = TriMesh::new(vec![[-r, -r, z], [r, -r, z], [r, r, z], [-r, r, z]], vec![[0, 2, 1], [0, 3, 2]]);
+        m.uvs = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        m.uv_triangles = m.triangles.clone();
+        m.compute_normals();
+        m
+    }
+
+    #[test]
+    fn alpha_mask_shows_what_is_behind_in_colour_and_depth() {
+        let cam = Camera::new(50.0, 50.0, 15.5, 15.5, 32, 32);
+        let (front, back) = (quad(1.0, 0.5), quad(2.0, 2.0));
+        // Left half of the front card transparent.
+        let mut tex = Image::new(2, 1, 4, 1.0f32);
+        tex.set(0, 0, 3, 0.0);
+        let card =
+            PreviewMaterial { base_colour_texture: Some(&tex), alpha: PreviewAlpha::Mask(0.5), ..Default::default() };
+        let meshes = [
+            PreviewMesh { mesh: &front, material: card },
+            PreviewMesh { mesh: &back, material: PreviewMaterial::default() },
+        ];
+        let b = preview_buffers(&meshes, &cam, &Pose::IDENTITY).unwrap();
+        assert_eq!(b.mesh.get(8, 16, 0), 1, "the transparent half shows the back quad");
+        assert!((b.depth.get(8, 16, 0) - 2.0).abs() < 1e-4);
+        assert_eq!(b.mesh.get(24, 16, 0), 0);
+        assert!((b.depth.get(24, 16, 0) - 1.0).abs() < 1e-4);
+        // A blended cover changes the colour but not the buffers.
+        let cover = quad(0.5, 1.0);
+        let glass = PreviewMaterial { base_colour: [0.0; 3], alpha: PreviewAlpha::Blend(0.5), ..Default::default() };
+        let with = [meshes[0], meshes[1], PreviewMesh { mesh: &cover, material: glass }];
+        let o = PreviewOptions { supersample: 1, ..Default::default() };
+        let (a, c) = (
+            render_preview(&meshes, &cam, &Pose::IDENTITY, &o).unwrap(),
+            render_preview(&with, &cam, &Pose::IDENTITY, &o).unwrap(),
+        );
+        assert!(c.get(24, 16, 1) < 0.7 * a.get(24, 16, 1), "half-opaque black glass darkens");
+        assert_eq!(preview_buffers(&with, &cam, &Pose::IDENTITY).unwrap().mesh.get(24, 16, 0), 0);
+    }
+
+    #[test]
+    fn shadows_and_occlusion_darken_what_is_hidden() {
+        let cam = Camera::new(50.0, 50.0, 15.5, 15.5, 32, 32);
+        let (occluder, floor) = (quad(1.0, 0.1), quad(1.5, 2.0));
+        let meshes = [
+            PreviewMesh { mesh: &occluder, material: PreviewMaterial::default() },
+            PreviewMesh { mesh: &floor, material: PreviewMaterial::default() },
+        ];
+        // The light from the camera's side, a little to +x.
+        let light = PreviewLight {
+            sh: [0.0; 27],
+            lights: vec![DirectionalLight { direction: [0.25, 0.0, -1.0], irradiance: [3.0; 3] }],
+        };
+        let o = PreviewOptions { supersample: 1, light, ..Default::default() };
+        let lit = render_preview(&meshes, &cam, &Pose::IDENTITY, &o).unwrap();
+        let shadowed = render_preview(&meshes, &cam, &Pose::IDENTITY, &PreviewOptions { shadows: true, ..o }).unwrap();
+        // Rays to the light leave the floor towards +x: the shadow lies at
+        // x ∈ [−0.225, −0.025] m on the floor (1.5 m), pixels 8–14.7; the occluder
+        // hides pixels 10.5–20.5, so pixel 9 is floor in shadow.
+        let (x, y) = (9, 16);
+        assert_eq!(preview_buffers(&meshes, &cam, &Pose::IDENTITY).unwrap().mesh.get(x, y, 0), 1);
+        assert!(shadowed.get(x, y, 0) < 0.5 * lit.get(x, y, 0), "{} vs {}", shadowed.get(x, y, 0), lit.get(x, y, 0));
+        assert!((shadowed.get(2, 2, 0) - lit.get(2, 2, 0)).abs() < 1e-6, "far from the shadow nothing changes");
+        // Occlusion: the floor's vertices are open to the sky except for the
+        // occluder's share, the occluder's are open.
+        let ao = vertex_occlusion(&meshes, 64, 128).unwrap();
+        assert!(ao[0].iter().all(|&v| v > 0.9), "{:?}", ao[0]);
+        assert!(ao[1].iter().all(|&v| v > 0.5 && v <= 1.0), "{:?}", ao[1]);
     }
 }

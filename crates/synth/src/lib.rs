@@ -1,9 +1,15 @@
 //! hifihead-synth: synthetic RGB-D selfie captures with ground truth (DESIGN §8).
 //!
-//! [`synthesize`] renders a [`Subject`] (a random identity of a morphable model with
-//! out-of-span detail, or any mesh) along a head-turn trajectory and writes a
-//! canonical capture folder with its ground truth `gt/` (both written through
-//! `hifihead-capture`: [`hifihead_capture::gt`]).
+//! [`synthesize`] renders a [`Subject`] (a new identity of the default model's source
+//! generator, a random identity of a morphable model, or any mesh — see
+//! [`subject`]; what it looks like beyond the head mesh: [`look`]) along a head-turn
+//! trajectory and writes a canonical capture folder with its ground truth `gt/` (both
+//! written through `hifihead-capture`: [`hifihead_capture::gt`]).
+//!
+//! The generator does not share the fitter's image model (issue 15, "no inverse
+//! crime"): colour is physically based (GGX, shadows, occlusion), the albedo is never
+//! drawn from the model's albedo basis, and the subject has eyes, teeth, hair, a neck
+//! and clothes that the model does not describe.
 //!
 //! ## What a frame goes through
 //! 1. **Pose** ([`trajectory`]): front → left (+40° yaw, nose to the subject's left)
@@ -11,23 +17,31 @@
 //!    plus slow sinusoidal jitter (yaw ±1.5°, pitch ±1°, roll ±3°) and a face
 //!    distance breathing around a per-capture 0.40–0.50 m (always within 0.35–0.6 m).
 //! 2. **Expression**: 3–5 blinks (`eyeBlinkLeft/Right`, 3 frames each) and 2
-//!    mouth openings (`jawOpen` ≤ 0.6, ~8 frames) when the subject has those ARKit
-//!    blendshapes; otherwise skipped and said in `gt/subject.json`.
-//! 3. **Render** (hifihead-render): SH-Lambert shading of the albedo with a
-//!    per-capture light: ambient plus a key light from above-front (strength set by
-//!    `--lighting K`: 0 flat, 1 moderate, 2 strong, ≥ 3 harsh side light) with a
-//!    warm/cool tint, ±3 % flicker; a background wall at 1.5–2.2 m.
-//! 4. **Colour**: auto-exposure, white balance (per capture gains N(1, 0.06) on R
-//!    and B, slowly drifting), directional motion blur on ~4 % of frames (6–12 px,
-//!    flagged), sensor noise (read σ 0.01 + shot √(0.002·v), linear), 8-bit sRGB,
-//!    JPEG quality 85–92.
-//! 5. **Depth** (see [`sensor`]): axial noise σ_z(z, θ) = 0.0012 + 0.0019·(z − 0.4)² +
-//!    0.0001/√z · θ²/(π/2 − θ)² metres (Nguyen, Izadi & Lovell, "Modeling Kinect
-//!    Sensor Noise for Improved 3D Reconstruction and Tracking", 3DIMPVT 2012, eq. 5–6;
-//!    θ the angle between the surface normal and the viewing ray), holes at grazing
-//!    angles (θ > 72°, certain beyond 82°), holes (35 %) and flying pixels (25 %,
-//!    a random mix of the two depths) at depth edges (> 15 mm between
-//!    4-neighbours), 0.5 % speckle dropouts, 1 mm quantisation.
+//!    mouth openings (`jawOpen` ≤ 0.6, ~8 frames; the lower teeth and the tongue follow)
+//!    when the subject has those ARKit blendshapes; otherwise skipped and said in
+//!    `gt/subject.json`.
+//! 3. **Render** (`hifihead_render::preview`, 2×2 supersampled): the head (albedo
+//!    texture or per-vertex colour, roughness map, F0 0.028, ambient occlusion), its
+//!    parts (eyes, corneas blended, teeth, tongue, alpha-tested hair), the shoulders
+//!    (a clothed ellipsoid that does not turn with the head) joined to the head by a
+//!    neck tube, and a textured wall at 1.5–2.2 m; an SH environment (ambient with a
+//!    brighter sky and a weak fill) and a key light from above-front with soft shadows
+//!    (strength set by `--lighting K`: 0 flat, 1 moderate, 2 strong, ≥ 3 harsh side
+//!    light), warm/cool tint, ±3 % flicker.
+//! 4. **Colour** ([`sensor`]): auto-exposure (half on the subject, half on the frame),
+//!    white balance (per capture gains N(1, 0.06) on R and B, slowly drifting),
+//!    directional motion blur on ~4 % of frames (6–12 px, flagged), vignetting, a soft
+//!    highlight shoulder, sensor noise (read σ 0.01 + shot √(0.002·v), linear), 8-bit
+//!    sRGB, JPEG quality 85–92.
+//! 5. **Depth** ([`sensor`]): rendered at the sensor's own resolution
+//!    ([`SynthOptions::depth_size`], default half the colour's; the capture reader
+//!    registers it to colour), then axial noise σ_z(z, θ) = 0.0012 + 0.0019·(z − 0.4)² +
+//!    0.0001/√z · θ²/(π/2 − θ)² metres (Nguyen, Izadi & Lovell, "Modeling Kinect Sensor
+//!    Noise for Improved 3D Reconstruction and Tracking", 3DIMPVT 2012, eq. 5–6; θ the
+//!    angle between the surface normal and the viewing ray), mostly spatially
+//!    correlated; lateral edge jitter and flying pixels at depth edges, projector
+//!    shadow, holes at grazing angles, a noisy holey surface on hair, speckle
+//!    dropouts, 0.1 mm quantisation ([`DEPTH_UNIT_M`]).
 //!
 //! Every random draw comes from a `ChaCha8Rng` seeded by (seed, frame): frames are
 //! rendered in parallel and the files are byte-identical for the same seed.
@@ -53,8 +67,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
-pub use orient::{Axis, MeshFrameOptions, Unit};
 pub use look::{LookOptions, Part};
+pub use orient::{Axis, MeshFrameOptions, Unit};
 pub use subject::{read_subject, Subject, SubjectAlbedo};
 
 /// Errors of the generator, split by cause; lower-crate errors are kept as the source.
@@ -294,7 +308,12 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
         )));
     }
     let (dw, dh) = opts.depth_dims();
-    if dw < 8 || dh < 8 || dw > 8192 || dh > 8192 || ((dw * opts.height) as f64 / (dh * opts.width) as f64 - 1.0).abs() > 0.01 {
+    if dw < 8
+        || dh < 8
+        || dw > 8192
+        || dh > 8192
+        || ((dw * opts.height) as f64 / (dh * opts.width) as f64 - 1.0).abs() > 0.01
+    {
         return Err(SynthError::InvalidOptions(format!(
             "depth resolution {dw}×{dh} must be 8..=8192 per side with the colour's aspect ratio ({}×{})",
             opts.width, opts.height
@@ -427,12 +446,22 @@ pub fn synthesize(subject: &Subject, opts: &SynthOptions, dir: &Path) -> Result<
             if let Some((torso_h, neck_h)) = &body {
                 meshes.push(PreviewMesh {
                     mesh: torso_h,
-                    material: PreviewMaterial { base_colour: look.cloth, roughness: 0.85, f0: 0.03, ..Default::default() },
+                    material: PreviewMaterial {
+                        base_colour: look.cloth,
+                        roughness: 0.85,
+                        f0: 0.03,
+                        ..Default::default()
+                    },
                 });
                 if let Some(nk) = neck_h {
                     meshes.push(PreviewMesh {
                         mesh: nk,
-                        material: PreviewMaterial { base_colour: skin_mean, roughness: 0.55, f0: 0.028, ..Default::default() },
+                        material: PreviewMaterial {
+                            base_colour: skin_mean,
+                            roughness: 0.55,
+                            f0: 0.028,
+                            ..Default::default()
+                        },
                     });
                 }
             }
@@ -727,7 +756,9 @@ fn mean_albedo(subject: &Subject) -> [f32; 3] {
         SubjectAlbedo::Texture(t) if m.has_uvs() => {
             for (tri, ut) in m.triangles.iter().zip(&m.uv_triangles) {
                 if tri.iter().all(|&v| m.positions[v as usize][1] < low) {
-                    let uv = ut.iter().fold([0f32; 2], |a, &i| [a[0] + m.uvs[i as usize][0] / 3.0, a[1] + m.uvs[i as usize][1] / 3.0]);
+                    let uv = ut.iter().fold([0f32; 2], |a, &i| {
+                        [a[0] + m.uvs[i as usize][0] / 3.0, a[1] + m.uvs[i as usize][1] / 3.0]
+                    });
                     let (x, y) = (uv[0] * t.width() as f32 - 0.5, uv[1] * t.height() as f32 - 0.5);
                     for k in 0..3 {
                         acc[k] += t.sample_bilinear(x, y, k.min(t.channels() - 1)) as f64;

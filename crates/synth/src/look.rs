@@ -77,9 +77,16 @@ impl LookOptions {
         let fitzpatrick = rng.gen_range(1..=6u8);
         let light = fitzpatrick <= 3;
         // Light skin: any iris; dark skin: mostly brown.
-        let iris_k = if light { rng.gen_range(0..IRIS.len()) } else { rng.gen_range(0..3usize).min(rng.gen_range(1..3)) };
+        let iris_k =
+            if light { rng.gen_range(0..IRIS.len()) } else { rng.gen_range(0..3usize).min(rng.gen_range(1..3)) };
         let hair = if rng.gen_bool(0.15) { None } else { Some(HairStyle::ALL[rng.gen_range(0..HairStyle::ALL.len())]) };
-        let hair_k = if light { rng.gen_range(0..HAIR.len()) } else if rng.gen_bool(0.1) { 5 } else { rng.gen_range(0..2) };
+        let hair_k = if light {
+            rng.gen_range(0..HAIR.len())
+        } else if rng.gen_bool(0.1) {
+            5
+        } else {
+            rng.gen_range(0..2)
+        };
         let freckles = if rng.gen_bool(if light { 0.5 } else { 0.15 }) { rng.gen_range(60..=300) } else { 0 };
         let moles = rng.gen_range(3..=15);
         let beard_shadow = rng.gen_bool(0.3);
@@ -333,7 +340,12 @@ pub struct Part {
 
 /// The eyes, teeth, tongue and hair of a model subject with head vertices `head`
 /// (the model's topology), from `hifihead_rig`. Returns the parts and notes.
-pub fn model_parts(model: &Arc<MorphableModel>, head: &[[f32; 3]], look: &LookOptions, seed: u64) -> (Vec<Part>, Vec<String>) {
+pub fn model_parts(
+    model: &Arc<MorphableModel>,
+    head: &[[f32; 3]],
+    look: &LookOptions,
+    seed: u64,
+) -> (Vec<Part>, Vec<String>) {
     use hifihead_rig::{eyes, hair, mouth};
     let mut parts = Vec::new();
     let mut notes = Vec::new();

@@ -14,7 +14,6 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::{CaptureLook, Events};
 
-
 /// An approximately standard-normal sample from one 64-bit draw (Irwin–Hall, 4 terms).
 #[inline]
 pub fn fast_normal(rng: &mut ChaCha8Rng) -> f32 {

@@ -1,4 +1,5 @@
-//! Subjects: a head whose geometry (and albedo, when known) is the ground truth.
+//! Subjects: a head whose geometry (and albedo, when known) is the ground truth, with
+//! the parts and skin of [`crate::look`].
 
 use std::sync::Arc;
 
@@ -232,15 +233,6 @@ impl Subject {
         Ok(s)
     }
 
-    /// A random identity of `model`: shape coefficients ~ N(0, 0.8²) σ-units (clipped
-    /// to ±2.5), 8 out-of-span bumps ([`add_out_of_span_detail`]) and a random albedo
-    /// from the model's albedo basis (N(0, 0.8²), mean when it has none: procedural skin)
-    /// with out-of-span moles, freckles and blotches ([`add_out_of_span_albedo`]).
-    ///
-    /// The default model's own source generator (MakeHuman macro/face targets on the
-    /// coarse mesh) is not used here: its identities live on the coarse hm08 head,
-    /// and mapping them needs the build's subdivision operator. The random-coefficient
-    /// identity plus bumps is out of the basis' span through the bumps.
     /// The default "random" subject of `hifihead synth`: the model's own source
     /// generator when it is a MakeHuman-built model and the anny data (`anny_data`,
     /// e.g. `$HIFIHEAD_HOME/anny/data`) is installed; otherwise random coefficients of
@@ -261,6 +253,12 @@ impl Subject {
         Ok(s)
     }
 
+    /// A random identity of `model`: shape coefficients ~ N(0, 0.8²) σ-units (clipped
+    /// to ±2.5), 8 out-of-span bumps ([`add_out_of_span_detail`]); skin from the
+    /// crate's own tone generator ([`crate::look::skin_tone`], never the model's
+    /// albedo basis) with moles, freckles, blotches ([`add_out_of_span_albedo_with`]),
+    /// lash line, brows and beard shadow ([`crate::look::paint_face_detail`]), a
+    /// roughness map, and the parts of [`crate::look::model_parts`].
     pub fn random_from_model(model: Arc<MorphableModel>, seed: u64) -> Result<Subject> {
         let mut s = Self::model_subject(model, seed, None)?;
         s.dress()?;
@@ -322,7 +320,10 @@ impl Subject {
         } else {
             notes.push("albedo: the model has no UV layout; procedural per-vertex skin".into());
             let tone = crate::look::skin_tone(&mut arng, Some(look.fitzpatrick));
-            (SubjectAlbedo::PerVertex(mesh.positions.iter().map(|p| crate::look::skin_colour(&tone, *p)).collect()), None)
+            (
+                SubjectAlbedo::PerVertex(mesh.positions.iter().map(|p| crate::look::skin_colour(&tone, *p)).collect()),
+                None,
+            )
         };
         let (parts, part_notes) = crate::look::model_parts(&model, &shape, &look, seed);
         notes.extend(part_notes);
@@ -357,7 +358,11 @@ impl Subject {
         for p in &self.parts {
             meshes.push(PreviewMesh {
                 mesh: &p.mesh,
-                material: PreviewMaterial { base_colour_texture: p.texture.as_ref(), alpha: p.alpha, ..Default::default() },
+                material: PreviewMaterial {
+                    base_colour_texture: p.texture.as_ref(),
+                    alpha: p.alpha,
+                    ..Default::default()
+                },
             });
         }
         let ao = vertex_occlusion(&meshes, 32, 384)?;

@@ -31,7 +31,8 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn same_seed_same_bytes_and_readable() {
     let model = Arc::new(MorphableModel::toy());
     let tmp = tempfile::tempdir().unwrap();
-    let opts = SynthOptions { seed: 5, frames: 24, width: 96, height: 72, lighting: 2, preview: true };
+    let opts =
+        SynthOptions { seed: 5, frames: 24, width: 96, height: 72, lighting: 2, preview: true, ..Default::default() };
     let s1 = Subject::random_from_model(model.clone(), 5).unwrap();
     let s2 = Subject::random_from_model(model, 5).unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));

@@ -1,0 +1,2 @@
+//! Shared by the synth tests and examples.
+pub mod realism;
