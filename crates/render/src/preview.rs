@@ -292,8 +292,14 @@ impl<'a> Joined<'a> {
         texture_alpha(pm, ti as usize, b.map(|v| v as f64))
     }
 
-    /// The fragment test of the alpha-masked meshes (`None` when there are none).
+    /// The joined triangles' ids seen by `camera`, alpha-tested.
     fn rasterize(&self, camera: &Camera) -> Image<u32> {
+        self.rasterize_at(&self.pc, camera)
+    }
+
+    /// [`Joined::rasterize`] with the vertices at `pc` (another frame, e.g. a light's),
+    /// the alpha test of the masked meshes applied (none when there are none).
+    fn rasterize_at(&self, pc: &[[f64; 3]], camera: &Camera) -> Image<u32> {
         let masked = self.prepared.iter().any(|p| matches!(p.material.alpha, PreviewAlpha::Mask(_)));
         let keep = |id: u32, b: [f32; 3]| {
             let (mi, _) = self.owner[id as usize];
@@ -302,7 +308,7 @@ impl<'a> Joined<'a> {
                 _ => true,
             }
         };
-        rasterize_with(&self.pc, &self.tris, camera, Cull::None, 1e-3, masked.then_some(&keep as FragmentTest))
+        rasterize_with(pc, &self.tris, camera, Cull::None, 1e-3, masked.then_some(&keep as FragmentTest))
     }
 }
 
@@ -414,31 +420,14 @@ impl ShadowMap {
                     [q[0] + pose.translation[0], q[1] + pose.translation[1], q[2] + pose.translation[2]]
                 })
                 .collect();
-        let light_view = Joined { prepared: Vec::new(), pc: lc, tris: j.tris.clone(), owner: j.owner.clone() };
-        // The alpha test needs the meshes: reuse j's, with the light-frame positions.
-        let masked = j.prepared.iter().any(|p| matches!(p.material.alpha, PreviewAlpha::Mask(_)));
-        let keep = |id: u32, b: [f32; 3]| {
-            let (mi, _) = j.owner[id as usize];
-            match j.prepared[mi as usize].material.alpha {
-                PreviewAlpha::Mask(cut) => j.alpha(id, b) >= cut as f64,
-                _ => true,
-            }
-        };
-        let ids = rasterize_with(
-            &light_view.pc,
-            &light_view.tris,
-            &camera,
-            Cull::None,
-            1e-3,
-            masked.then_some(&keep as FragmentTest),
-        );
+        let ids = j.rasterize_at(&lc, &camera);
         let mut depth = Image::new(size, size, 1, f32::NAN);
         depth.data_mut().par_chunks_mut(size).enumerate().for_each(|(yy, row)| {
             for (xx, out) in row.iter_mut().enumerate() {
                 let id = ids.get(xx, yy, 0);
                 if id != NO_TRIANGLE {
                     let d = crate::render::pixel_ray(&camera, xx as f64, yy as f64);
-                    *out = plane_depth(&light_view.pc, light_view.tris[id as usize], d) as f32;
+                    *out = plane_depth(&lc, j.tris[id as usize], d) as f32;
                 }
             }
         });
