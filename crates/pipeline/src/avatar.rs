@@ -90,12 +90,13 @@ pub fn write_preview(nodes: &[Node], path: &Path) -> Result<()> {
     io::write_srgb(path, &sheet).map_err(PipelineError::write("preview"))
 }
 
-/// The opaque nodes (blended ones such as the cornea are left out) rendered at each
+/// The opaque and alpha-tested nodes (hair cards cut out by their texture's alpha;
+/// blended ones such as the cornea are left out) rendered at each
 /// yaw (degrees), framed on the first node, in one row; 2×2 supersampling (3×3 costs
 /// twice as much and is not visibly better at these sizes).
 pub fn preview_sheet(nodes: &[Node], yaws_deg: &[f64], size: usize) -> Result<Image<f32>> {
     use hifihead_render::preview::{
-        contact_sheet, frame_camera, render_preview, PreviewMaterial, PreviewMesh, PreviewOptions,
+        contact_sheet, frame_camera, render_preview, PreviewAlpha, PreviewMaterial, PreviewMesh, PreviewOptions,
     };
     let opaque: Vec<&Node> =
         nodes.iter().filter(|n| n.material.alpha_mode != hifihead_export::AlphaMode::Blend).collect();
@@ -113,6 +114,10 @@ pub fn preview_sheet(nodes: &[Node], yaws_deg: &[f64], size: usize) -> Result<Im
                     base_colour_texture: n.material.base_color_texture.as_ref(),
                     normal_texture: n.material.normal_texture.as_ref(),
                     roughness: n.material.roughness,
+                    alpha: match n.material.alpha_mode {
+                        hifihead_export::AlphaMode::Mask(cutoff) => PreviewAlpha::Mask(cutoff),
+                        _ => PreviewAlpha::Opaque,
+                    },
                     ..Default::default()
                 },
             }
