@@ -9,19 +9,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn installed_home() -> Option<String> {
-    let store = hifihead_assets::AssetStore::open(None).unwrap();
-    if store.dlib_model(hifihead_assets::DlibModel::FaceDetector).is_err()
-        || !hifihead_builder::default_model_path(&store).is_file()
-    {
-        hifihead_assets::skip_or_fail(format_args!(
-            "dlib models or default model not installed in {} (run `hifihead setup`)",
-            store.home().display()
-        ));
-        return None;
-    }
-    Some(store.home().to_str().unwrap().to_string())
-}
+mod common;
+
+use common::installed_home;
 
 fn real_frame() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/iphone-truedepth-frame");

@@ -6,25 +6,10 @@ mod common;
 
 use std::process::{Command, Output};
 
-use common::{code, json};
+use common::{code, installed_home, json};
 
 fn hifihead(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hifihead")).args(args).output().unwrap()
-}
-
-/// The asset home when the dlib models and the default model are installed.
-fn installed_home() -> Option<String> {
-    let store = hifihead_assets::AssetStore::open(None).unwrap();
-    if store.dlib_model(hifihead_assets::DlibModel::FaceDetector).is_err()
-        || !hifihead_builder::default_model_path(&store).is_file()
-    {
-        hifihead_assets::skip_or_fail(format_args!(
-            "dlib models or default model not installed in {} (run `hifihead setup`)",
-            store.home().display()
-        ));
-        return None;
-    }
-    Some(store.home().to_str().unwrap().to_string())
 }
 
 #[test]

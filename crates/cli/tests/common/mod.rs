@@ -16,3 +16,19 @@ pub fn json(o: &Output) -> serde_json::Value {
     assert!(it.next().is_none(), "more than one JSON document on stdout: {text}");
     doc
 }
+
+/// The asset home when the dlib models and the default model are installed; `None`
+/// (after `skip_or_fail`) when they are not.
+pub fn installed_home() -> Option<String> {
+    let store = hifihead_assets::AssetStore::open(None).unwrap();
+    if store.dlib_model(hifihead_assets::DlibModel::FaceDetector).is_err()
+        || !hifihead_builder::default_model_path(&store).is_file()
+    {
+        hifihead_assets::skip_or_fail(format_args!(
+            "dlib models or default model not installed in {} (run `hifihead setup`)",
+            store.home().display()
+        ));
+        return None;
+    }
+    Some(store.home().to_str().unwrap().to_string())
+}
