@@ -42,7 +42,15 @@ fn draw_embedding(
     let mean: Vec<[f32; 3]> = model.mean.to_vec();
     let cam = Camera::new(1300.0 * zoom, 1300.0 * zoom, 319.5, 319.5, 640, 640);
     let pose = face_pose(model, &mean, yaw, 0.0, 0.5);
-    let albedo = model.sample_albedo(&hifihead_morph::SampleOptions { mean: true, ..Default::default() });
+    let albedo = match std::env::var("PROCEDURAL").ok().and_then(|s| s.parse::<u64>().ok()) {
+        Some(k) => {
+            let store = AssetStore::open(None).unwrap();
+            let tpl = hifihead_builder::HeadTemplate::load(&store.anny_data().unwrap()).unwrap();
+            let g = hifihead_builder::albedo::ProceduralAlbedo::new(&tpl, &model.mean, &model.regions, 512).unwrap();
+            Some(g.sample(1 << 33, k, None))
+        }
+        None => model.sample_albedo(&hifihead_morph::SampleOptions { mean: true, ..Default::default() }),
+    };
     let r = render_face(model, &mean, albedo.as_ref(), &cam, pose).unwrap();
     let mut img = to_linear(&r.image);
     for (e, col, line_col, rad) in emb {

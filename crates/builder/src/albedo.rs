@@ -5,9 +5,15 @@
 //! `R_c = base_c · exp(−(m · ε_mel,c + h · ε_hb,c))` with melanin `m` and
 //! haemoglobin `h` drawn per subject (m ~ U(0.05, 2.2), h ~ U(0.1, 0.4)) and
 //! modulated in space: lips (`mpfb_lips.jpg`) and cheeks/nose redden (more `h`),
-//! eyelids (`mpfb_eyelids.jpg`) darken slightly, eyebrows (support of the
-//! `eyebrows` targets) blend towards a drawn hair colour, plus smooth random
-//! blotches (sums of Gaussians over the head surface). The maps live in the
+//! eyelids (`mpfb_eyelids.jpg`) darken slightly, eyebrows blend towards a drawn
+//! hair colour, plus smooth random
+//! blotches (sums of Gaussians over the head surface). The eyebrows are the core of
+//! the support of the generator's `eyebrows` targets: full where a vertex moves with
+//! them by ≥ 90 % of the largest displacement, fading to none at 70 % (see
+//! [`BROW_CORE`]). The targets move the whole brow ridge and the upper lids with a
+//! wide falloff, so their support down to 30 % (the first version) painted a dark
+//! band across the forehead and eyes, below where a person's brows are and where
+//! dlib then put the brow landmarks. The maps live in the
 //! re-packed UV square; the hm08 masks are looked up through each texel's
 //! position in the original atlas.
 
@@ -194,6 +200,11 @@ fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
         .sum()
 }
 
+/// Eyebrow mask from the `eyebrows` targets' support `s` (relative to its largest
+/// value): `clamp((s − BROW_CORE.0) / BROW_CORE.1, 0, 1)`, i.e. none below 0.7, full
+/// from 0.9 — thin arched brows on the brow ridge (looked at on synthetic frames).
+const BROW_CORE: (f64, f64) = (0.7, 0.2);
+
 /// One procedural albedo sample (linear RGB per texel); `melanin` replaces the drawn
 /// melanin (the draw is still made, so the other draws do not move).
 fn albedo_sample(
@@ -259,8 +270,10 @@ impl ProceduralAlbedo {
         let brows_c = tpl.generator.family_support("eyebrows");
         let nc = tpl.coarse_count();
         let bmax = brows_c[..nc].iter().copied().fold(0.0, f64::max).max(1e-12);
-        let brows_coarse: Vec<[f64; 3]> =
-            brows_c[..nc].iter().map(|&v| [((v / bmax - 0.3) / 0.4).clamp(0.0, 1.0), 0.0, 0.0]).collect();
+        let brows_coarse: Vec<[f64; 3]> = brows_c[..nc]
+            .iter()
+            .map(|&v| [((v / bmax - BROW_CORE.0) / BROW_CORE.1).clamp(0.0, 1.0), 0.0, 0.0])
+            .collect();
         let brows: Vec<f32> = tpl.subdivision.op.apply3(&brows_coarse).iter().map(|p| p[0] as f32).collect();
         let vvals: Vec<[f32; 5]> = (0..n).map(|i| [face[i], nose[i], mouth[i], eyes[i], brows[i]]).collect();
         let texels = rasterise(tpl, size, mean, &vvals);

@@ -34,7 +34,7 @@ use crate::{BuildError, BuildOptions, Result};
 /// ([`crate::cache::default_model_key`]) and of the model metadata. Bump it whenever
 /// the builder's output changes; `tests/default_model.rs` holds the sha256 of the
 /// quick build's bytes for this version and fails until both are bumped together.
-pub const BUILDER_VERSION: u32 = 5;
+pub const BUILDER_VERSION: u32 = 6;
 
 /// Threads of the build's own pool: fixed, so that the parallel reductions split
 /// the same way on every machine and the file is byte-identical for a seed
@@ -201,6 +201,27 @@ fn build_default_model_inner(anny_root: &Path, opts: &BuildOptions) -> Result<Mo
     Ok(model)
 }
 
+/// Population seed of the skin albedos the embedding's heads are rendered with: apart
+/// from the albedo basis' population (the build seed) and from the synthetic
+/// subjects' (`hifihead-synth`: 2³² + seed).
+const EMBEDDING_ALBEDO_SEED: u64 = 1 << 33;
+
+/// `count` seeded draws of the procedural skin generator in `model`'s UV layout, at
+/// the size of its albedo basis (512² without one).
+pub fn procedural_albedos(
+    model: &MorphableModel,
+    store: &hifihead_assets::AssetStore,
+    count: usize,
+) -> Result<Vec<hifihead_core::Image<f32>>> {
+    let anny = store
+        .anny_data()
+        .map_err(|source| BuildError::Assets { what: "landmark embedding", source: Box::new(source) })?;
+    let tpl = HeadTemplate::load(&anny)?;
+    let size = model.albedo.as_ref().map_or(512, |a| a.size as usize);
+    let generator = crate::albedo::ProceduralAlbedo::new(&tpl, &model.mean, &model.regions, size)?;
+    Ok((0..count as u64).map(|k| generator.sample(EMBEDDING_ALBEDO_SEED, k, None)).collect())
+}
+
 /// Replaces the hand-picked landmark embedding of a full build by the one found
 /// automatically ([`crate::embedding_auto::detect_embedding`]: rendered heads, the
 /// dlib detector and 68-point predictor, back-projection and a vote), and records its
@@ -218,8 +239,10 @@ pub fn use_detected_landmarks(model: &mut MorphableModel, store: &hifihead_asset
         .map_err(|source| BuildError::Face { what: "opening the face detector", source: Box::new(source) })?;
     let sp = hifihead_face::shape::ShapePredictor::open(file(DlibModel::Landmarks68)?)
         .map_err(|source| BuildError::Face { what: "opening the 68-point predictor", source: Box::new(source) })?;
+    let mut opts = crate::embedding_auto::AutoEmbeddingOptions::default();
+    opts.albedos = procedural_albedos(model, store, opts.identities + 1)?;
     tracing::info!("default model: finding the 68-landmark embedding on rendered heads");
-    let (emb, rep) = crate::embedding_auto::detect_embedding(model, &det, &sp, &Default::default())?;
+    let (emb, rep) = crate::embedding_auto::detect_embedding(model, &det, &sp, &opts)?;
     model.landmarks = emb;
     let mut summary = rep.summary_json();
     if let Some(o) = summary.as_object_mut() {

@@ -11,7 +11,10 @@ use sha2::Digest;
 /// x86-64 with AVX-512 (the SIMD level picks the kernels of faer/gemm, so another
 /// level may round differently). When the builder's output changes, bump
 /// `BUILDER_VERSION` and append a row: never edit an old row.
-const QUICK_BUILD_SHA256: &[(u32, &str)] = &[(5, "8d0e04082e46e6baa715b51382b452c07833c05648965dfc4f6be2c1a9186671")];
+const QUICK_BUILD_SHA256: &[(u32, &str)] = &[
+    (5, "8d0e04082e46e6baa715b51382b452c07833c05648965dfc4f6be2c1a9186671"),
+    (6, "f7084fb024a999ff5a12409c88b16d74184a73115b01e7d4c01f553cbbadaef4"),
+];
 
 fn sha256_hex(bytes: &[u8]) -> String {
     sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()

@@ -23,7 +23,7 @@ fn main() {
     let store = hifihead_assets::AssetStore::open(None).unwrap();
     let det = FaceDetector::open(store.dlib_model(hifihead_assets::DlibModel::FaceDetector).unwrap()).unwrap();
     let sp = ShapePredictor::open(store.dlib_model(hifihead_assets::DlibModel::Landmarks68).unwrap()).unwrap();
-    let side = 240;
+    let side: usize = std::env::var("REALISM_SIDE").ok().and_then(|s| s.parse().ok()).unwrap_or(240);
     let mut views = Vec::new();
     println!("| capture | frontal frames | no face | mean px | eyes px | score mean | score min |");
     println!("|---|---|---|---|---|---|---|");
@@ -35,6 +35,20 @@ fn main() {
             e.frames, e.missed, e.mean_px, e.eyes_px, e.score_mean, e.score_min
         );
         let gt = hifihead_capture::gt::read_ground_truth(&dir).unwrap();
+        if std::env::var_os("REALISM_POINTS").is_some() {
+            // Mean signed offset dlib − truth per point (px), over the frontal frames.
+            let mut off = vec![[0.0f64; 2]; 68];
+            for (frame, f) in &e.found {
+                let truth = gt.frames[*frame].landmarks.as_ref().unwrap();
+                for (o, (p, q)) in off.iter_mut().zip(f.points.iter().zip(truth)) {
+                    o[0] += (p[0] as f64 - q[0]) / e.found.len() as f64;
+                    o[1] += (p[1] as f64 - q[1]) / e.found.len() as f64;
+                }
+            }
+            for (i, o) in off.iter().enumerate() {
+                println!("point {i:2}: dx {:+6.2} dy {:+6.2} |d| {:5.2}", o[0], o[1], o[0].hypot(o[1]));
+            }
+        }
         let k = e.found.len();
         for (frame, f) in [0, k / 2, k.saturating_sub(1)].iter().filter_map(|&j| e.found.get(j)) {
             let img = realism::colour(&dir, *frame);
