@@ -1,9 +1,15 @@
 //! `hifihead landmarks`: faces, 68 landmarks, head pose (and descriptors) per image.
 //!
 //! JSON: `{"images": [{"path", "width", "height", "faces": [{"box": [l,t,r,b], "score",
-//! "landmarks": [[x,y] ×68], "pose": {"yaw_deg","pitch_deg","roll_deg"},
+//! "landmarks": [[x,y] ×68], "pose": {"yaw_deg","pitch_deg","roll_deg","from"},
 //! "descriptor": [128 floats, only with --descriptor]}]}]}`. With `--box` detection is
 //! skipped and `score` is null.
+//!
+//! The head pose is PnP against the installed default model's own 68 landmarks (the
+//! jaw contour slid to the pose's silhouette), as frame selection's first estimate:
+//! `"from": "model"`. Without an installed model (`hifihead setup` not run) it falls
+//! back to the generic 68-point face `MEAN_FACE_68` with a warning, `"from":
+//! "mean_face"`: about 10° worse in yaw and pitch on synthetic frames.
 
 use std::path::PathBuf;
 
@@ -81,6 +87,28 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         None
     };
 
+    // Head pose against the default model's landmarks when it is installed.
+    let model_path = hifihead_builder::default_model_path(&store);
+    let head_model = if model_path.is_file() {
+        Some(
+            hifihead_morph::MorphableModel::load(&model_path)
+                .with_context(|| format!("landmarks: loading the default model {}", model_path.display()))
+                .map_err(CliError::failure)?,
+        )
+    } else {
+        tracing::warn!(
+            "no default model at {} (run `hifihead setup`): head poses come from the generic 68-point face,              about 10° less accurate",
+            model_path.display()
+        );
+        None
+    };
+    let model_pnp = head_model
+        .as_ref()
+        .map(hifihead_capture::select::ModelPnp::new)
+        .transpose()
+        .context("landmarks: the default model's 68 landmarks")
+        .map_err(CliError::failure)?;
+
     let mut out_images = Vec::new();
     let mut text = String::new();
     for (path, img) in args.images.iter().zip(&images) {
@@ -109,12 +137,17 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
                 "score": score,
                 "landmarks": pts,
             });
-            match hifihead_face::pose::estimate_pose_68(&pts64, &camera) {
+            let (pose, from) = match &model_pnp {
+                Some(pnp) => (pnp.estimate(&pts64, &camera), "model"),
+                None => (hifihead_face::pose::estimate_pose_68(&pts64, &camera), "mean_face"),
+            };
+            match pose {
                 Ok(p) => {
                     face["pose"] = json!({
                         "yaw_deg": p.yaw_deg,
                         "pitch_deg": p.pitch_deg,
                         "roll_deg": p.roll_deg,
+                        "from": from,
                     })
                 }
                 Err(e) => tracing::warn!("{}: head pose failed: {e}", path.display()),
