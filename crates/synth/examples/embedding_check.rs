@@ -84,7 +84,7 @@ fn main() {
                 frames.push(Frame { pose: t.camera_from_head, found: f.points });
             }
         }
-        let mesh = gt.mesh.positions.iter().map(|p| p.map(|v| v as f32)).collect();
+        let mesh = gt.mesh.positions.clone();
         let name = dir.file_name().unwrap().to_string_lossy().into_owned();
         caps.push(Cap { name, mesh, cam: cap.intrinsics, frames });
     }
