@@ -56,7 +56,8 @@
 //! ```
 
 pub mod align;
-pub mod bvh;
+/// The exact closest-point BVH (moved to `hifihead-geometry`, shared with registration).
+pub use hifihead_geometry::bvh;
 pub mod heatmap;
 pub mod io;
 pub mod regions;

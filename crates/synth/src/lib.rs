@@ -47,7 +47,8 @@
 //! rendered in parallel and the files are byte-identical for the same seed.
 
 pub mod look;
-pub mod orient;
+/// Units and orientation of external meshes (moved to `hifihead-geometry`, shared with registration).
+pub use hifihead_geometry::orient;
 pub mod preview;
 pub mod sensor;
 pub mod subject;
@@ -69,6 +70,12 @@ use serde::Serialize;
 
 pub use look::{LookOptions, Part};
 pub use orient::{Axis, MeshFrameOptions, Unit};
+
+impl From<orient::OrientError> for SynthError {
+    fn from(e: orient::OrientError) -> Self {
+        SynthError::Orientation(e.0)
+    }
+}
 pub use subject::{read_subject, Subject, SubjectAlbedo};
 
 /// Errors of the generator, split by cause; lower-crate errors are kept as the source.

@@ -23,7 +23,7 @@
 //!
 //! `--up` / `--forward` override: given both, nothing is detected; given one, the
 //! rest is detected with it fixed. A mesh that fails a test is refused with
-//! [`SynthError::Orientation`], whose message says how to pass the flags.
+//! [`OrientError`] (synth's `SynthError::Orientation`), whose message says how to pass the flags.
 //!
 //! ## Unit rule
 //! After orientation, the head width at the height of the nose tip (the old
@@ -37,7 +37,13 @@
 
 use std::str::FromStr;
 
-use crate::{Result, SynthError};
+/// A mesh whose up and forward axes cannot be told (a sphere, a disc, no nose …); the
+/// message says how to pass `--up`/`--forward`.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct OrientError(pub String);
+
+type Result<T> = std::result::Result<T, OrientError>;
 
 /// Plausible head width at the nose (metres) for the unit rule.
 pub const HEAD_WIDTH_RANGE_M: [f64; 2] = [0.10, 0.30];
@@ -153,8 +159,8 @@ pub struct MeshFrameOptions {
 
 const HOW: &str = "pass the mesh's axes, e.g. `--up +y --forward +z` (glTF / ICT), `--up +z --forward -y` (Z-up scan), and `--unit m|dm|cm|mm` if needed";
 
-fn refuse(why: String) -> SynthError {
-    SynthError::Orientation(format!("{why}; {HOW}"))
+fn refuse(why: String) -> OrientError {
+    OrientError(format!("{why}; {HOW}"))
 }
 
 fn bounds(p: &[[f32; 3]]) -> ([f64; 3], [f64; 3]) {
