@@ -57,6 +57,10 @@ pub enum BuildError {
     /// texel covered, fewer than two identities).
     #[error("{0}")]
     Invalid(String),
+    /// A scan that cannot be registered (no face found, too few points, a scan the
+    /// model does not meet): a processing failure, exit 1.
+    #[error("scan registration: {0}")]
+    Register(String),
     /// The model cache folder could not be created, listed or cleaned.
     #[error("{path}: {source}")]
     Io {

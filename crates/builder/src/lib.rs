@@ -43,6 +43,7 @@ pub mod makehuman;
 pub mod meshes;
 pub mod options;
 pub mod population;
+pub mod register;
 pub mod subdivide;
 pub mod template;
 

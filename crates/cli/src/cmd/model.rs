@@ -22,8 +22,45 @@ pub enum ModelCommand {
     ImportHifi3d(ImportHifi3dArgs),
     /// Import the Basel Face Model 2009.
     ImportBfm(ImportBfmArgs),
-    /// Fitting error of held-out faces against the number of bases (paper Fig. 6).
+    /// Fitting error of held-out faces against the number of bases (paper Fig. 6),
+    /// or of raw scans (`--meshes DIR`, registered first) per number of components.
     EvalCapacity(EvalCapacityArgs),
+    /// Register a head scan of any topology to the model's topology (landmarks,
+    /// model fit, non-rigid ICP); the output is in the scan's frame and units.
+    Register(RegisterArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RegisterArgs {
+    /// The scan: OBJ, PLY or GLB.
+    pub scan: PathBuf,
+    /// Output mesh (.obj, .ply or .glb) in the model's topology.
+    #[arg(short, long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// `auto` (rendered views + dlib) or a JSON file of 68 `[x, y, z]` (or null) in the
+    /// scan's frame and units.
+    #[arg(long, default_value = "auto")]
+    pub landmarks: String,
+    /// The scan's unit (m, dm, cm, mm); default: detected.
+    #[arg(long)]
+    pub unit: Option<hifihead_geometry::orient::Unit>,
+    /// The scan's up axis (+x … -z); default: detected.
+    #[arg(long)]
+    pub up: Option<hifihead_geometry::orient::Axis>,
+    /// The scan's forward axis (out of the face); default: detected.
+    #[arg(long)]
+    pub forward: Option<hifihead_geometry::orient::Axis>,
+    /// Also write the report JSON here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Also write a picture: scan | registered | residual heat-map (0–2 mm), two views.
+    #[arg(long)]
+    pub picture: Option<PathBuf>,
+    /// Overwrite existing outputs.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -137,6 +174,7 @@ pub fn run(cmd: &ModelCommand, ctx: &Ctx) -> CmdResult {
         ModelCommand::ImportHifi3d(a) => import_hifi3d(a, ctx),
         ModelCommand::ImportBfm(a) => import_bfm(a, ctx),
         ModelCommand::EvalCapacity(a) => eval_capacity(a, ctx),
+        ModelCommand::Register(a) => register(a, ctx),
     }
 }
 
@@ -294,4 +332,77 @@ fn eval_capacity(a: &EvalCapacityArgs, ctx: &Ctx) -> CmdResult {
     let mut json = serde_json::to_value(&r).context("model eval-capacity: JSON").map_err(CliError::failure)?;
     json["model"] = path.display().to_string().into();
     Ok(Outcome::new(json, r.table()))
+}
+
+/// Exit 2 for an unreadable input (the landmark file, the model), 1 otherwise.
+fn build_error(e: hifihead_builder::BuildError) -> CliError {
+    use hifihead_builder::BuildError as E;
+    match e {
+        E::Mesh { .. } | E::Meshes { .. } | E::Io { .. } | E::Model(_) => CliError::usage(e),
+        _ => CliError::failure(e),
+    }
+}
+
+fn register(a: &RegisterArgs, ctx: &Ctx) -> CmdResult {
+    use hifihead_builder::register::{self as reg, LandmarkSource, RegisterOptions};
+    check_output(&a.out, a.force)?;
+    for p in a.report.iter().chain(&a.picture) {
+        check_output(p, a.force)?;
+    }
+    hifihead_export::MeshFormat::from_path(&a.out).map_err(CliError::usage)?;
+    let scan = hifihead_export::read_mesh(&a.scan)
+        .with_context(|| format!("model register: reading {}", a.scan.display()))
+        .map_err(CliError::usage)?;
+    let (path, model) = load(a.model.as_ref(), ctx)?;
+    let landmarks = if a.landmarks == "auto" {
+        LandmarkSource::Auto
+    } else {
+        LandmarkSource::Points(reg::read_landmarks(Path::new(&a.landmarks)).map_err(build_error)?)
+    };
+    let nets = if matches!(landmarks, LandmarkSource::Auto) {
+        let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+        Some(reg::open_networks(&store).context("model register").map_err(CliError::failure)?)
+    } else {
+        None
+    };
+    let opts = RegisterOptions {
+        frame: hifihead_geometry::orient::MeshFrameOptions { unit: a.unit, up: a.up, forward: a.forward },
+        landmarks,
+        ..Default::default()
+    };
+    let r = reg::register_scan(&model, &scan, nets.as_ref().map(|(d, p)| (d, p)), &opts)
+        .with_context(|| format!("model register: {}", a.scan.display()))
+        .map_err(|e| match e.downcast::<hifihead_builder::BuildError>() {
+            Ok(b) => build_error(b),
+            Err(e) => CliError::failure(e),
+        })?;
+    hifihead_export::write_mesh(&a.out, &r.mesh(&model))
+        .context("model register: writing the mesh")
+        .map_err(CliError::failure)?;
+    let mut json = serde_json::to_value(&r.report).context("model register: JSON").map_err(CliError::failure)?;
+    json["scan"] = a.scan.display().to_string().into();
+    json["out"] = a.out.display().to_string().into();
+    json["model"] = path.display().to_string().into();
+    json["landmarks3d"] = serde_json::to_value(&r.landmarks).unwrap_or_default();
+    if let Some(p) = &a.report {
+        let text = serde_json::to_string_pretty(&json).context("model register: JSON").map_err(CliError::failure)?;
+        std::fs::write(p, text).with_context(|| format!("writing {}", p.display())).map_err(CliError::failure)?;
+    }
+    if let Some(p) = &a.picture {
+        let img = reg::picture(&model, &r, 2.0).context("model register: picture").map_err(CliError::failure)?;
+        hifihead_core::io::write_srgb(p, &img).context("model register: picture").map_err(CliError::failure)?;
+    }
+    let face = r.report.regions.get("face").map(|f| f.mean_mm).unwrap_or(f64::NAN);
+    let text = format!(
+        "registered {} ({} vertices) -> {} ({} vertices): face residual {:.3} mm, landmarks {:.2} mm, {} NICP iterations, {:.1} s",
+        a.scan.display(),
+        r.report.scan_vertices,
+        a.out.display(),
+        r.vertices.len(),
+        face,
+        r.report.landmark_residual_mean_mm,
+        r.report.nicp_iterations,
+        r.report.timings_s.get("total").copied().unwrap_or(0.0)
+    );
+    Ok(Outcome::new(json, text))
 }
