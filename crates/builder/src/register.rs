@@ -49,6 +49,9 @@ use crate::{BuildError, Result};
 /// The landmarks used to place and constrain the model (17–67: brows, nose, eyes,
 /// mouth; the jaw contour is a silhouette).
 pub const INNER_LANDMARKS: std::ops::Range<usize> = 17..68;
+/// Window (pixels each side, ≈ 0.8 mm per pixel at the landmark views' scale) in
+/// which a landmark that lands in a hole takes the front-most surface.
+const LIFT_RADIUS_PX: i64 = 6;
 /// Fewest scan vertices / triangles accepted.
 pub const MIN_SCAN_VERTICES: usize = 500;
 
@@ -126,6 +129,8 @@ pub struct RegisterReport {
     pub landmarks_source: String,
     /// Views where the detector found the face (automatic landmarks).
     pub landmark_views: Vec<serde_json::Value>,
+    /// The scan's 68 landmarks as used (scan frame and units; null where none).
+    pub scan_landmarks: Vec<Option<[f64; 3]>>,
     /// Distance between the registered mesh's landmarks (17–67) and the scan's, mm.
     pub landmark_residual_mean_mm: f64,
     pub landmark_residual_max_mm: f64,
@@ -315,7 +320,24 @@ fn auto_landmarks(
                     if x < 0.0 || y < 0.0 || x >= size as f32 || y >= size as f32 {
                         return None;
                     }
-                    let z = frame.depth.get(x as usize, y as usize, 0) as f64;
+                    // A landmark on a lid or lip edge may fall into the hole of an open
+                    // eye or mouth, where the pixel shows the inside of the head: take
+                    // the front-most surface within a few pixels instead.
+                    let (xi, yi) = (x as i64, y as i64);
+                    let mut zmin = f64::INFINITY;
+                    for dy in -LIFT_RADIUS_PX..=LIFT_RADIUS_PX {
+                        for dx in -LIFT_RADIUS_PX..=LIFT_RADIUS_PX {
+                            let (xx, yy) = (xi + dx, yi + dy);
+                            if xx >= 0 && yy >= 0 && (xx as usize) < size && (yy as usize) < size {
+                                let z = frame.depth.get(xx as usize, yy as usize, 0) as f64;
+                                if z.is_finite() {
+                                    zmin = zmin.min(z);
+                                }
+                            }
+                        }
+                    }
+                    let z0 = frame.depth.get(x as usize, y as usize, 0) as f64;
+                    let z = if z0.is_finite() && z0 < zmin + 0.01 { z0 } else { zmin };
                     if !z.is_finite() {
                         return None;
                     }
@@ -624,6 +646,7 @@ pub fn register_scan(
         frame_notes: notes,
         landmarks_source: source,
         landmark_views: views_info,
+        scan_landmarks: scan_lm.iter().map(|q| q.map(|q| hfs.scan(q))).collect(),
         landmark_residual_mean_mm: lm_res.iter().sum::<f64>() / lm_res.len().max(1) as f64,
         landmark_residual_max_mm: lm_res.iter().fold(0.0f64, |m, &d| m.max(d)),
         model_fit: serde_json::json!({
