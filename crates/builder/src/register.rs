@@ -89,19 +89,20 @@ impl Default for RegisterOptions {
             shape_prior: 0.05,
             nicp: NicpOptions {
                 stages: vec![
-                    st(20.0, 5.0, 3),
-                    st(5.0, 2.0, 3),
-                    st(2.0, 1.0, 3),
-                    st(0.5, 0.5, 3),
-                    st(0.2, 0.2, 3),
-                    st(0.05, 0.05, 3),
-                    st(0.02, 0.02, 3),
+                    st(20.0, 5.0, 2),
+                    st(5.0, 2.0, 2),
+                    st(2.0, 1.0, 2),
+                    st(0.5, 0.5, 2),
+                    st(0.1, 0.2, 2),
+                    st(0.02, 0.05, 3),
                 ],
                 gamma: 1.0,
                 max_distance: 0.01,
                 max_normal_angle_deg: 60.0,
                 reject_boundary: true,
                 tolerance: 2e-5,
+                reverse_weight: 1.0,
+                reverse_below: 0.5,
             },
         }
     }
@@ -596,6 +597,8 @@ pub fn register_scan(
     let (reg, nrep) = nicp(&fitted, tris, &target, &landmarks, &vec![1.0; nv], &opts.nicp)
         .map_err(|e| fail(format!("non-rigid ICP: {e}")))?;
     timings.insert("nicp".to_string(), t3.elapsed().as_secs_f64());
+    timings.insert("nicp_match".to_string(), nrep.match_s);
+    timings.insert("nicp_solve".to_string(), nrep.solve_s);
 
     // Residuals.
     let residual_mm: Vec<f64> = (0..nv)

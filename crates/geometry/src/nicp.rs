@@ -57,6 +57,15 @@ pub struct NicpOptions {
     pub reject_boundary: bool,
     /// Stop a stage when the mean vertex move is below this (caller's units).
     pub tolerance: f64,
+    /// Weight of the reverse correspondences (0 = none): every target vertex pulls
+    /// its closest point on the deformed template (a barycentric row on that
+    /// triangle's three vertices), with the same rejection — and none on the
+    /// template's own boundary, so that shoulders or a neck beyond the template do
+    /// not drag its border. They make the template cover what the forward
+    /// closest points skip (nostrils, lid and lip creases). Used in the stages with
+    /// `stiffness ≤ reverse_below`.
+    pub reverse_weight: f64,
+    pub reverse_below: f64,
 }
 
 impl Default for NicpOptions {
@@ -77,6 +86,8 @@ impl Default for NicpOptions {
             max_normal_angle_deg: 60.0,
             reject_boundary: true,
             tolerance: 0.0,
+            reverse_weight: 0.0,
+            reverse_below: 0.0,
         }
     }
 }
@@ -111,6 +122,9 @@ pub struct NicpReport {
     pub target_flipped: bool,
     /// Per template vertex: whether it had an accepted correspondence at the end.
     pub matched: Vec<bool>,
+    /// Seconds in correspondence search and in the sparse solves.
+    pub match_s: f64,
+    pub solve_s: f64,
 }
 
 /// Per-vertex area-weighted normals (unnormalised sums, then normalised).
@@ -305,6 +319,7 @@ pub fn nicp(
     let mut total = 0;
     let mut matched = vec![false; n];
     let mut current = apply(&x);
+    let (mut match_s, mut solve_s) = (0.0, 0.0);
     for st in &opts.stages {
         let mut rep = StageReport {
             stiffness: st.stiffness,
@@ -314,6 +329,7 @@ pub fn nicp(
             mean_distance: f64::NAN,
         };
         for _ in 0..st.iterations {
+            let tm = std::time::Instant::now();
             let normals = vertex_normals(&current, triangles);
             let found: Vec<Option<([f64; 3], f64, f64)>> = (0..n)
                 .into_par_iter()
@@ -354,8 +370,14 @@ pub fn nicp(
                 dsum += d;
                 rows.push(Row::single(i as u32, [v[i][0], v[i][1], v[i][2], 1.0], data_weight[i], c));
             }
+            if opts.reverse_weight > 0.0 && st.stiffness <= opts.reverse_below {
+                rows.extend(reverse_rows(&current, triangles, &normals, target, &v, centre, scale, max_d, cos_max, sign, opts.reverse_weight));
+            }
             let damping = 1e-6 * st.stiffness.max(1e-3);
+            match_s += tm.elapsed().as_secs_f64();
+            let ts = std::time::Instant::now();
             let next = solver.solve(st.stiffness, &gamma, &rows, damping, &x)?;
+            solve_s += ts.elapsed().as_secs_f64();
             let moved = apply(&next);
             let mean_move = moved.iter().zip(&current).map(|(a, b)| dot(sub(*a, *b), sub(*a, *b)).sqrt()).sum::<f64>()
                 / n as f64
@@ -373,7 +395,78 @@ pub fn nicp(
         stages.push(rep);
     }
     let out = current.iter().map(|p| [p[0] * scale + centre[0], p[1] * scale + centre[1], p[2] * scale + centre[2]]).collect();
-    Ok((out, NicpReport { stages, iterations: total, target_flipped: flip == Some(true), matched }))
+    Ok((out, NicpReport { stages, iterations: total, target_flipped: flip == Some(true), matched, match_s, solve_s }))
+}
+
+/// The reverse rows of [`NicpOptions::reverse_weight`] (normalised frame).
+fn reverse_rows(
+    current: &[[f64; 3]],
+    triangles: &[[u32; 3]],
+    normals: &[[f64; 3]],
+    target: &Target,
+    v: &[[f64; 3]],
+    centre: [f64; 3],
+    scale: f64,
+    max_d: f64,
+    cos_max: f64,
+    sign: f64,
+    weight: f64,
+) -> Vec<Row> {
+    let n = current.len() as u32;
+    let tris: Vec<[u32; 3]> = triangles.iter().copied().filter(|t| t.iter().all(|&i| i < n)).collect();
+    let pf: Vec<[f32; 3]> = current.iter().map(|p| p.map(|x| x as f32)).collect();
+    let bvh = MeshBvh::new(&pf, &tris);
+    let tmpl_boundary = boundary_edges(&tris);
+    (0..target.positions.len())
+        .into_par_iter()
+        .filter_map(|k| {
+            let q = target.positions[k];
+            let qn = sub(q, centre).map(|x| x / scale);
+            let c = bvh.closest(qn)?;
+            if c.distance > max_d {
+                return None;
+            }
+            let t = *tris.get(c.triangle as usize)?;
+            let [a, b, cc] = t.map(|i| current[i as usize]);
+            for (i, j) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                if tmpl_boundary.contains(&(i.min(j), i.max(j)))
+                    && seg_dist2(c.point, current[i as usize], current[j as usize]) < 1e-14
+                {
+                    return None;
+                }
+            }
+            // Barycentrics of the closest point.
+            let (e0, e1, e2) = (sub(b, a), sub(cc, a), sub(c.point, a));
+            let (d00, d01, d11, d20, d21) = (dot(e0, e0), dot(e0, e1), dot(e1, e1), dot(e2, e0), dot(e2, e1));
+            let den = d00 * d11 - d01 * d01;
+            if den.abs() < 1e-30 {
+                return None;
+            }
+            let w1 = (d11 * d20 - d01 * d21) / den;
+            let w2 = (d00 * d21 - d01 * d20) / den;
+            let w = [1.0 - w1 - w2, w1, w2];
+            let nt = t.iter().zip(&w).fold([0.0; 3], |acc, (&i, &wi)| {
+                let m = normals[i as usize];
+                [acc[0] + wi * m[0], acc[1] + wi * m[1], acc[2] + wi * m[2]]
+            });
+            // The target's normal at its vertex: the mean of its triangles' is not kept;
+            // use the closest target triangle to the template point instead.
+            let (_, tn, on_b, _) = target.closest(q)?;
+            if on_b {
+                return None;
+            }
+            let l = dot(nt, nt).sqrt();
+            if l <= 0.0 || sign * dot(tn, nt) / l < cos_max {
+                return None;
+            }
+            let mut coeffs = [[0.0; 4]; 3];
+            for s in 0..3 {
+                let p = v[t[s] as usize];
+                coeffs[s] = [w[s] * p[0], w[s] * p[1], w[s] * p[2], w[s]];
+            }
+            Some(Row { vertices: t, coeffs, weight, target: qn })
+        })
+        .collect()
 }
 
 #[cfg(test)]
