@@ -12,7 +12,7 @@
 //!    `Σ_i Σ_v w_iv (D_i − D_i⁰ − r_iv)² + λ Σ_(i,j)∈edges (D_i − D_j)²`
 //!    with `D = 0` beyond a band of [`RAMP_RINGS`] vertex rings around the face
 //!    region (a membrane pinned there; the band has no data, so the displacement ramps
-//!    down across it instead of stepping at the region's edge), by conjugate gradients. The prior acts on the total displacement, so later rounds
+//!    down across it instead of stepping at the region's edge), by sparse Cholesky in the non-rigid solver shared with scan registration (`hifihead_geometry::solver`). The prior acts on the total displacement, so later rounds
 //!    do not add up smoothing or noise.
 //!
 //! In the model's `eyes` region only residuals within [`EYE_MAX_RESIDUAL_MM`] count:
@@ -353,60 +353,31 @@ fn sample_depth(depth: &hifihead_core::Image<f32>, u: f64, v: f64) -> Option<f64
     valid(zn).then_some(zn as f64)
 }
 
-/// Solves `(diag(a) + λ L) D = b` on the free vertices (D = 0 elsewhere, pinned) by
-/// Jacobi-preconditioned conjugate gradients, from `start`.
+/// Solves `(diag(a) + λ L) D = b` on the free vertices (D = 0 elsewhere, pinned) with
+/// the one non-rigid solver of the project ([`hifihead_geometry::solver`], shared with
+/// scan registration): blocks of one unknown, a data row `a_i (D_i − b_i / a_i)²`
+/// per vertex with data, the membrane on the edges, sparse Cholesky. A free part
+/// with neither data nor a pinned neighbour keeps `start` (a 10⁻⁹ damping toward it).
 fn solve_membrane(a: &[f64], b: &[f64], free: &[bool], adj: &[Vec<u32>], lambda: f64, start: &[f64]) -> Vec<f64> {
+    use hifihead_geometry::solver::{Row, StiffSolver};
     let n = a.len();
-    let apply = |x: &[f64], out: &mut [f64]| {
-        for i in 0..n {
-            if !free[i] {
-                out[i] = 0.0;
-                continue;
-            }
-            let mut s = a[i] * x[i];
-            for &j in &adj[i] {
-                let xj = if free[j as usize] { x[j as usize] } else { 0.0 };
-                s += lambda * (x[i] - xj);
-            }
-            out[i] = s;
-        }
-    };
-    let diag: Vec<f64> = (0..n).map(|i| if free[i] { a[i] + lambda * adj[i].len() as f64 } else { 1.0 }).collect();
-    let mut x: Vec<f64> = (0..n).map(|i| if free[i] { start[i] } else { 0.0 }).collect();
-    let mut ax = vec![0.0; n];
-    apply(&x, &mut ax);
-    let mut r: Vec<f64> = (0..n).map(|i| if free[i] { b[i] - ax[i] } else { 0.0 }).collect();
-    let mut z: Vec<f64> = (0..n).map(|i| r[i] / diag[i]).collect();
-    let mut p = z.clone();
-    let mut rz: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
-    let b_norm = b.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-30);
-    let mut ap = vec![0.0; n];
-    for _ in 0..1000 {
-        let r_norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if r_norm < 1e-9 * b_norm {
-            break;
-        }
-        apply(&p, &mut ap);
-        let pap: f64 = p.iter().zip(&ap).map(|(a, b)| a * b).sum();
-        if pap <= 0.0 || !pap.is_finite() {
-            break;
-        }
-        let alpha = rz / pap;
-        for i in 0..n {
-            x[i] += alpha * p[i];
-            r[i] -= alpha * ap[i];
-        }
-        for i in 0..n {
-            z[i] = r[i] / diag[i];
-        }
-        let rz_new: f64 = r.iter().zip(&z).map(|(a, b)| a * b).sum();
-        let beta = rz_new / rz;
-        rz = rz_new;
-        for i in 0..n {
-            p[i] = z[i] + beta * p[i];
+    let edges: Vec<(u32, u32)> = (0..n)
+        .flat_map(|i| adj[i].iter().filter(move |&&j| (j as usize) > i).map(move |&j| (i as u32, j)))
+        .collect();
+    let rows: Vec<Row> = (0..n)
+        .filter(|&i| free[i] && a[i] > 0.0)
+        .map(|i| Row::single(i as u32, [1.0, 0.0, 0.0, 0.0], a[i], [b[i] / a[i], 0.0, 0.0]))
+        .collect();
+    let pinned = |_| (0..n).map(|i| if free[i] { start[i] } else { 0.0 }).collect::<Vec<f64>>();
+    let Ok(solver) = StiffSolver::new(free, &edges, 1, 1) else { return pinned(()) };
+    let damping = 1e-9 * lambda.max(1e-12);
+    match solver.solve(lambda, &[1.0; 4], &rows, damping, start) {
+        Ok(x) => x,
+        Err(e) => {
+            tracing::warn!("refinement: membrane solve failed ({e}); displacements kept");
+            pinned(())
         }
     }
-    x
 }
 
 #[cfg(test)]
