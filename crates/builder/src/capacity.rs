@@ -364,3 +364,82 @@ impl CapacityReport {
         s
     }
 }
+
+/// How well a model represents raw scans (`eval-capacity --meshes DIR`): each scan
+/// registered to the model ([`crate::register`]), rigidly aligned to the mean, and
+/// its face-region offset from the mean projected on the first `d` components
+/// (least squares); the error is the RMS of what is left, per scan and per `d`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanCapacityReport {
+    pub dims: Vec<usize>,
+    pub scans: Vec<ScanCapacity>,
+    /// Mean over the scans per `d` (mm).
+    pub mean_mm: Vec<Option<f64>>,
+    pub face_vertices: usize,
+    pub components: usize,
+}
+
+/// One scan of a [`ScanCapacityReport`].
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanCapacity {
+    pub name: String,
+    /// RMS error (mm) of the face region per number of components.
+    pub error_mm: Vec<Option<f64>>,
+    /// The registration's own face residual (mm, registered vertex → scan).
+    pub registration_face_mm: f64,
+}
+
+/// Runs the scan experiment on registered meshes (`(name, head-frame vertices in
+/// metres, registration face residual mm)`).
+pub fn eval_scans(model: &MorphableModel, registered: &[(String, Vec<[f32; 3]>, f64)]) -> Result<ScanCapacityReport> {
+    let nv = model.mean.len();
+    let face: Vec<usize> = match model.regions.get(region::FACE) {
+        Some(m) if m.weights.len() == nv => (0..nv).filter(|&i| m.weights[i] > 0.5).collect(),
+        _ => (0..nv).collect(),
+    };
+    let rows: Vec<usize> = face.iter().flat_map(|&i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
+    let reference: Vec<[f64; 3]> = model.mean.iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+    let dims: Vec<usize> = DIMS.iter().copied().filter(|&d| d <= model.shape.components()).collect();
+    let mut scans = Vec::new();
+    for (name, v, reg_mm) in registered {
+        if v.len() != nv {
+            return Err(BuildError::Invalid(format!("{name}: {} vertices, the model has {nv}", v.len())));
+        }
+        let mut x: Vec<[f64; 3]> = v.iter().map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect();
+        crate::population::align_rigid(&mut x, &reference, nv);
+        let res: Vec<f64> = rows.iter().map(|&r| x[r / 3][r % 3] - reference[r / 3][r % 3]).collect();
+        let error_mm = curve(&model.shape, &rows, &[res], face.len(), &dims);
+        scans.push(ScanCapacity { name: name.clone(), error_mm, registration_face_mm: *reg_mm });
+    }
+    let mean_mm = (0..dims.len())
+        .map(|k| {
+            let v: Vec<f64> = scans.iter().filter_map(|s| s.error_mm[k]).collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        })
+        .collect();
+    Ok(ScanCapacityReport { dims, scans, mean_mm, face_vertices: face.len(), components: model.shape.components() })
+}
+
+impl ScanCapacityReport {
+    /// A plain-text table: one row per scan, one column per number of components.
+    pub fn table(&self) -> String {
+        let mut s = format!("{:<24}", "scan \\ components");
+        for d in &self.dims {
+            s += &format!("{d:>8}");
+        }
+        s += "   reg. face mm\n";
+        let cell = |v: &Option<f64>| v.map_or(format!("{:>8}", "-"), |x| format!("{x:>8.3}"));
+        for sc in &self.scans {
+            s += &format!("{:<24}", sc.name);
+            for v in &sc.error_mm {
+                s += &cell(v);
+            }
+            s += &format!("   {:.3}\n", sc.registration_face_mm);
+        }
+        s += &format!("{:<24}", "mean");
+        for v in &self.mean_mm {
+            s += &cell(v);
+        }
+        s + "\n"
+    }
+}

@@ -761,3 +761,60 @@ pub fn heat_colour(v: f64, max: f64) -> [f32; 3] {
     let t = (v / max).clamp(0.0, 1.0) as f32;
     [t.min(0.5) * 2.0, 1.0 - (2.0 * t - 1.0).abs(), (1.0 - t * 2.0).max(0.0)]
 }
+
+/// The scans (OBJ/PLY/GLB) of a folder, sorted.
+pub fn scan_files(dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>> {
+    let mut files: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| BuildError::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            matches!(
+                p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(),
+                Some("obj" | "ply" | "glb" | "gltf")
+            )
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+/// Registers every scan of `dir` to `model`; with `out_dir`, writes each registered
+/// mesh there (head frame, metres, the model's topology: what `model build --meshes`
+/// reads) under the scan's file stem. Returns `(name, registration)` per scan.
+pub fn register_folder(
+    model: &MorphableModel,
+    dir: &std::path::Path,
+    nets: Option<(&FaceDetector, &ShapePredictor)>,
+    opts: &RegisterOptions,
+    out_dir: Option<&std::path::Path>,
+) -> Result<Vec<(String, Registered)>> {
+    let files = scan_files(dir)?;
+    if files.is_empty() {
+        return Err(BuildError::Meshes { path: dir.into(), reason: "no OBJ/PLY/GLB scan in the folder".into() });
+    }
+    if let Some(o) = out_dir {
+        std::fs::create_dir_all(o).map_err(|e| BuildError::io(o, e))?;
+    }
+    let mut out = Vec::new();
+    for f in &files {
+        let scan = hifihead_export::read_mesh(f)
+            .map_err(|source| BuildError::Mesh { path: f.clone(), source: Box::new(source) })?;
+        let r = register_scan(model, &scan, nets, opts)
+            .map_err(|e| BuildError::Register(format!("{}: {e}", f.display())))?;
+        let name = f.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string();
+        tracing::info!(
+            "registered {} (face residual {:.3} mm)",
+            f.display(),
+            r.report.regions.get("face").map_or(f64::NAN, |x| x.mean_mm)
+        );
+        if let Some(o) = out_dir {
+            let mut m = model.to_trimesh(&r.head_vertices);
+            m.normals.clear();
+            let p = o.join(format!("{name}.obj"));
+            hifihead_export::write_mesh(&p, &m)
+                .map_err(|source| BuildError::Mesh { path: p.clone(), source: Box::new(source) })?;
+        }
+        out.push((name, r));
+    }
+    Ok(out)
+}

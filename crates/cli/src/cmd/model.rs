@@ -112,6 +112,13 @@ pub struct BuildArgs {
     /// Apply the paper's augmentation.
     #[arg(long)]
     pub augment: bool,
+    /// The meshes are raw scans of any topology: register each to the default model
+    /// (or `--model`) first; the registered meshes are kept in `OUT.registered/`.
+    #[arg(long)]
+    pub register: bool,
+    /// The model whose topology `--register` uses (default: the built-in model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     #[arg(short, long)]
     pub out: PathBuf,
     /// Overwrite an existing output file.
@@ -163,6 +170,10 @@ pub struct EvalCapacityArgs {
     /// Also write the plot here.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Raw scans (any topology) to measure the model on: each is registered, then
+    /// fitted by the first d components, per scan and per d.
+    #[arg(long)]
+    pub meshes: Option<PathBuf>,
 }
 
 pub fn run(cmd: &ModelCommand, ctx: &Ctx) -> CmdResult {
@@ -315,16 +326,58 @@ fn build_default(a: &BuildDefaultArgs, ctx: &Ctx) -> CmdResult {
     Ok(Outcome::new(json, format!("{}\n  {how}: {}", model.info_text().trim_end(), path.display())))
 }
 
-fn build(a: &BuildArgs, _ctx: &Ctx) -> CmdResult {
+fn build(a: &BuildArgs, ctx: &Ctx) -> CmdResult {
     check_output(&a.out, a.force)?;
-    let model =
-        hifihead_builder::build_from_meshes(&a.meshes, a.augment, 0).context("model build").map_err(CliError::usage)?;
+    let dir = if a.register {
+        let (_, model) = load(a.model.as_ref(), ctx)?;
+        let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+        let (det, sp) =
+            hifihead_builder::register::open_networks(&store).context("model build --register").map_err(CliError::failure)?;
+        let reg_dir = PathBuf::from(format!("{}.registered", a.out.display()));
+        check_output(&reg_dir, a.force)?;
+        hifihead_builder::register::register_folder(&model, &a.meshes, Some((&det, &sp)), &Default::default(), Some(&reg_dir))
+            .context("model build --register")
+            .map_err(build_error_any)?;
+        reg_dir
+    } else {
+        a.meshes.clone()
+    };
+    let model = hifihead_builder::build_from_meshes(&dir, a.augment, 0).context("model build").map_err(CliError::usage)?;
     saved(&model, &a.out, "model build")
+}
+
+/// [`build_error`] through an `anyhow` context.
+fn build_error_any(e: anyhow::Error) -> CliError {
+    match e.downcast::<hifihead_builder::BuildError>() {
+        Ok(b) => build_error(b),
+        Err(e) => CliError::failure(e),
+    }
 }
 
 fn eval_capacity(a: &EvalCapacityArgs, ctx: &Ctx) -> CmdResult {
     let (path, model) = load(a.model.as_ref(), ctx)?;
     let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+    if let Some(dir) = &a.meshes {
+        let (det, sp) = hifihead_builder::register::open_networks(&store)
+            .context("model eval-capacity --meshes")
+            .map_err(CliError::failure)?;
+        let regs = hifihead_builder::register::register_folder(&model, dir, Some((&det, &sp)), &Default::default(), None)
+            .context("model eval-capacity --meshes")
+            .map_err(build_error_any)?;
+        let input: Vec<(String, Vec<[f32; 3]>, f64)> = regs
+            .into_iter()
+            .map(|(n, r)| {
+                let f = r.report.regions.get("face").map_or(f64::NAN, |x| x.mean_mm);
+                (n, r.head_vertices, f)
+            })
+            .collect();
+        let r = hifihead_builder::capacity::eval_scans(&model, &input)
+            .context("model eval-capacity --meshes")
+            .map_err(CliError::failure)?;
+        let mut json = serde_json::to_value(&r).context("model eval-capacity: JSON").map_err(CliError::failure)?;
+        json["model"] = path.display().to_string().into();
+        return Ok(Outcome::new(json, r.table()));
+    }
     let anny = store.anny_data().context("model eval-capacity: anny assets").map_err(CliError::failure)?;
     let r = hifihead_builder::capacity::run(&model, &anny, a.plot.as_deref())
         .context("model eval-capacity")
@@ -372,10 +425,7 @@ fn register(a: &RegisterArgs, ctx: &Ctx) -> CmdResult {
     };
     let r = reg::register_scan(&model, &scan, nets.as_ref().map(|(d, p)| (d, p)), &opts)
         .with_context(|| format!("model register: {}", a.scan.display()))
-        .map_err(|e| match e.downcast::<hifihead_builder::BuildError>() {
-            Ok(b) => build_error(b),
-            Err(e) => CliError::failure(e),
-        })?;
+        .map_err(build_error_any)?;
     hifihead_export::write_mesh(&a.out, &r.mesh(&model))
         .context("model register: writing the mesh")
         .map_err(CliError::failure)?;
