@@ -296,7 +296,8 @@ fn auto_landmarks(
             let r = Pose::head_from_yaw_pitch_roll_deg(yaw, pitch, 0.0, [0.0; 3]);
             let rc = r.transform_vector(centre);
             let pose = Pose::head_from_yaw_pitch_roll_deg(yaw, pitch, 0.0, [-rc[0], -rc[1], 0.5 - rc[2]]);
-            let scene = Scene { positions: &scan.positions, triangles: &tris, albedo: Albedo::Uniform([0.62, 0.42, 0.33]) };
+            let scene =
+                Scene { positions: &scan.positions, triangles: &tris, albedo: Albedo::Uniform([0.62, 0.42, 0.33]) };
             let view = View { camera: cam, camera_from_head: pose, sh: light.map(|v| v as f32) };
             let opts = RenderOptions {
                 cull: Cull::None,
@@ -310,9 +311,10 @@ fn auto_landmarks(
                 .detect(&image, 0)
                 .map_err(|source| BuildError::Face { what: "face detection on the scan", source: Box::new(source) })?;
             let Some(best) = dets.into_iter().max_by(|a, b| a.score.total_cmp(&b.score)) else { return Ok(None) };
-            let pts = predictor
-                .predict(&image, best.rect)
-                .map_err(|source| BuildError::Face { what: "68-point prediction on the scan", source: Box::new(source) })?;
+            let pts = predictor.predict(&image, best.rect).map_err(|source| BuildError::Face {
+                what: "68-point prediction on the scan",
+                source: Box::new(source),
+            })?;
             let head_from_camera = pose.inverse();
             let lifted = pts
                 .iter()
@@ -394,7 +396,8 @@ pub fn read_landmarks(path: &std::path::Path) -> Result<Vec<Option<[f64; 3]>>> {
             if p.is_null() {
                 return Ok(None);
             }
-            let a = p.as_array().filter(|a| a.len() == 3).ok_or_else(|| bad(format!("landmark {i}: want [x, y, z]")))?;
+            let a =
+                p.as_array().filter(|a| a.len() == 3).ok_or_else(|| bad(format!("landmark {i}: want [x, y, z]")))?;
             let mut q = [0.0; 3];
             for k in 0..3 {
                 q[k] = a[k]
@@ -622,7 +625,8 @@ pub fn register_scan(
         if count == 0 {
             continue;
         }
-        let mut d: Vec<f64> = (0..nv).filter(|&i| mask[i] && residual_mm[i].is_finite()).map(|i| residual_mm[i]).collect();
+        let mut d: Vec<f64> =
+            (0..nv).filter(|&i| mask[i] && residual_mm[i].is_finite()).map(|i| residual_mm[i]).collect();
         d.sort_by(f64::total_cmp);
         let n = d.len();
         regions.insert(
@@ -715,7 +719,8 @@ pub fn picture(model: &MorphableModel, reg: &Registered, max_mm: f64) -> Result<
         let rc = r.transform_vector(centre);
         let pose = Pose::head_from_yaw_pitch_roll_deg(yaw, 0.0, 0.0, [-rc[0], -rc[1], 0.55 - rc[2]]);
         let view = View { camera: cam, camera_from_head: pose, sh: light.map(|v| v as f32) };
-        let opts = RenderOptions { cull: Cull::None, near_m: 0.01, background: [0.1, 0.1, 0.12], outputs: Outputs::default() };
+        let opts =
+            RenderOptions { cull: Cull::None, near_m: 0.01, background: [0.1, 0.1, 0.12], outputs: Outputs::default() };
         let scan_alb = vec![[0.75f32, 0.62, 0.55]; reg.scan_head.positions.len()];
         let panels = [
             (&reg.scan_head.positions, &reg.scan_head.triangles, &scan_alb),

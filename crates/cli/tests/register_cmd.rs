@@ -91,7 +91,10 @@ fn register_and_eval(home: &str, dir: &Path, name: &str, mesh: &Path) -> (f64, f
     let o = hifihead(&["eval", s(&out), "--gt", s(&cap), "--json"], home);
     assert_eq!(code(&o), 0, "{name}: eval: {}", String::from_utf8_lossy(&o.stderr));
     let face = json(&o)["geometry"]["mean_mm"].as_f64().unwrap();
-    eprintln!("{name}: eval face mean {face:.3} mm, registration {secs:.1} s, NICP iterations {}", r["nicp_iterations"]);
+    eprintln!(
+        "{name}: eval face mean {face:.3} mm, registration {secs:.1} s, NICP iterations {}",
+        r["nicp_iterations"]
+    );
     (face, secs)
 }
 
@@ -153,7 +156,10 @@ fn re_registers_a_remeshed_model_sample_within_two_millimetres() {
         .map(|i| ((0..3).map(|a| (got[i][a] - truth[i][a]).powi(2)).sum::<f64>()).sqrt() * 1e3)
         .collect();
     let mean = d.iter().sum::<f64>() / d.len() as f64;
-    eprintln!("remeshed sample ({} vertices): correspondence error {mean:.3} mm (face region)", remeshed.positions.len());
+    eprintln!(
+        "remeshed sample ({} vertices): correspondence error {mean:.3} mm (face region)",
+        remeshed.positions.len()
+    );
     assert!(mean <= 2.0, "correspondence error {mean:.3} mm");
 }
 
@@ -181,7 +187,8 @@ fn refuses_unusable_scans_with_the_reason() {
     let (nu, nv) = (48, 24);
     for j in 0..=nv {
         for i in 0..nu {
-            let (th, ph) = (std::f64::consts::PI * j as f64 / nv as f64, 2.0 * std::f64::consts::PI * i as f64 / nu as f64);
+            let (th, ph) =
+                (std::f64::consts::PI * j as f64 / nv as f64, 2.0 * std::f64::consts::PI * i as f64 / nu as f64);
             text += &format!("v {} {} {}\n", 0.1 * th.sin() * ph.cos(), 0.1 * th.cos(), 0.1 * th.sin() * ph.sin());
         }
     }

@@ -361,9 +361,8 @@ fn sample_depth(depth: &hifihead_core::Image<f32>, u: f64, v: f64) -> Option<f64
 fn solve_membrane(a: &[f64], b: &[f64], free: &[bool], adj: &[Vec<u32>], lambda: f64, start: &[f64]) -> Vec<f64> {
     use hifihead_geometry::solver::{Row, StiffSolver};
     let n = a.len();
-    let edges: Vec<(u32, u32)> = (0..n)
-        .flat_map(|i| adj[i].iter().filter(move |&&j| (j as usize) > i).map(move |&j| (i as u32, j)))
-        .collect();
+    let edges: Vec<(u32, u32)> =
+        (0..n).flat_map(|i| adj[i].iter().filter(move |&&j| (j as usize) > i).map(move |&j| (i as u32, j))).collect();
     let rows: Vec<Row> = (0..n)
         .filter(|&i| free[i] && a[i] > 0.0)
         .map(|i| Row::single(i as u32, [1.0, 0.0, 0.0, 0.0], a[i], [b[i] / a[i], 0.0, 0.0]))

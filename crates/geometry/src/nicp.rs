@@ -260,10 +260,7 @@ pub fn nicp(
 ) -> Result<(Vec<[f64; 3]>, NicpReport), SolverError> {
     let n = template.len();
     if n == 0 || data_weight.len() != n {
-        return Err(SolverError::Invalid(format!(
-            "template has {n} vertices and {} data weights",
-            data_weight.len()
-        )));
+        return Err(SolverError::Invalid(format!("template has {n} vertices and {} data weights", data_weight.len())));
     }
     // Normalised frame: centroid 0, RMS radius 1.
     let mut centre = [0.0f64; 3];
@@ -347,13 +344,17 @@ pub fn nicp(
                 })
                 .collect();
             if flip.is_none() {
-                let (pos, neg) = found.iter().flatten().fold((0usize, 0usize), |(a, b), f| {
-                    if f.1 >= 0.0 {
-                        (a + 1, b)
-                    } else {
-                        (a, b + 1)
-                    }
-                });
+                let (pos, neg) =
+                    found.iter().flatten().fold(
+                        (0usize, 0usize),
+                        |(a, b), f| {
+                            if f.1 >= 0.0 {
+                                (a + 1, b)
+                            } else {
+                                (a, b + 1)
+                            }
+                        },
+                    );
                 flip = Some(neg > pos);
             }
             let sign = if flip == Some(true) { -1.0 } else { 1.0 };
@@ -371,7 +372,19 @@ pub fn nicp(
                 rows.push(Row::single(i as u32, [v[i][0], v[i][1], v[i][2], 1.0], data_weight[i], c));
             }
             if opts.reverse_weight > 0.0 && st.stiffness <= opts.reverse_below {
-                rows.extend(reverse_rows(&current, triangles, &normals, target, &v, centre, scale, max_d, cos_max, sign, opts.reverse_weight));
+                rows.extend(reverse_rows(
+                    &current,
+                    triangles,
+                    &normals,
+                    target,
+                    &v,
+                    centre,
+                    scale,
+                    max_d,
+                    cos_max,
+                    sign,
+                    opts.reverse_weight,
+                ));
             }
             let damping = 1e-6 * st.stiffness.max(1e-3);
             match_s += tm.elapsed().as_secs_f64();
@@ -394,7 +407,10 @@ pub fn nicp(
         }
         stages.push(rep);
     }
-    let out = current.iter().map(|p| [p[0] * scale + centre[0], p[1] * scale + centre[1], p[2] * scale + centre[2]]).collect();
+    let out = current
+        .iter()
+        .map(|p| [p[0] * scale + centre[0], p[1] * scale + centre[1], p[2] * scale + centre[2]])
+        .collect();
     Ok((out, NicpReport { stages, iterations: total, target_flipped: flip == Some(true), matched, match_s, solve_s }))
 }
 
@@ -500,8 +516,7 @@ mod tests {
         let (gp, gt) = grid(30, bump);
         let keep: Vec<[u32; 3]> = gt.into_iter().filter(|t| t.iter().all(|&i| gp[i as usize][0] <= 0.75)).collect();
         let target = Target::new(&gp, &keep);
-        let (out, rep) =
-            nicp(&tp, &tt, &target, &[], &vec![1.0; tp.len()], &NicpOptions::default()).expect("nicp");
+        let (out, rep) = nicp(&tp, &tt, &target, &[], &vec![1.0; tp.len()], &NicpOptions::default()).expect("nicp");
         assert!(rep.iterations > 0);
         let (mut worst, mut sum, mut cnt) = (0.0f64, 0.0, 0);
         for p in out.iter() {

@@ -162,8 +162,9 @@ impl StiffSolver {
     ) -> Result<SparseColMat<usize, f64>, SolverError> {
         let b = self.block;
         let dim = self.free_count * b;
-        let mut trip: Vec<(usize, usize, f64)> =
-            Vec::with_capacity(self.free_count * b * b + self.free_edges.len() * (b * b + 2 * b) + rows.len() * 9 * b * b);
+        let mut trip: Vec<(usize, usize, f64)> = Vec::with_capacity(
+            self.free_count * b * b + self.free_edges.len() * (b * b + 2 * b) + rows.len() * 9 * b * b,
+        );
         // Vertex blocks: damping + stiffness degree (all b×b entries, lower part).
         let mut degree = self.pinned_edges.iter().map(|&d| d as f64).collect::<Vec<f64>>();
         for &(i, j) in &self.free_edges {

@@ -331,18 +331,26 @@ fn build(a: &BuildArgs, ctx: &Ctx) -> CmdResult {
     let dir = if a.register {
         let (_, model) = load(a.model.as_ref(), ctx)?;
         let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
-        let (det, sp) =
-            hifihead_builder::register::open_networks(&store).context("model build --register").map_err(CliError::failure)?;
+        let (det, sp) = hifihead_builder::register::open_networks(&store)
+            .context("model build --register")
+            .map_err(CliError::failure)?;
         let reg_dir = PathBuf::from(format!("{}.registered", a.out.display()));
         check_output(&reg_dir, a.force)?;
-        hifihead_builder::register::register_folder(&model, &a.meshes, Some((&det, &sp)), &Default::default(), Some(&reg_dir))
-            .context("model build --register")
-            .map_err(build_error_any)?;
+        hifihead_builder::register::register_folder(
+            &model,
+            &a.meshes,
+            Some((&det, &sp)),
+            &Default::default(),
+            Some(&reg_dir),
+        )
+        .context("model build --register")
+        .map_err(build_error_any)?;
         reg_dir
     } else {
         a.meshes.clone()
     };
-    let model = hifihead_builder::build_from_meshes(&dir, a.augment, 0).context("model build").map_err(CliError::usage)?;
+    let model =
+        hifihead_builder::build_from_meshes(&dir, a.augment, 0).context("model build").map_err(CliError::usage)?;
     saved(&model, &a.out, "model build")
 }
 
@@ -361,9 +369,10 @@ fn eval_capacity(a: &EvalCapacityArgs, ctx: &Ctx) -> CmdResult {
         let (det, sp) = hifihead_builder::register::open_networks(&store)
             .context("model eval-capacity --meshes")
             .map_err(CliError::failure)?;
-        let regs = hifihead_builder::register::register_folder(&model, dir, Some((&det, &sp)), &Default::default(), None)
-            .context("model eval-capacity --meshes")
-            .map_err(build_error_any)?;
+        let regs =
+            hifihead_builder::register::register_folder(&model, dir, Some((&det, &sp)), &Default::default(), None)
+                .context("model eval-capacity --meshes")
+                .map_err(build_error_any)?;
         let input: Vec<(String, Vec<[f32; 3]>, f64)> = regs
             .into_iter()
             .map(|(n, r)| {
