@@ -85,16 +85,16 @@ impl Default for RegisterOptions {
             frame: MeshFrameOptions::default(),
             landmarks: LandmarkSource::Auto,
             views_deg: vec![(0.0, 0.0), (-20.0, 0.0), (20.0, 0.0), (0.0, 12.0)],
-            fit_rounds: 5,
+            fit_rounds: 8,
             shape_prior: 0.05,
             nicp: NicpOptions {
                 stages: vec![
-                    st(20.0, 5.0, 2),
-                    st(5.0, 2.0, 2),
-                    st(2.0, 1.0, 2),
-                    st(0.5, 0.5, 2),
-                    st(0.1, 0.2, 2),
-                    st(0.02, 0.05, 3),
+                    st(20.0, 1.0, 2),
+                    st(5.0, 0.5, 2),
+                    st(2.0, 0.2, 2),
+                    st(0.5, 0.1, 2),
+                    st(0.1, 0.05, 2),
+                    st(0.02, 0.02, 3),
                 ],
                 gamma: 1.0,
                 max_distance: 0.01,
@@ -527,7 +527,9 @@ pub fn register_scan(
         }
         let mean_d = corr.iter().map(|(i, c)| dist(placed[*i], *c)).sum::<f64>() / corr.len() as f64;
         // Ridge regression in the model frame: B_i c = R⁻¹(q − t)/s − μ_i.
-        let lm_w = (corr.len() as f64 / pairs.len() as f64).sqrt() * 2.0;
+        // The landmarks place the model first; then the surface decides (dlib's points
+        // carry a few millimetres of their own bias against the model's embedding).
+        let lm_w = (corr.len() as f64 / pairs.len() as f64).sqrt() * if round < 2 { 2.0 } else { 0.3 };
         let rows = 3 * (corr.len() + pairs.len());
         let mut a = DMatrix::<f64>::zeros(rows, k);
         let mut b = DVector::<f64>::zeros(rows);

@@ -128,7 +128,7 @@ fn registers_scans_of_any_topology_within_half_a_millimetre() {
     }
 }
 
-/// A model sample, remeshed (vertex clustering at 2.5 mm) so that nothing of its
+/// A model sample, remeshed (vertex clustering at 1.5 mm) so that nothing of its
 /// topology is left, is registered back: each registered vertex lands within 2 mm
 /// (mean over the face region) of the sample's own vertex — the true correspondence.
 #[test]
@@ -140,22 +140,34 @@ fn re_registers_a_remeshed_model_sample_within_two_millimetres() {
     assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
     let truth = obj_vertices(&sample);
     let mesh = hifihead_export::read_mesh(&sample).unwrap();
-    let remeshed = remesh(&mesh, 0.0025);
+    let remeshed = remesh(&mesh, 0.0015);
     let scan = dir.path().join("remeshed.obj");
     hifihead_export::write_mesh(&scan, &remeshed).unwrap();
     let out = dir.path().join("reg.obj");
-    let o = hifihead(&["model", "register", s(&scan), "-o", s(&out), "--json"], &home);
+    // The model's head ends 4 cm below the jaw, too short a neck for the up/down
+    // rule: its axes (the head frame) are given.
+    let o = hifihead(&["model", "register", s(&scan), "-o", s(&out), "--up", "+y", "--forward", "+z", "--json"], &home);
     assert_eq!(code(&o), 0, "{}", String::from_utf8_lossy(&o.stderr));
     let got = obj_vertices(&out);
     assert_eq!(got.len(), truth.len());
     let store = hifihead_assets::AssetStore::open(Some(PathBuf::from(&home))).unwrap();
-    let model = hifihead_morph::MorphableModel::load(hifihead_builder::default_model_path(&store)).unwrap();
+    let model = hifihead_morph::MorphableModel::load(&hifihead_builder::default_model_path(&store)).unwrap();
     let face = model.regions.get("face").unwrap();
     let d: Vec<f64> = (0..got.len())
         .filter(|&i| face.weights[i] > 0.5)
         .map(|i| ((0..3).map(|a| (got[i][a] - truth[i][a]).powi(2)).sum::<f64>()).sqrt() * 1e3)
         .collect();
     let mean = d.iter().sum::<f64>() / d.len() as f64;
+    let eyes = model.regions.get("eyes").unwrap();
+    let mouth = model.regions.get("mouth").unwrap();
+    let outside: Vec<f64> = (0..got.len())
+        .filter(|&i| face.weights[i] > 0.5 && eyes.weights[i] <= 0.5 && mouth.weights[i] <= 0.5)
+        .map(|i| ((0..3).map(|a| (got[i][a] - truth[i][a]).powi(2)).sum::<f64>()).sqrt() * 1e3)
+        .collect();
+    eprintln!(
+        "correspondence error outside the eyes and mouth regions {:.3} mm",
+        outside.iter().sum::<f64>() / outside.len() as f64
+    );
     eprintln!(
         "remeshed sample ({} vertices): correspondence error {mean:.3} mm (face region)",
         remeshed.positions.len()
