@@ -1,11 +1,8 @@
-//! Fuzz the LZFSE float32 depth decoder; the first two bytes choose the size.
 #![no_main]
+//! Fuzz target `capture_lzfse_depth`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    if data.len() < 2 {
-        return;
-    }
-    let (w, h) = (1 + data[0] as usize, 1 + data[1] as usize);
-    let _ = hifihead_capture::r3d::decode_depth(&data[2..], w, h, std::path::Path::new("fuzz.depth"));
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("capture_lzfse_depth", data));

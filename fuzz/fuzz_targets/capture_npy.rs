@@ -1,7 +1,8 @@
-//! Fuzz the `.npy` parser.
 #![no_main]
+//! Fuzz target `capture_npy`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = hifihead_capture::npy::parse_npy(data, std::path::Path::new("fuzz.npy"));
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("capture_npy", data));

@@ -1,7 +1,8 @@
 #![no_main]
-//! Any bytes: the gltf reader returns Ok or a typed error, never panics.
+//! Fuzz target `export_gltf`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = hifihead_export::glb::parse_gltf(data, std::path::Path::new("fuzz.gltf"));
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("export_gltf", data));

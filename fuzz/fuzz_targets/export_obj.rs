@@ -1,7 +1,8 @@
 #![no_main]
-//! Any bytes: the obj reader returns Ok or a typed error, never panics.
+//! Fuzz target `export_obj`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = hifihead_export::obj::parse_obj(data, std::path::Path::new("fuzz.obj"));
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("export_obj", data));

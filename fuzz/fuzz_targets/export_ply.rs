@@ -1,7 +1,8 @@
 #![no_main]
-//! Any bytes: the ply reader returns Ok or a typed error, never panics.
+//! Fuzz target `export_ply`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = hifihead_export::ply::parse_ply(data, std::path::Path::new("fuzz.ply"));
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("export_ply", data));

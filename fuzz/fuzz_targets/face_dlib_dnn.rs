@@ -1,8 +1,8 @@
 #![no_main]
-//! dlib DNN reader (`mmod_human_face_detector.dat`, ResNet descriptor): any bytes must
-//! give Ok or a typed error, never a panic or a huge allocation.
+//! Fuzz target `face_dlib_dnn`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = hifihead_face::dlib::dnn::parse_net(data);
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("face_dlib_dnn", data));

@@ -1,7 +1,8 @@
 #![no_main]
-//! dlib shape predictor reader (`shape_predictor_*.dat`).
+//! Fuzz target `face_shape_predictor`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = hifihead_face::dlib::shape_predictor::parse_shape_predictor(data);
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("face_shape_predictor", data));

@@ -1,8 +1,8 @@
 #![no_main]
-//! MAT v5 reader: any bytes give Ok or a typed error, never a panic.
+//! Fuzz target `morph_mat5`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let limits = hifihead_morph::mat5::Limits { max_inflated_bytes: 64 << 20, ..Default::default() };
-    let _ = hifihead_morph::mat5::MatFile::parse(data, std::path::Path::new("<fuzz>"), limits);
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("morph_mat5", data));

@@ -1,8 +1,8 @@
 #![no_main]
-//! Model file decoder: any bytes give Ok or a typed error, never a panic.
+//! Fuzz target `morph_model_file`: what it feeds to which parser is in `fuzz/entries.rs`.
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let opts = hifihead_morph::LoadOptions { verify_checksums: true };
-    let _ = hifihead_morph::MorphableModel::from_bytes(data.to_vec(), std::path::Path::new("<fuzz>"), opts);
-});
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("morph_model_file", data));

@@ -95,10 +95,31 @@ pub fn read_folder(dir: &Path, options: &OpenOptions) -> Result<Capture> {
         };
         frames.push(FrameRef { index: i, t_s: f.t_s, color: ColorSrc::File(color), depth });
     }
-    // Check that the first frame's files exist so a broken folder fails at open.
+    // Every listed file must exist (a capture.json that lies about its frames fails at
+    // open, naming the first missing one), and frame 0's colour must have the size the
+    // intrinsics are for.
+    for f in &frames {
+        let depth = match &f.depth {
+            DepthSrc::Png { path, .. } | DepthSrc::Exr(path) | DepthSrc::Npy(path) => Some(path),
+            _ => None,
+        };
+        let ColorSrc::File(c) = &f.color else { continue };
+        for (what, p) in [("colour", Some(c)), ("depth", depth)] {
+            if let Some(p) = p.filter(|p| !p.is_file()) {
+                return Err(CaptureError::invalid(
+                    &mpath,
+                    format!("frame {} {what} {} is missing ({} frames listed)", f.index, p.display(), m.frames.len()),
+                ));
+            }
+        }
+    }
     if let Some(FrameRef { color: ColorSrc::File(c), .. }) = frames.first() {
-        if !c.is_file() {
-            return Err(CaptureError::invalid(&mpath, format!("frame 0 colour {} is missing", c.display())));
+        let (w, h) = crate::image_dims(c)?;
+        if (w, h) != (k.width, k.height) {
+            return Err(CaptureError::invalid(
+                c,
+                format!("colour is {w}×{h}, but capture.json's intrinsics are for {}×{}", k.width, k.height),
+            ));
         }
     }
     Ok(Capture {

@@ -88,6 +88,23 @@ pub struct OpenOptions {
     pub depth_unit_m: Option<f64>,
 }
 
+/// Parses intrinsics `fx,fy,cx,cy` (the CLI's `--intrinsics`): four finite numbers
+/// with fx, fy > 0; the error says what is wrong with the text.
+pub fn parse_intrinsics(text: &str) -> std::result::Result<[f64; 4], String> {
+    if text.len() > 256 {
+        return Err(format!("{} characters, expected fx,fy,cx,cy", text.len()));
+    }
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| format!("{text:?}: {e}"))?;
+    match v[..] {
+        [fx, fy, cx, cy] if v.iter().all(|x| x.is_finite()) && fx > 0.0 && fy > 0.0 => Ok([fx, fy, cx, cy]),
+        _ => Err(format!("{text:?}: need fx,fy,cx,cy with fx, fy > 0")),
+    }
+}
+
 /// One decoded frame.
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -300,7 +317,25 @@ impl Capture {
                 (r3d::decode_depth(&bytes, *width, *height, &path)?, path)
             }
         };
+        if !raw.data().iter().any(|z| z.is_finite() && *z > 0.0) {
+            return Err(CaptureError::invalid(
+                &name,
+                "depth has no valid pixel: every value is NaN, zero or negative (wrong file, unit or sign?)",
+            ));
+        }
         register::to_color_resolution(&raw, self.intrinsics.width, self.intrinsics.height, &name)
+    }
+
+    /// Checks what a build needs before any work starts, so a broken capture is refused
+    /// at once (exit 2) and not after minutes of selection: frame 0 decodes (colour at
+    /// the capture's size, depth with at least one valid pixel).
+    pub fn check_first_frame(&self) -> Result<()> {
+        if self.is_empty() {
+            return Err(CaptureError::invalid(&self.source, "the capture has no frames"));
+        }
+        self.load_rgb8(0)?;
+        self.load_depth(0)?;
+        Ok(())
     }
 
     /// Reads one archive entry with the size limit.

@@ -40,6 +40,79 @@ impl Ctx {
     }
 }
 
+/// One progress bar per stage of a staged job (`hifihead build`) on stderr, when stderr
+/// is a terminal: a stage's bar runs while it works (a bar with its steps when it reports
+/// them, the optimisation's iterations; a spinner otherwise) and stays behind with its
+/// time when the next begins. When stderr is not a terminal, one plain line per stage.
+pub struct StageBars {
+    prefix: &'static str,
+    count: usize,
+    enabled: bool,
+    current: Option<indicatif::ProgressBar>,
+}
+
+impl StageBars {
+    pub fn new(ctx: &Ctx, prefix: &'static str, count: usize) -> Self {
+        StageBars { prefix, count, enabled: ctx.progress_enabled(), current: None }
+    }
+
+    /// Stage `index` (of `count`) named `name` begins, doing `message`.
+    pub fn stage(&mut self, index: usize, name: &str, message: &str) {
+        self.finish_current();
+        if !self.enabled {
+            eprintln!("{}: {message}", self.prefix);
+            return;
+        }
+        let pb = indicatif::ProgressBar::new_spinner();
+        pb.set_style(
+            indicatif::ProgressStyle::with_template("[{prefix}] {spinner} {msg} {elapsed_precise}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
+        pb.set_prefix(format!("{}/{} {name:<7}", index + 1, self.count));
+        pb.set_message(message.to_string());
+        pb.enable_steady_tick(std::time::Duration::from_millis(120));
+        self.current = Some(pb);
+    }
+
+    /// `done` of `total` steps of the current stage: its spinner becomes a bar.
+    pub fn step(&mut self, done: usize, total: usize) {
+        let Some(pb) = &self.current else { return };
+        if pb.length() != Some(total as u64) {
+            pb.set_length(total as u64);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template("[{prefix}] [{bar:30}] {pos}/{len} {msg} {elapsed_precise}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+            );
+        }
+        pb.set_position(done as u64);
+    }
+
+    fn finish_current(&mut self) {
+        if let Some(pb) = self.current.take() {
+            let secs = pb.elapsed().as_secs_f64();
+            pb.set_style(
+                indicatif::ProgressStyle::with_template("[{prefix}] {msg}")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+            );
+            pb.finish_with_message(format!("done in {secs:.1} s"));
+        }
+    }
+
+    /// Ends the last stage's bar as done (dropping the bars instead leaves it where it stopped).
+    pub fn finish(&mut self) {
+        self.finish_current();
+    }
+}
+
+impl Drop for StageBars {
+    fn drop(&mut self) {
+        if let Some(pb) = self.current.take() {
+            pb.abandon();
+        }
+    }
+}
+
 /// A failure with its exit code: 1 processing failure, 2 bad usage or unreadable input.
 #[derive(Debug)]
 #[allow(dead_code)]

@@ -5,9 +5,14 @@
 //! `hifihead_eval::evaluate` against its ground truth. Selection runs once per capture
 //! and is shared by the variants (`--views 1` keeps the front view). Prints a markdown
 //! table of the mean face error (mm) and writes `OUT/bench.json` + `OUT/bench.md`.
+//! Before the variants, each capture is built once in full by the job of `hifihead
+//! build` itself (`crate::build::build_into`, `--no-debug`): its per-stage times,
+//! total, peak memory (VmHWM, reset before each build) and geometry error are the
+//! first table, the budget of DESIGN §9.
 //!
-//! Suites: `quick` — two model subjects (seeds 1, 2), 120 frames, variants `full` and
-//! `refine_none`; `full` — three model subjects (seeds 1–3), 150 frames, every variant.
+//! Suites: `quick` — two model subjects (seed 1 at 250 frames, the budget's 640×480
+//! capture; seed 2 at 120), variants `full` and `refine_none`; `full` — three model
+//! subjects (seeds 1–3), 250, 150 and 150 frames, every variant.
 //! Extra external meshes (`--mesh`, e.g. the ICT heads of `shared/data`) join either
 //! suite as subjects. The captures are synthetic (DESIGN §8): their shading is still
 //! the fitter's own model, so the numbers flatter RGB-based variants.
@@ -154,6 +159,60 @@ pub struct BenchRow {
     pub views: usize,
 }
 
+/// One capture built in full (`hifihead build`'s job): what the budget is about.
+#[derive(Clone, Debug, Serialize)]
+pub struct BuildRow {
+    pub subject: String,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+    /// `report.json`'s `timings_s` (seconds per stage and `total`).
+    pub timings_s: serde_json::Value,
+    /// Peak resident memory during the build (MiB; the process's since the reset).
+    pub peak_memory_mib: Option<f64>,
+    pub mean_mm: f64,
+}
+
+/// The stage columns of the build table: `report.json` keys and their headers.
+const STAGE_COLUMNS: [(&str, &str); 10] = [
+    ("load", "load"),
+    ("select", "select"),
+    ("initial_fit", "initial fit"),
+    ("optimize", "optimise"),
+    ("refine", "refine"),
+    ("texture", "texture"),
+    ("rig", "rig"),
+    ("export", "export"),
+    ("debug", "debug"),
+    ("total", "**total**"),
+];
+
+/// The markdown table of the full builds (seconds per stage, total, peak memory, error).
+pub fn build_table(rows: &[BuildRow]) -> String {
+    let mut md = String::from("| subject | frames | ");
+    md.push_str(&STAGE_COLUMNS.iter().map(|c| c.1).collect::<Vec<_>>().join(" | "));
+    md.push_str(" | peak memory | face error |\n|---|---|");
+    md.push_str(&"---:|".repeat(STAGE_COLUMNS.len() + 2));
+    md.push('\n');
+    for r in rows {
+        let cells: Vec<String> = STAGE_COLUMNS
+            .iter()
+            .map(|(k, _)| r.timings_s[*k].as_f64().map_or_else(|| "—".into(), |v| format!("{v:.2} s")))
+            .collect();
+        let peak = r.peak_memory_mib.map_or_else(|| "—".into(), |m| format!("{:.0} MiB", m));
+        md.push_str(&format!(
+            "| {} | {} ({}×{}) | {} | {peak} | {:.3} mm |\n",
+            r.subject,
+            r.frames,
+            r.width,
+            r.height,
+            cells.join(" | "),
+            r.mean_mm
+        ));
+    }
+    md
+}
+
 /// The outcome: JSON, the markdown table and a line per subject for people.
 #[derive(Debug)]
 pub struct BenchReport {
@@ -193,10 +252,12 @@ pub fn run_bench(inputs: &BenchInputs, mut progress: impl FnMut(&str)) -> Result
     let dir = out.path().to_path_buf();
     let model = Arc::new(MorphableModel::load(inputs.model_path)?);
     let nets = FaceNetworks::open(inputs.store, variants.iter().any(|v| v.losses.id))?;
-    let (seeds, frames): (&[u64], usize) = match inputs.suite {
-        Suite::Quick => (&[1, 2], 120),
-        Suite::Full => (&[1, 2, 3], 150),
+    // Seed and frames of each model subject; the first is the budget's 250-frame capture.
+    let (seeds, frames_of): (&[u64], &[usize]) = match inputs.suite {
+        Suite::Quick => (&[1, 2], &[250, 120]),
+        Suite::Full => (&[1, 2, 3], &[250, 150, 150]),
     };
+    let frames = |si: usize| frames_of.get(si).copied().unwrap_or(150);
     let anny = inputs.store.anny_data_path();
     let mut subjects: Vec<(String, hifihead_synth::Subject)> = Vec::new();
     for &s in seeds {
@@ -209,8 +270,10 @@ pub fn run_bench(inputs: &BenchInputs, mut progress: impl FnMut(&str)) -> Result
         subjects.push((name, hifihead_synth::Subject::from_mesh(mesh, texture, 100 + subjects.len() as u64)?));
     }
     let mut rows: Vec<BenchRow> = Vec::new();
+    let mut builds: Vec<BuildRow> = Vec::new();
     for (si, (name, subject)) in subjects.iter().enumerate() {
         let cap = dir.join(format!("captures/{si:02}"));
+        let frames = frames(si);
         progress(&format!("{name}: synthesising {frames} frames"));
         let seed = 100 + si as u64;
         hifihead_synth::synthesize(
@@ -219,6 +282,24 @@ pub fn run_bench(inputs: &BenchInputs, mut progress: impl FnMut(&str)) -> Result
             &cap,
         )?;
         let capture = hifihead_capture::open_capture(&cap, &Default::default())?;
+        // The whole job, as `hifihead build CAPTURE -o OUT --no-debug` runs it.
+        progress(&format!("{name}: build"));
+        let built_dir = dir.join(format!("builds/{si:02}"));
+        std::fs::create_dir_all(&built_dir).map_err(|e| PipelineError::io("bench", &built_dir, e))?;
+        let mut build_inputs = crate::build::BuildInputs::new(inputs.store, inputs.model_path, &cap, &built_dir);
+        build_inputs.debug = false;
+        crate::report_html::reset_peak_memory();
+        let built = crate::build::build_into(&build_inputs, &built_dir, Instant::now(), &mut |_| {})?;
+        let e = hifihead_eval::evaluate(&hifihead_eval::EvalRequest::new(&built_dir, &cap))?;
+        builds.push(BuildRow {
+            subject: name.clone(),
+            frames,
+            width: capture.intrinsics.width,
+            height: capture.intrinsics.height,
+            timings_s: built.json["timings_s"].clone(),
+            peak_memory_mib: built.json["peak_memory_mib"].as_f64(),
+            mean_mm: e.geometry.report.mean_mm,
+        });
         let sel = select_frames(&capture, &capture.intrinsics, &nets.face_models(), &model, &SelectOptions::default())?;
         for v in &variants {
             progress(&format!("{name}: {}", v.name));
@@ -248,7 +329,9 @@ pub fn run_bench(inputs: &BenchInputs, mut progress: impl FnMut(&str)) -> Result
         }
     }
     let mut md = format!(
-        "mean face error (mm) of `hifihead build` variants on synthetic captures ({:?} suite, {frames} frames; fit seconds in brackets)\n\n| subject | {} |\n|---|{}\n",
+        "`hifihead build` of each capture (seconds per stage of report.json's timings_s; peak resident memory; mean face error)\n\n{}\n\
+         mean face error (mm) of `hifihead build` variants on the same captures ({:?} suite; fit seconds in brackets)\n\n| subject | {} |\n|---|{}\n",
+        build_table(&builds),
         inputs.suite,
         variants.iter().map(|v| v.name).collect::<Vec<_>>().join(" | "),
         "---|".repeat(variants.len())
@@ -274,7 +357,8 @@ pub fn run_bench(inputs: &BenchInputs, mut progress: impl FnMut(&str)) -> Result
     md.push_str(&format!("| **mean** | {} |\n", means.join(" | ")));
     let doc = json!({
         "suite": inputs.suite,
-        "frames": frames,
+        "frames": (0..subjects.len()).map(frames).collect::<Vec<_>>(),
+        "builds": builds,
         "variants": variants,
         "rows": rows,
         "total_s": t_all.elapsed().as_secs_f64(),

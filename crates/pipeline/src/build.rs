@@ -114,8 +114,29 @@ impl FaceNetworks {
     }
 }
 
-/// Runs `build` into `inputs.out`; `progress(message)` is told about each step.
-pub fn run_build(inputs: &BuildInputs, mut progress: impl FnMut(&str)) -> Result<BuildReport> {
+/// The stages of `build` in the order they run, as [`Progress::Stage`] names them (the
+/// keys of `report.json`'s `timings_s` that each stage's time is split into).
+pub const STAGES: [&str; 7] = ["load", "select", "fit", "texture", "rig", "export", "debug"];
+
+/// What `build` tells its caller while it runs (the CLI draws a bar per stage).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Progress<'a> {
+    /// Stage `index` of [`STAGES`] begins; `message` says what it does.
+    Stage { index: usize, message: &'a str },
+    /// `done` of `total` steps of the current stage (the optimisation's iterations).
+    Step { done: usize, total: usize },
+}
+
+impl Progress<'_> {
+    /// The stage's name ([`STAGES`]).
+    pub fn stage_name(index: usize) -> &'static str {
+        STAGES.get(index).copied().unwrap_or("build")
+    }
+}
+
+/// Runs `build` into `inputs.out`; `progress` is told when each stage begins and how
+/// far the optimisation is.
+pub fn run_build(inputs: &BuildInputs, mut progress: impl FnMut(Progress<'_>)) -> Result<BuildReport> {
     let t_all = Instant::now();
     let out = OutputDir::begin(inputs.out, inputs.force)?;
     let dir = out.path().to_path_buf();
@@ -135,14 +156,20 @@ pub fn build_into(
     inputs: &BuildInputs,
     dir: &Path,
     t_all: Instant,
-    progress: &mut dyn FnMut(&str),
+    progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<BuildReport> {
+    fn stage(index: usize, message: &str, progress: &mut dyn FnMut(Progress<'_>)) {
+        progress(Progress::Stage { index, message })
+    }
     let mut warnings: Vec<String> = Vec::new();
     let mut rig_report: Option<hifihead_rig::RigReport> = None;
     // 1. load
     let t = Instant::now();
-    progress("loading the capture, the model and the face networks");
+    stage(0, "loading the capture, the model and the face networks", progress);
     let capture = open_capture(inputs.capture, &OpenOptions { intrinsics: inputs.intrinsics, ..Default::default() })
+        .map_err(|source| PipelineError::CaptureInput { path: inputs.capture.to_path_buf(), source })?;
+    capture
+        .check_first_frame()
         .map_err(|source| PipelineError::CaptureInput { path: inputs.capture.to_path_buf(), source })?;
     let model = MorphableModel::load(inputs.model_path)?;
     let nets = FaceNetworks::open(inputs.store, inputs.fit.losses.id)?;
@@ -150,7 +177,7 @@ pub fn build_into(
 
     // 2. select
     let t = Instant::now();
-    progress(&format!("selecting views from {} frames", capture.len()));
+    stage(1, &format!("selecting views from {} frames", capture.len()), progress);
     let sel_opts = SelectOptions { thumbnail_width: inputs.debug.then_some(96), ..Default::default() };
     let selection = select_frames(&capture, &capture.intrinsics, &nets.face_models(), &model, &sel_opts)?;
     let t_select = secs(t);
@@ -165,9 +192,11 @@ pub fn build_into(
 
     // 3. fit
     let t = Instant::now();
-    progress(&format!("fitting {} view(s): {} iterations", views.len(), inputs.fit.iterations));
+    stage(2, &format!("fitting {} view(s): {} iterations", views.len(), inputs.fit.iterations), progress);
+    let total = inputs.fit.iterations;
     let fit =
         hifihead_fit::fit(&model, &views, &capture.intrinsics, nets.descriptor.as_ref(), &inputs.fit, |it, rec| {
+            progress(Progress::Step { done: (it + 1).min(total), total });
             if it % 25 == 0 {
                 tracing::info!(
                     "optimise: iteration {it}: loss {:.4} (depth MAE {:.2} mm)",
@@ -181,10 +210,11 @@ pub fn build_into(
 
     // 4. texture
     let t = Instant::now();
-    progress(&match inputs.texture {
+    let message = match inputs.texture {
         TextureMethod::FitOnly => "texture (fit-only): the model albedo at the fitted coefficients".to_string(),
         m => format!("texture ({}): unwrapping {} view(s)", m.name(), views.len()),
-    });
+    };
+    stage(3, &message, progress);
     let mesh = model.to_trimesh(&fit.vertices);
     let mut maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
     warnings.extend(maps.report.warnings.iter().cloned());
@@ -193,7 +223,7 @@ pub fn build_into(
     // 5. rig
     let t = Instant::now();
     let rig_built = if inputs.rig {
-        progress("rigging: head completion, 52 blendshapes, eyes, teeth");
+        stage(4, "rigging: head completion, 52 blendshapes, eyes, teeth", progress);
         let photo = views.first().zip(fit.views.first()).map(|(v, vf)| hifihead_rig::Photo {
             image: &v.colour,
             depth: Some(&v.depth),
@@ -231,7 +261,7 @@ pub fn build_into(
 
     // 5. export
     let t = Instant::now();
-    progress("writing the avatar");
+    stage(5, "writing the avatar", progress);
     write_avatar(dir, nodes)?;
     write_json(&dir.join("landmarks3d.json"), &json!(fit.landmarks_3d), "export")?;
     let params = json!({
@@ -246,6 +276,7 @@ pub fn build_into(
     let t_export = secs(t);
     let t = Instant::now();
     if inputs.debug {
+        stage(6, "writing the debug pictures", progress);
         write_debug(dir, &model, &selection, &fit, &maps)?;
     }
     t_debug += secs(t);

@@ -119,8 +119,11 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     // 3. the main job on the capture: `hifihead build OUT/capture -o OUT`.
     let t = Instant::now();
     let build_inputs = crate::build::BuildInputs::new(inputs.store, inputs.model_path, &capture_dir, dir);
-    let built =
-        crate::build::build_into(&build_inputs, dir, Instant::now(), &mut |msg| tracing::info!("demo: build: {msg}"))?;
+    let built = crate::build::build_into(&build_inputs, dir, Instant::now(), &mut |p| {
+        if let crate::build::Progress::Stage { message, .. } = p {
+            tracing::info!("demo: build: {message}")
+        }
+    })?;
     tick("build", t);
 
     // 4. the baseline: the model's mean head, written to OUT/baseline/.

@@ -31,6 +31,13 @@ pub fn peak_memory_mib() -> Option<f64> {
     Some((kib / 1024.0 * 10.0).round() / 10.0)
 }
 
+/// Resets the peak resident memory that [`peak_memory_mib`] reads (Linux: `5` into
+/// `/proc/self/clear_refs`), so that a later reading is the peak since now; returns
+/// whether it could (elsewhere the peak stays the whole process's).
+pub fn reset_peak_memory() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 /// Writes `dir/report.html` from `report` (the JSON of `report.json`); pictures are
 /// shown when they exist in `dir`.
 pub fn write_report_html(dir: &Path, report: &Value) -> Result<()> {

@@ -15,7 +15,7 @@ BAD_LZ = b"bvx2" + b"\x00" * 5
 def r3d(name, entries):
     with zipfile.ZipFile(os.path.join(HERE, name), "w") as z:
         for n, data in entries:
-            z.writestr(n, data)
+            z.writestr(zipfile.ZipInfo(n, date_time=(1980, 1, 1, 0, 0, 0)), data)  # reproducible bytes
 
 
 def write(name, data):
@@ -27,6 +27,7 @@ def folder(name, files):
     d = os.path.join(HERE, name)
     os.makedirs(d, exist_ok=True)
     for n, data in files.items():
+        os.makedirs(os.path.dirname(os.path.join(d, n)), exist_ok=True)
         with open(os.path.join(d, n), "wb") as f:
             f.write(data if isinstance(data, bytes) else data.encode())
 
@@ -55,3 +56,59 @@ k_hdr = b"{'descr': '<f8', 'fortran_order': False, 'shape': (3, 3), }"
 k = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(k_hdr)) + k_hdr + struct.pack("<9d", 200, 0, 96, 0, 200, 124, 0, 0, 1)
 folder("single_truncated_npy", {"image_0.jpg": b"\xff\xd8\xffnot a jpeg", "depth_0.npy": npy, "intrinsic_0.npy": k})
 folder("hifi3d_bad_line", {"img_names.txt": "only_one_field\n"})
+
+# --- issue 13's list: wrong sizes, NaN/negative depth, truncated archives, huge declared
+# sizes, a capture.json that lies about its frames (each is also built through the CLI:
+# crates/cli/tests/bad_captures.rs).
+import zlib
+
+
+def png(w, h, channels, depth16, value):
+    """A valid PNG (8-bit RGB or 16-bit grey) filled with `value`, stdlib only."""
+    colour_type = 2 if channels == 3 else 0
+    bps = 2 if depth16 else 1
+    row = (struct.pack(">H", value) if depth16 else bytes([value])) * channels * w
+    raw = b"".join(b"\x00" + row for _ in range(h))
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+    ihdr = struct.pack(">IIBBBBB", w, h, 16 if depth16 else 8, colour_type, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")
+
+
+def npy_f4(h, w, values):
+    hdr = ("{'descr': '<f4', 'fortran_order': False, 'shape': (%d, %d), }" % (h, w)).encode()
+    hdr += b" " * ((64 - (10 + len(hdr) + 1) % 64) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(hdr)) + hdr + b"".join(struct.pack("<f", v) for v in values)
+
+
+FR = [{"color": "color/0.png", "depth": "depth/0.png", "t_s": 0.0}]
+# Colour 8×6 where capture.json's intrinsics say 16×12.
+folder("folder_wrong_size", {"capture.json": json.dumps(dict(HDR, frames=FR)),
+                             "color/0.png": png(8, 6, 3, False, 128), "depth/0.png": png(16, 12, 1, True, 500)})
+# capture.json lists three frames; only frame 0 is there.
+folder("folder_lying_frames", {
+    "capture.json": json.dumps(dict(HDR, frames=[{"color": f"color/{i}.png", "depth": f"depth/{i}.png", "t_s": i / 30}
+                                                 for i in range(3)])),
+    "color/0.png": png(16, 12, 3, False, 128), "depth/0.png": png(16, 12, 1, True, 500)})
+# Depth that is all zero (the PNG code for invalid) in a canonical folder.
+folder("folder_zero_depth", {"capture.json": json.dumps(dict(HDR, frames=FR)),
+                             "color/0.png": png(16, 12, 3, False, 128), "depth/0.png": png(16, 12, 1, True, 0)})
+# Single frames whose depth .npy is all NaN / all negative.
+K = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(k_hdr)) + k_hdr + struct.pack("<9d", 20, 0, 7.5, 0, 20, 5.5, 0, 0, 1)
+folder("single_nan_depth", {"image_0.png": png(16, 12, 3, False, 128),
+                            "depth_0.npy": npy_f4(12, 16, [float("nan")] * 192), "intrinsic_0.npy": K})
+folder("single_negative_depth", {"image_0.png": png(16, 12, 3, False, 128),
+                                 "depth_0.npy": npy_f4(12, 16, [-0.4] * 192), "intrinsic_0.npy": K})
+# A Record3D archive cut short (its central directory is gone).
+r3d("_whole.r3d", [("metadata", json.dumps(META)), ("rgbd/0.jpg", b"\xff\xd8\xff" + bytes(range(256)) * 8),
+                   ("rgbd/0.depth", BAD_LZ * 64)])
+whole = open(os.path.join(HERE, "_whole.r3d"), "rb").read()
+os.remove(os.path.join(HERE, "_whole.r3d"))
+write("truncated.r3d", whole[: len(whole) * 2 // 3])
+# An archive whose metadata entry declares 4 GiB unpacked (the 512 MiB limit, DESIGN §10).
+r3d("huge_entry.r3d", [("metadata", json.dumps(META)), ("rgbd/0.jpg", b"x")])
+data = bytearray(open(os.path.join(HERE, "huge_entry.r3d"), "rb").read())
+for sig, off in ((b"PK\x03\x04", 22), (b"PK\x01\x02", 24)):  # uncompressed size: local, central
+    i = data.find(sig)
+    data[i + off:i + off + 4] = struct.pack("<I", 0xFFFFFF00)
+write("huge_entry.r3d", bytes(data))

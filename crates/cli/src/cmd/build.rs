@@ -12,7 +12,7 @@ use hifihead_fit::{FitOptions, Losses, Refine};
 use hifihead_texture::TextureMethod;
 
 use crate::cmd::select::parse_intrinsics;
-use crate::util::{check_output, require_input, CliError, CmdResult, Ctx, Outcome};
+use crate::util::{check_output, require_input, CliError, CmdResult, Ctx, Outcome, StageBars};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -83,8 +83,10 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     if args.iterations > 10_000 {
         return Err(CliError::usage(anyhow!("--iterations must be at most 10000, got {}", args.iterations)));
     }
-    // Fail fast on an unreadable capture, before setup (which may build the model).
+    // Fail fast on an unreadable capture (its first frame decoded too), before setup
+    // (which may build the model).
     hifihead_capture::open_capture(&args.capture, &hifihead_capture::OpenOptions { intrinsics, ..Default::default() })
+        .and_then(|c| c.check_first_frame())
         .map_err(|e| CliError::usage(anyhow!("cannot read capture {}: {e}", args.capture.display())))?;
     let installed = crate::cmd::setup::ensure_all(ctx, false, "build: setup")?;
     let model_path = args.model.clone().unwrap_or_else(|| installed.model_path.clone());
@@ -105,7 +107,16 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.rig = !args.no_rig;
     inputs.hair = hair;
     inputs.texture = texture;
-    let report = hifihead_pipeline::build::run_build(&inputs, |msg| eprintln!("hifihead build: {msg}"))
-        .map_err(CliError::pipeline)?;
+    use hifihead_pipeline::build::{Progress, STAGES};
+    let mut bars = StageBars::new(ctx, "hifihead build", STAGES.len());
+    let report = hifihead_pipeline::build::run_build(&inputs, |p| match p {
+        Progress::Stage { index, message } => bars.stage(index, Progress::stage_name(index), message),
+        Progress::Step { done, total } => bars.step(done, total),
+    });
+    if report.is_ok() {
+        bars.finish();
+    }
+    drop(bars); // a failed stage's bar is left where it stopped
+    let report = report.map_err(CliError::pipeline)?;
     Ok(Outcome::new(report.json, report.text))
 }

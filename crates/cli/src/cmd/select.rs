@@ -34,16 +34,9 @@ pub struct Args {
     pub model: Option<PathBuf>,
 }
 
+/// `--intrinsics fx,fy,cx,cy` ([`hifihead_capture::parse_intrinsics`]); a bad value is exit 2.
 pub fn parse_intrinsics(s: &str) -> Result<[f64; 4], CliError> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| CliError::usage(anyhow!("--intrinsics {s:?}: {e}")))?;
-    match v[..] {
-        [fx, fy, cx, cy] if v.iter().all(|x| x.is_finite()) && fx > 0.0 && fy > 0.0 => Ok([fx, fy, cx, cy]),
-        _ => Err(CliError::usage(anyhow!("--intrinsics {s:?}: need fx,fy,cx,cy with fx, fy > 0"))),
-    }
+    hifihead_capture::parse_intrinsics(s).map_err(|e| CliError::usage(anyhow!("--intrinsics {e}")))
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {

@@ -1,0 +1,2 @@
+colors:
+  head: [1, 2]

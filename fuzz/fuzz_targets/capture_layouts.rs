@@ -1,0 +1,8 @@
+#![no_main]
+//! Fuzz target `capture_layouts`: what it feeds to which parser is in `fuzz/entries.rs`.
+use libfuzzer_sys::fuzz_target;
+
+#[path = "../entries.rs"]
+mod entries;
+
+fuzz_target!(|data: &[u8]| entries::run("capture_layouts", data));
