@@ -179,10 +179,26 @@ pub fn write_depth_png(path: impl AsRef<Path>, depth: &DepthMap, unit_m: f64) ->
     write_atomic(path, |tmp| buf.save_with_format(tmp, image::ImageFormat::Png).map_err(|e| decode_err(path, e)))
 }
 
+/// The most bytes the channels of an EXR we read may decode to (every layer, 4 bytes a
+/// sample): 1 GiB, four float channels at 8192².
+pub const MAX_EXR_BYTES: u64 = 1 << 30;
+
 /// Reads float32 depth in metres from an EXR (channel `Z`, else `Y`/`R`/the first one).
 pub fn read_depth_exr(path: impl AsRef<Path>) -> Result<DepthMap> {
     use exr::prelude::*;
     let path = path.as_ref();
+    // The header first: the decoder allocates every channel of the declared data window
+    // up front, so a lying header must be refused before it (found by fuzzing).
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| decode_err(path, e))?;
+    let mut bytes = 0u64;
+    for header in meta.headers.iter() {
+        let (w, h) = (header.layer_size.width(), header.layer_size.height());
+        check_image_size(path, w, h)?;
+        bytes = bytes.saturating_add((w as u64 * h as u64 * 4).saturating_mul(header.channels.list.len() as u64));
+    }
+    if bytes > MAX_EXR_BYTES {
+        return Err(CoreError::Limit { path: path.to_path_buf(), what: "EXR decoded bytes", value: bytes, limit: MAX_EXR_BYTES });
+    }
     let img = read()
         .no_deep_data()
         .largest_resolution_level()
