@@ -197,7 +197,12 @@ pub fn read_depth_exr(path: impl AsRef<Path>) -> Result<DepthMap> {
         bytes = bytes.saturating_add((w as u64 * h as u64 * 4).saturating_mul(header.channels.list.len() as u64));
     }
     if bytes > MAX_EXR_BYTES {
-        return Err(CoreError::Limit { path: path.to_path_buf(), what: "EXR decoded bytes", value: bytes, limit: MAX_EXR_BYTES });
+        return Err(CoreError::Limit {
+            path: path.to_path_buf(),
+            what: "EXR decoded bytes",
+            value: bytes,
+            limit: MAX_EXR_BYTES,
+        });
     }
     let img = read()
         .no_deep_data()

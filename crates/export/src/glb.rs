@@ -985,11 +985,51 @@ fn decode_image(bytes: &[u8], srgb: bool, path: &Path) -> Result<Image<f32>> {
     Image::from_vec(w, h, channels, data).map_err(|e| ExportError::parse(path, None, e))
 }
 
+/// Every accessor a mesh primitive names (attributes, indices, morph targets) must
+/// exist. gltf-json 1.4's validation indexes `accessors` with a primitive's POSITION
+/// before it checks the index's range, and panics on a file naming a missing one (found
+/// by fuzzing, `fuzz/` target `export_gltf`), so the range is checked here first.
+/// Anything else wrong with the bytes is left to the parser to report.
+fn check_primitive_accessors(bytes: &[u8], path: &Path) -> Result<()> {
+    let json: std::borrow::Cow<'_, [u8]> = if bytes.starts_with(b"glTF") {
+        match gltf::binary::Glb::from_slice(bytes) {
+            Ok(glb) => glb.json,
+            Err(_) => return Ok(()),
+        }
+    } else {
+        std::borrow::Cow::Borrowed(bytes)
+    };
+    let Ok(root) = serde_json::from_slice::<serde_json::Value>(&json) else { return Ok(()) };
+    let n = root.get("accessors").and_then(|a| a.as_array()).map_or(0, |a| a.len());
+    let meshes = root.get("meshes").and_then(|m| m.as_array()).into_iter().flatten();
+    for (mi, mesh) in meshes.enumerate() {
+        let primitives = mesh.get("primitives").and_then(|p| p.as_array()).into_iter().flatten();
+        for (pi, prim) in primitives.enumerate() {
+            let maps = prim
+                .get("attributes")
+                .into_iter()
+                .chain(prim.get("targets").and_then(|t| t.as_array()).into_iter().flatten());
+            let named = maps.filter_map(|m| m.as_object()).flat_map(|m| m.values()).chain(prim.get("indices"));
+            for index in named.filter_map(|v| v.as_u64()) {
+                if index >= n as u64 {
+                    return Err(ExportError::parse(
+                        path,
+                        None,
+                        format!("mesh {mi} primitive {pi} names accessor {index}, the file has {n}"),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Parses GLB or glTF JSON bytes. `path` names the file in errors and locates
 /// relative buffer/image files.
 pub fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Scene> {
     // `gltf` validates the JSON against the schema and index ranges; catch_unwind is a
     // second line of defence for a third-party parser fed untrusted bytes.
+    check_primitive_accessors(bytes, path)?;
     let parsed = std::panic::catch_unwind(|| gltf::Gltf::from_slice(bytes))
         .map_err(|_| ExportError::parse(path, None, "glTF parser failed"))?;
     let gltf = parsed.map_err(|e| ExportError::parse(path, None, format!("not a valid GLB/glTF file: {e}")))?;

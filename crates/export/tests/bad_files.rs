@@ -88,3 +88,12 @@ fn random_and_mutated_bytes_never_panic() {
         let _ = glb::parse_gltf(&v, p);
     }
 }
+
+#[test]
+fn a_primitive_naming_a_missing_accessor_is_refused_before_gltf_json_panics() {
+    // Found by fuzzing (target export_gltf): gltf-json's validation indexed `accessors`
+    // with POSITION unchecked; the panic was caught, now the range is checked first.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/glb_position_accessor_missing.glb");
+    let msg = read_scene(&p).unwrap_err().to_string();
+    assert!(msg.contains("mesh 0 primitive 0 names accessor 0, the file has 0"), "{msg}");
+}
