@@ -992,6 +992,21 @@ fn decode_image(bytes: &[u8], srgb: bool, path: &Path) -> Result<Image<f32>> {
 /// Anything else wrong with the bytes is left to the parser to report.
 fn check_primitive_accessors(bytes: &[u8], path: &Path) -> Result<()> {
     let json: std::borrow::Cow<'_, [u8]> = if bytes.starts_with(b"glTF") {
+        // gltf 1.4 computes `length − 12` from the header unchecked (an overflow panic
+        // with overflow checks on; found by fuzzing): the declared length must cover
+        // the 12-byte header and fit in the file.
+        let declared = bytes.get(8..12).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        match declared {
+            Some(n) if (12..=bytes.len()).contains(&n) => {}
+            Some(n) => {
+                return Err(ExportError::parse(
+                    path,
+                    None,
+                    format!("GLB header declares {n} bytes, the file has {} (and the header is 12)", bytes.len()),
+                ))
+            }
+            None => return Err(ExportError::parse(path, None, "GLB header cut short (12 bytes needed)")),
+        }
         match gltf::binary::Glb::from_slice(bytes) {
             Ok(glb) => glb.json,
             Err(_) => return Ok(()),

@@ -97,3 +97,11 @@ fn a_primitive_naming_a_missing_accessor_is_refused_before_gltf_json_panics() {
     let msg = read_scene(&p).unwrap_err().to_string();
     assert!(msg.contains("mesh 0 primitive 0 names accessor 0, the file has 0"), "{msg}");
 }
+
+#[test]
+fn a_glb_header_declaring_fewer_than_12_bytes_is_refused_before_gltf_subtracts() {
+    // Found by fuzzing (target export_gltf): gltf's `length − 12` overflowed.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/glb_header_length_below_12.glb");
+    let msg = read_scene(&p).unwrap_err().to_string();
+    assert!(msg.contains("GLB header declares"), "{msg}");
+}
