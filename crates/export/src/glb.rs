@@ -1014,7 +1014,16 @@ fn check_primitive_accessors(bytes: &[u8], path: &Path) -> Result<()> {
     } else {
         std::borrow::Cow::Borrowed(bytes)
     };
-    let Ok(root) = serde_json::from_slice::<serde_json::Value>(&json) else { return Ok(()) };
+    // gltf skips the strings of unknown fields without checking their UTF-8, so a file
+    // serde_json's `Value` refuses may still reach its validation: read such a file
+    // with the bad bytes replaced (they can only be inside strings).
+    let root = match serde_json::from_slice::<serde_json::Value>(&json) {
+        Ok(v) => v,
+        Err(_) => match serde_json::from_str::<serde_json::Value>(&String::from_utf8_lossy(&json)) {
+            Ok(v) => v,
+            Err(_) => return Ok(()),
+        },
+    };
     let n = root.get("accessors").and_then(|a| a.as_array()).map_or(0, |a| a.len());
     let meshes = root.get("meshes").and_then(|m| m.as_array()).into_iter().flatten();
     for (mi, mesh) in meshes.enumerate() {

@@ -105,3 +105,13 @@ fn a_glb_header_declaring_fewer_than_12_bytes_is_refused_before_gltf_subtracts()
     let msg = read_scene(&p).unwrap_err().to_string();
     assert!(msg.contains("GLB header declares"), "{msg}");
 }
+
+#[test]
+fn a_missing_accessor_behind_an_invalid_utf8_key_is_still_refused_first() {
+    // Found by fuzzing (target export_gltf): invalid UTF-8 in an unknown key made the
+    // accessor check skip the file while gltf itself (which skips unknown strings
+    // unchecked) went on to panic in its validation.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/gltf_missing_accessor_invalid_utf8_key.gltf");
+    let msg = read_scene(&p).unwrap_err().to_string();
+    assert!(msg.contains("names accessor 0, the file has 0"), "{msg}");
+}
