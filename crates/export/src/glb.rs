@@ -985,11 +985,75 @@ fn decode_image(bytes: &[u8], srgb: bool, path: &Path) -> Result<Image<f32>> {
     Image::from_vec(w, h, channels, data).map_err(|e| ExportError::parse(path, None, e))
 }
 
+/// Every accessor a mesh primitive names (attributes, indices, morph targets) must
+/// exist. gltf-json 1.4's validation indexes `accessors` with a primitive's POSITION
+/// before it checks the index's range, and panics on a file naming a missing one (found
+/// by fuzzing, `fuzz/` target `export_gltf`), so the range is checked here first.
+/// Anything else wrong with the bytes is left to the parser to report.
+fn check_primitive_accessors(bytes: &[u8], path: &Path) -> Result<()> {
+    let json: std::borrow::Cow<'_, [u8]> = if bytes.starts_with(b"glTF") {
+        // gltf 1.4 computes `length − 12` from the header unchecked (an overflow panic
+        // with overflow checks on; found by fuzzing): the declared length must cover
+        // the 12-byte header and fit in the file.
+        let declared = bytes.get(8..12).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        match declared {
+            Some(n) if (12..=bytes.len()).contains(&n) => {}
+            Some(n) => {
+                return Err(ExportError::parse(
+                    path,
+                    None,
+                    format!("GLB header declares {n} bytes, the file has {} (and the header is 12)", bytes.len()),
+                ))
+            }
+            None => return Err(ExportError::parse(path, None, "GLB header cut short (12 bytes needed)")),
+        }
+        match gltf::binary::Glb::from_slice(bytes) {
+            Ok(glb) => glb.json,
+            Err(_) => return Ok(()),
+        }
+    } else {
+        std::borrow::Cow::Borrowed(bytes)
+    };
+    // gltf skips the strings of unknown fields without checking their UTF-8, so a file
+    // serde_json's `Value` refuses may still reach its validation: read such a file
+    // with the bad bytes replaced (they can only be inside strings).
+    let root = match serde_json::from_slice::<serde_json::Value>(&json) {
+        Ok(v) => v,
+        Err(_) => match serde_json::from_str::<serde_json::Value>(&String::from_utf8_lossy(&json)) {
+            Ok(v) => v,
+            Err(_) => return Ok(()),
+        },
+    };
+    let n = root.get("accessors").and_then(|a| a.as_array()).map_or(0, |a| a.len());
+    let meshes = root.get("meshes").and_then(|m| m.as_array()).into_iter().flatten();
+    for (mi, mesh) in meshes.enumerate() {
+        let primitives = mesh.get("primitives").and_then(|p| p.as_array()).into_iter().flatten();
+        for (pi, prim) in primitives.enumerate() {
+            let maps = prim
+                .get("attributes")
+                .into_iter()
+                .chain(prim.get("targets").and_then(|t| t.as_array()).into_iter().flatten());
+            let named = maps.filter_map(|m| m.as_object()).flat_map(|m| m.values()).chain(prim.get("indices"));
+            for index in named.filter_map(|v| v.as_u64()) {
+                if index >= n as u64 {
+                    return Err(ExportError::parse(
+                        path,
+                        None,
+                        format!("mesh {mi} primitive {pi} names accessor {index}, the file has {n}"),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Parses GLB or glTF JSON bytes. `path` names the file in errors and locates
 /// relative buffer/image files.
 pub fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Scene> {
     // `gltf` validates the JSON against the schema and index ranges; catch_unwind is a
     // second line of defence for a third-party parser fed untrusted bytes.
+    check_primitive_accessors(bytes, path)?;
     let parsed = std::panic::catch_unwind(|| gltf::Gltf::from_slice(bytes))
         .map_err(|_| ExportError::parse(path, None, "glTF parser failed"))?;
     let gltf = parsed.map_err(|e| ExportError::parse(path, None, format!("not a valid GLB/glTF file: {e}")))?;

@@ -88,3 +88,30 @@ fn random_and_mutated_bytes_never_panic() {
         let _ = glb::parse_gltf(&v, p);
     }
 }
+
+#[test]
+fn a_primitive_naming_a_missing_accessor_is_refused_before_gltf_json_panics() {
+    // Found by fuzzing (target export_gltf): gltf-json's validation indexed `accessors`
+    // with POSITION unchecked; the panic was caught, now the range is checked first.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/glb_position_accessor_missing.glb");
+    let msg = read_scene(&p).unwrap_err().to_string();
+    assert!(msg.contains("mesh 0 primitive 0 names accessor 0, the file has 0"), "{msg}");
+}
+
+#[test]
+fn a_glb_header_declaring_fewer_than_12_bytes_is_refused_before_gltf_subtracts() {
+    // Found by fuzzing (target export_gltf): gltf's `length − 12` overflowed.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/glb_header_length_below_12.glb");
+    let msg = read_scene(&p).unwrap_err().to_string();
+    assert!(msg.contains("GLB header declares"), "{msg}");
+}
+
+#[test]
+fn a_missing_accessor_behind_an_invalid_utf8_key_is_still_refused_first() {
+    // Found by fuzzing (target export_gltf): invalid UTF-8 in an unknown key made the
+    // accessor check skip the file while gltf itself (which skips unknown strings
+    // unchecked) went on to panic in its validation.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/gltf_missing_accessor_invalid_utf8_key.gltf");
+    let msg = read_scene(&p).unwrap_err().to_string();
+    assert!(msg.contains("names accessor 0, the file has 0"), "{msg}");
+}
