@@ -2,7 +2,7 @@
 //! bases code as the default model ([`crate::bases`]).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use hifihead_morph::model::region;
 use hifihead_morph::pca::Algorithm1Params;
@@ -127,17 +127,7 @@ pub fn build_from_meshes_with(
     variants: Option<usize>,
 ) -> Result<MorphableModel> {
     let seed = params.seed;
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| BuildError::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            matches!(
-                p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(),
-                Some("obj" | "ply" | "glb" | "gltf")
-            )
-        })
-        .collect();
-    files.sort();
+    let files = crate::register::scan_files(dir)?;
     if files.len() < 2 {
         return Err(BuildError::Meshes {
             path: dir.into(),
