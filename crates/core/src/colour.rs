@@ -2,6 +2,9 @@
 //!
 //! Images are decoded from sRGB to linear f32 in [0, 1] on read and encoded back on
 //! write; shading, losses and blending run in linear (DESIGN §3).
+//!
+//! Also the one skin-versus-hair colour test ([`unlike_skin`]) that the fit (which
+//! photo pixels are skin data) and the rig (which scalp pixels are hair) share.
 
 /// Linear value from an sRGB-encoded value in [0, 1].
 #[inline]
@@ -74,6 +77,68 @@ fn srgb8_steps() -> &'static [f32; 255] {
         }
         steps
     })
+}
+
+/// Rec. 709 luma of a linear RGB colour.
+#[inline]
+pub fn luma(c: [f32; 3]) -> f32 {
+    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+}
+
+/// Distance between the chromaticities (r, g of r + g + b) of two linear colours:
+/// independent of brightness, so of shading.
+pub fn chroma_distance(a: [f32; 3], b: [f32; 3]) -> f32 {
+    let ch = |c: [f32; 3]| {
+        let s = (c[0] + c[1] + c[2]).max(1e-4);
+        [c[0] / s, c[1] / s]
+    };
+    let (ca, cb) = (ch(a), ch(b));
+    ((ca[0] - cb[0]).powi(2) + (ca[1] - cb[1]).powi(2)).sqrt()
+}
+
+/// A person's skin colour, from samples of their cheeks: the one skin-versus-hair
+/// colour test of the fit and the rig.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SkinColour {
+    /// Per-channel median of the samples (linear RGB).
+    pub median: [f32; 3],
+    /// Chromaticity distance beyond which a colour is another hue: 1.5 × the 90th
+    /// percentile of the samples' own distances to the median, at least 0.06 (sensor
+    /// noise and JPEG spread the chromaticity of dark, saturated skin more).
+    pub chroma_tolerance: f32,
+}
+
+impl SkinColour {
+    /// `None` without samples.
+    pub fn from_samples(samples: &[[f32; 3]]) -> Option<Self> {
+        let median = median_rgb(samples)?;
+        let mut d: Vec<f32> = samples.iter().map(|&c| chroma_distance(c, median)).collect();
+        d.sort_by(f32::total_cmp);
+        let q90 = d[(9 * d.len() / 10).min(d.len() - 1)];
+        Some(SkinColour { median, chroma_tolerance: (1.5 * q90).max(0.06) })
+    }
+
+    /// Whether the linear colour `c` looks unlike this skin: another hue (beyond the
+    /// tolerance), or darker than 0.45 × the median's luma (hair, brows, shadowed
+    /// background). Lit skin elsewhere on the head stays within both bounds; hair of a
+    /// skin-like hue is caught by the luma bound unless it is as light as the skin.
+    pub fn unlike(&self, c: [f32; 3]) -> bool {
+        chroma_distance(c, self.median) > self.chroma_tolerance || luma(c) < 0.45 * luma(self.median)
+    }
+}
+
+/// Per-channel median of colours (`None` when empty); reorders nothing it returns.
+pub fn median_rgb(v: &[[f32; 3]]) -> Option<[f32; 3]> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut out = [0.0; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut ch: Vec<f32> = v.iter().map(|c| c[k]).collect();
+        ch.sort_by(f32::total_cmp);
+        *o = ch[ch.len() / 2];
+    }
+    Some(out)
 }
 
 #[cfg(test)]

@@ -368,7 +368,7 @@ pub fn estimate_light(
         for y in 0..f.height() {
             for x in 0..f.width() {
                 let t = f.triangle.get(x, y, 0);
-                if t == NO_TRIANGLE || !face_tri[t as usize] || view.on_frame.get(x, y, 0) == 0 {
+                if t == NO_TRIANGLE || !face_tri[t as usize] || view.data.get(x, y, 0) == 0 {
                     continue;
                 }
                 let nn = [nimg.get(x, y, 0) as f64, nimg.get(x, y, 1) as f64, nimg.get(x, y, 2) as f64];
@@ -431,7 +431,7 @@ pub fn initial_albedo(
             }
             let (x, y) = (x as usize, y as usize);
             let z = f.depth.get(x, y, 0);
-            if !(z.is_finite() && (z - p[2]).abs() < 2e-3) || view.on_frame.get(x, y, 0) == 0 {
+            if !(z.is_finite() && (z - p[2]).abs() < 2e-3) || view.data.get(x, y, 0) == 0 {
                 continue;
             }
             let nv = f.vertex_normals[i];
@@ -609,7 +609,7 @@ pub fn optimize(
             for y in 0..s {
                 for xx in 0..s {
                     let tri = frame.triangle.get(xx, y, 0);
-                    if tri == NO_TRIANGLE || !face_tri[tri as usize] || view.on_frame.get(xx, y, 0) == 0 {
+                    if tri == NO_TRIANGLE || !face_tri[tri as usize] || view.data.get(xx, y, 0) == 0 {
                         continue;
                     }
                     if losses.rgb {
@@ -716,7 +716,7 @@ pub fn optimize(
             cost.backward_ms += t.elapsed().as_secs_f64() * 1e3;
             if losses.lan {
                 let t = Instant::now();
-                let term = landmark_term(model, &shape, &pose, &full_view.camera, &full_view.landmarks_2d);
+                let term = landmark_term(model, &shape, &pose, &full_view.camera, &full_view.landmark_targets);
                 let sc = w.lan * frac;
                 rec.lan += sc * term.loss;
                 for (vtx, gv) in term.vertex_grads {

@@ -62,6 +62,8 @@ pub struct FitResult {
     pub cost_per_iteration: IterationCost,
     pub identity_evaluations: usize,
     pub refine: Option<RefineReport>,
+    /// Per view (front first): what the landmark screening kept.
+    pub landmark_screens: Vec<crate::views::LandmarkScreen>,
     pub warnings: Vec<String>,
     pub timings: FitTimings,
     /// The cropped views (for the debug pictures).
@@ -127,6 +129,27 @@ pub fn fit(
         opts.losses.id = false;
     }
     let total_depth: usize = views.iter().map(|v| v.valid_depth()).sum();
+    // Landmark screening: each view's detected points against the mean head at the
+    // selection's pose refined by depth ICP (which does not need the landmarks).
+    let face_tri = face_triangles(model);
+    let mean_shape = model.mean.to_vec();
+    let mut screens = Vec::with_capacity(views.len());
+    for v in views.iter_mut() {
+        let mut pose = v.initial_pose;
+        if v.valid_depth() >= 500 {
+            pose = crate::refine::icp_view(model, &mean_shape, v, pose, &face_tri, 6)?;
+        }
+        let s = v.screen_landmarks(model, &mean_shape, &pose);
+        if s.dropped_view {
+            warnings.push(format!(
+                "{} view (frame {}): the detected landmarks disagree with the head's pose from depth (median {:.0} mm off): the view is fitted without landmarks",
+                v.group.name(),
+                v.frame,
+                s.median_inner_error_mm
+            ));
+        }
+        screens.push(s);
+    }
     if total_depth < 500 && opts.refine == Refine::Depth {
         warnings.push("no usable depth in the selected views: the depth refinement is skipped".into());
         opts.refine = Refine::None;
@@ -150,7 +173,6 @@ pub fn fit(
     }
     let coeffs: Vec<f32> = shape.iter().map(|&a| a as f32).collect();
     let shape0 = model.shape(&coeffs);
-    let face_tri = face_triangles(model);
     if opts.initial_depth_icp && total_depth >= 500 {
         for (vi, v) in views.iter().enumerate() {
             if v.valid_depth() >= 500 {
@@ -240,6 +262,7 @@ pub fn fit(
         cost_per_iteration: out.cost,
         identity_evaluations: out.identity_evaluations,
         refine: refine_report,
+        landmark_screens: screens,
         warnings,
         timings,
         fit_views: views,

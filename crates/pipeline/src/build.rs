@@ -312,6 +312,7 @@ pub fn build_into(
             "views": fit.views.len(),
             "initial_landmark_rms_mm": fit.initial_landmark_rms_mm,
             "initial_landmark_pairs": fit.initial_landmark_pairs,
+            "landmark_screens": fit.landmark_screens,
             "refine": fit.refine,
             "identity_evaluations": fit.identity_evaluations,
             "cost_per_iteration_ms": fit.cost_per_iteration,

@@ -24,6 +24,7 @@
 //!   above the head, depth within 12 cm of the face) to measure how far it falls; that
 //!   length picks the style. The hair colour is the median of the hair pixels.
 
+use hifihead_core::colour::{chroma_distance, luma, median_rgb, SkinColour};
 use hifihead_core::{Camera, Image, Pose, SplitMix64, TriMesh};
 use hifihead_morph::MorphableModel;
 
@@ -445,43 +446,10 @@ pub struct HairEstimate {
     pub scalp_points: usize,
 }
 
-fn luma(c: [f32; 3]) -> f32 {
-    0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
-}
-
-/// Chromaticity distance (r, g of r+g+b).
-fn chroma_distance(a: [f32; 3], b: [f32; 3]) -> f32 {
-    let ch = |c: [f32; 3]| {
-        let s = (c[0] + c[1] + c[2]).max(1e-4);
-        [c[0] / s, c[1] / s]
-    };
-    let (ca, cb) = (ch(a), ch(b));
-    ((ca[0] - cb[0]).powi(2) + (ca[1] - cb[1]).powi(2)).sqrt()
-}
-
-/// Whether `c` looks like hair rather than `skin`: another hue, or much darker (lit
-/// skin on the top of the head is brighter than the cheeks, never darker by half).
-fn unlike_skin(c: [f32; 3], skin: [f32; 3]) -> bool {
-    chroma_distance(c, skin) > 0.06 || luma(c) < 0.45 * luma(skin)
-}
-
 /// Whether `c` looks like the hair colour `hair` (hue close, brightness within 2×).
 fn like_hair(c: [f32; 3], hair: [f32; 3]) -> bool {
     let r = luma(c).max(1e-4) / luma(hair).max(1e-4);
     chroma_distance(c, hair) < 0.05 && (0.5..2.0).contains(&r)
-}
-
-fn median3(v: &mut [[f32; 3]]) -> Option<[f32; 3]> {
-    if v.is_empty() {
-        return None;
-    }
-    let mut out = [0.0; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let mut ch: Vec<f32> = v.iter().map(|c| c[k]).collect();
-        ch.sort_by(f32::total_cmp);
-        *o = ch[ch.len() / 2];
-    }
-    Some(out)
 }
 
 /// Estimates style and colour from the front `photo` (linear RGB) with its `depth`
@@ -520,7 +488,7 @@ pub fn hair_from_photo(
             }
         }
     }
-    let Some(skin) = median3(&mut skin) else {
+    let Some(skin) = SkinColour::from_samples(&skin) else {
         return HairEstimate {
             style: None,
             colour: DEFAULT_HAIR,
@@ -558,12 +526,12 @@ pub fn hair_from_photo(
             }
         }
         seen += 1;
-        if unlike_skin(c, skin) {
+        if skin.unlike(c) {
             hair_px.push(c);
         }
     }
     let coverage = if seen > 0 { hair_px.len() as f32 / seen as f32 } else { 0.0 };
-    let colour = median3(&mut hair_px.clone()).unwrap_or(DEFAULT_HAIR);
+    let colour = median_rgb(&hair_px).unwrap_or(DEFAULT_HAIR);
     if seen < 30 || coverage < 0.3 {
         let colour = DEFAULT_HAIR;
         return HairEstimate {
@@ -595,7 +563,7 @@ pub fn hair_from_photo(
                     z.is_finite() && (z - face_depth).abs() < 0.12
                 }
             });
-            if near && like_hair(c, colour) && unlike_skin(c, skin) {
+            if near && like_hair(c, colour) && skin.unlike(c) {
                 lowest = Some(y);
                 misses = 0;
             } else {
@@ -615,7 +583,7 @@ pub fn hair_from_photo(
     let style = match fall {
         None => {
             // Hair on the scalp, none beside the face: short, or buzz when it is thin.
-            if luma(colour) > 0.7 * luma(skin) {
+            if luma(colour) > 0.7 * luma(skin.median) {
                 HairStyle::Buzz
             } else {
                 HairStyle::Short
