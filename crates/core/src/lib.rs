@@ -29,6 +29,7 @@
 
 pub mod camera;
 pub mod colour;
+pub mod dot;
 pub mod error;
 pub mod image;
 pub mod io;

@@ -18,6 +18,7 @@
 
 use std::time::Instant;
 
+use hifihead_core::dot::dot_f32;
 use hifihead_core::sh::lambert_basis;
 use hifihead_core::{Image, Pose};
 use hifihead_face::descriptor::{dlib_unit_from_linear, FaceDescriptor};
@@ -112,32 +113,41 @@ impl VertexAlbedo {
     /// Linear-RGB albedo per vertex for coefficients `beta` (units of σ), and the
     /// derivative of each linear value w.r.t. the model-encoded one.
     pub fn eval(&self, beta: &[f64]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+        let all: Vec<u32> = (0..self.mean.len() as u32).collect();
+        self.eval_at(beta, &all)
+    }
+
+    /// [`Self::eval`] at the vertices `which` only (the others keep their mean, in the
+    /// model's encoding, and slope 0: nothing renders them).
+    pub fn eval_at(&self, beta: &[f64], which: &[u32]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
         let k = self.k.min(beta.len());
         let b: Vec<f32> = beta.iter().take(k).map(|&x| x as f32).collect();
-        let res: Vec<([f32; 3], [f32; 3])> = (0..self.mean.len())
-            .into_par_iter()
-            .map(|v| {
+        let vals: Vec<([f32; 3], [f32; 3])> = which
+            .par_iter()
+            .map(|&v| {
+                let v = v as usize;
                 let mut a = self.mean[v];
                 let mut d = [1.0f32; 3];
                 for c in 0..3 {
                     let row = &self.basis[(3 * v + c) * self.k..(3 * v + c) * self.k + k];
-                    a[c] += row.iter().zip(&b).map(|(x, y)| x * y).sum::<f32>();
+                    a[c] += dot_f32(row, &b);
                     if self.srgb {
-                        let s = a[c].clamp(0.0, 1.0);
-                        let lin = hifihead_core::colour::linear_from_srgb(s);
-                        let h = 1e-3;
-                        d[c] = (hifihead_core::colour::linear_from_srgb((s + h).min(1.0))
-                            - hifihead_core::colour::linear_from_srgb((s - h).max(0.0)))
-                            / (2.0 * h);
-                        a[c] = lin;
+                        (a[c], d[c]) = linear_and_slope_from_srgb(a[c]);
                     } else {
+                        d[c] = if (0.0..=1.0).contains(&a[c]) { 1.0 } else { 0.0 };
                         a[c] = a[c].clamp(0.0, 1.0);
                     }
                 }
                 (a, d)
             })
             .collect();
-        res.into_iter().unzip()
+        let mut albedo = self.mean.clone();
+        let mut slope = vec![[0.0f32; 3]; self.mean.len()];
+        for (&v, (a, d)) in which.iter().zip(vals) {
+            albedo[v as usize] = a;
+            slope[v as usize] = d;
+        }
+        (albedo, slope)
     }
 
     /// dL/dβ from dL/d(linear albedo) per vertex (`slope` from [`Self::eval`]).
@@ -174,6 +184,21 @@ impl VertexAlbedo {
     }
 }
 
+/// The linear value of an sRGB-encoded `s` (clamped to [0, 1]) and its derivative
+/// d linear / d s (0 where the clamp is active): one `powf` for both.
+fn linear_and_slope_from_srgb(s: f32) -> (f32, f32) {
+    if !(0.0..=1.0).contains(&s) {
+        return (hifihead_core::colour::linear_from_srgb(s.clamp(0.0, 1.0)), 0.0);
+    }
+    if s <= 0.04045 {
+        (s / 12.92, 1.0 / 12.92)
+    } else {
+        let t = (s + 0.055) / 1.055;
+        let lin = t.powf(2.4);
+        (lin, 2.4 * lin / t / 1.055)
+    }
+}
+
 /// Writes `μ + U diag(σ) α` (first `alpha.len()` components) into `out` at the
 /// vertices `which`, over chunks in parallel (the model's own `shape` is one thread).
 pub fn shape_subset(model: &MorphableModel, alpha: &[f64], which: &[u32], out: &mut [[f32; 3]]) {
@@ -187,7 +212,7 @@ pub fn shape_subset(model: &MorphableModel, alpha: &[f64], which: &[u32], out: &
             if k > 0 {
                 let rows = model.shape.vertex_rows(v as usize);
                 for a in 0..3 {
-                    p[a] += rows[a * kk..a * kk + k].iter().zip(&w).map(|(x, y)| x * y).sum::<f32>();
+                    p[a] += dot_f32(&rows[a * kk..a * kk + k], &w);
                 }
             }
             p
@@ -581,7 +606,7 @@ pub fn optimize(
         shape_subset(model, &x[..k], &front_vertices, &mut shape);
         let beta = &x[off_b..off_b + ka];
         let (albedo, slope) = match valb {
-            Some(a) if ka > 0 => a.eval(beta),
+            Some(a) if ka > 0 => a.eval_at(beta, &front_vertices),
             _ => (vec![[0.7f32, 0.55, 0.5]; n], vec![[1.0f32; 3]; n]),
         };
         cost.shape_ms += t.elapsed().as_secs_f64() * 1e3;

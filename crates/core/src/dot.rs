@@ -1,0 +1,39 @@
+//! The dot product of the basis products (`μ + U diag(σ) α` per vertex, per-vertex
+//! albedo): eight independent accumulators, so the compiler vectorises it. A plain
+//! `iter().sum::<f32>()` must add in order (IEEE addition is not associative) and runs
+//! one multiply-add per cycle of latency; this runs eight lanes at a time.
+
+/// `Σ a_i b_i` over the shorter length.
+#[inline]
+pub fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_the_plain_sum() {
+        for n in [0usize, 1, 7, 8, 9, 175, 200] {
+            let a: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..n + 3).map(|i| (i as f32 * 0.11).cos()).collect();
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
+            assert!((dot_f32(&a, &b) as f64 - plain).abs() < 1e-4, "n = {n}");
+        }
+    }
+}
