@@ -26,10 +26,12 @@ use crate::{EvalError, GeometryResult, GroundTruth, Prediction, Result};
 
 /// The ground truth of a synthetic capture folder. Its face region is `gt/face_mask.json`
 /// when present (a model subject), else the NoW-like crop of the mesh (an external
-/// mesh, DESIGN §8).
+/// mesh, DESIGN §8); either way only what a scanner sees of it
+/// ([`crate::regions::scanner_visible`]).
 pub fn load_ground_truth(capture: &Path) -> Result<GroundTruth> {
     let g = hifihead_capture::gt::read_ground_truth(capture).map_err(EvalError::GroundTruth)?;
     let face = g.face.unwrap_or_else(|| external_face_region(&g.mesh.positions, NOW_CROP_RADIUS_M));
+    let face = crate::regions::scanner_visible(&g.mesh, &face);
     Ok(GroundTruth { mesh: g.mesh, face, landmarks: g.landmarks3d, albedo: g.albedo })
 }
 

@@ -9,6 +9,15 @@
 //! at that height is at the ears; a bust's shoulders are lower); "in front" means z
 //! above it.
 //!
+//! **Only what a scanner sees** ([`scanner_visible`]): both kinds of face region keep
+//! the vertices that a structured-light rig in front of the head could see, as a real
+//! scan (NoW's ground truth) holds only those: a ray from the vertex towards the view
+//! meets no surface, for one of the 15 views at yaw −60°,
+//! −30°, 0°, 30°, 60° and pitch −30° (from below), 0°, 30°. A scan-derived mesh's
+//! nostril tubes, mouth bag and the backs of its eyelids are surfaces no sensor
+//! records; left in, a fit was charged for them (on an ICT head half of the mean
+//! error came from 9 % of the points, nearly all inside the nostrils).
+//!
 //! **REALY-style regions** (nose, mouth, forehead, cheek), defined in a face frame
 //! centred on the nose tip (L30 with landmarks, else [`nose_tip`]). With 68 iBUG landmarks (0-based, `L[i]`) the frame's x
 //! axis runs from L36 to L45 (outer eye corners), y up from the mouth to the eyes,
@@ -105,6 +114,38 @@ pub fn external_face_region(positions: &[[f32; 3]], radius_m: f64) -> Vec<u32> {
         })
         .map(|(i, _)| i as u32)
         .collect()
+}
+
+/// The scanner's views of [`scanner_visible`] as unit directions from the head towards
+/// them (head frame: +Z out of the face, +Y up).
+pub fn scanner_directions() -> Vec<V3> {
+    let mut out = Vec::with_capacity(15);
+    for yaw in [-60.0f64, -30.0, 0.0, 30.0, 60.0] {
+        for pitch in [-30.0f64, 0.0, 30.0] {
+            let (y, p) = (yaw.to_radians(), pitch.to_radians());
+            out.push([y.sin() * p.cos(), p.sin(), y.cos() * p.cos()]);
+        }
+    }
+    out
+}
+
+/// The vertices of `candidates` that a scanner in front of the head sees (module doc):
+/// nothing in the way along one of [`scanner_directions`] (the ray starts 0.2 mm off
+/// the vertex). No normal test: a surface facing away has the head itself in the way,
+/// and scan-derived meshes do not all wind their triangles the same way.
+pub fn scanner_visible(mesh: &hifihead_core::TriMesh, candidates: &[u32]) -> Vec<u32> {
+    use rayon::prelude::*;
+    let bvh = hifihead_geometry::bvh::MeshBvh::new(&mesh.positions, &mesh.triangles);
+    let dirs = scanner_directions();
+    let keep: Vec<bool> = candidates
+        .par_iter()
+        .map(|&v| {
+            let Some(p) = mesh.positions.get(v as usize) else { return false };
+            let p = [p[0] as f64, p[1] as f64, p[2] as f64];
+            dirs.iter().any(|d| !bvh.ray_hits([p[0] + 2e-4 * d[0], p[1] + 2e-4 * d[1], p[2] + 2e-4 * d[2]], *d, 10.0))
+        })
+        .collect();
+    candidates.iter().zip(keep).filter(|(_, k)| *k).map(|(&v, _)| v).collect()
 }
 
 /// The four regions (module doc), restricted to `face` (vertex indices).
@@ -243,5 +284,66 @@ mod tests {
         sorted.dedup();
         assert_eq!(sorted.len(), all.len(), "a vertex in two regions");
         assert!(all.iter().all(|v| face.contains(v)));
+    }
+
+    /// A closed lat-long sphere of radius `r` (24 rings, 48 segments, a vertex at each
+    /// pole), vertices offset by `first`.
+    fn sphere(r: f32, first: u32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+        let (rings, segs) = (24u32, 48u32);
+        let mut p = vec![];
+        for j in 1..rings {
+            let th = std::f32::consts::PI * j as f32 / rings as f32;
+            for i in 0..segs {
+                let ph = std::f32::consts::TAU * i as f32 / segs as f32;
+                p.push([r * th.sin() * ph.sin(), r * th.cos(), r * th.sin() * ph.cos()]);
+            }
+        }
+        let mut t = vec![];
+        for j in 0..rings - 2 {
+            for i in 0..segs {
+                let (a, b) = (first + j * segs + i, first + j * segs + (i + 1) % segs);
+                let (c, d) = (a + segs, b + segs);
+                t.push([a, c, b]);
+                t.push([b, c, d]);
+            }
+        }
+        let (top, bottom) = (first + p.len() as u32, first + p.len() as u32 + 1);
+        let last = first + (rings - 2) * segs;
+        for i in 0..segs {
+            t.push([top, first + i, first + (i + 1) % segs]);
+            t.push([bottom, last + (i + 1) % segs, last + i]);
+        }
+        p.push([0.0, r, 0.0]);
+        p.push([0.0, -r, 0.0]);
+        (p, t)
+    }
+
+    #[test]
+    fn a_scanner_sees_the_front_of_the_outer_surface_only() {
+        let (mut pos, mut tris) = sphere(0.1, 0);
+        let n_outer = pos.len() as u32;
+        let (inner, inner_t) = sphere(0.05, n_outer);
+        pos.extend(inner);
+        tris.extend(inner_t);
+        let mesh = hifihead_core::TriMesh { positions: pos.clone(), triangles: tris, ..Default::default() };
+        let all: Vec<u32> = (0..pos.len() as u32).collect();
+        let vis = scanner_visible(&mesh, &all);
+        assert!(vis.iter().all(|&v| v < n_outer), "nothing of the inner sphere is visible");
+        for v in 0..n_outer {
+            let p = pos[v as usize];
+            let seen = vis.contains(&v);
+            // On a sphere a vertex is seen from a direction when its normal (p / r)
+            // faces it: seen when it faces one clearly, unseen when it faces none.
+            let facing = scanner_directions()
+                .iter()
+                .map(|d| (p[0] as f64 * d[0] + p[1] as f64 * d[1] + p[2] as f64 * d[2]) / 0.1)
+                .fold(f64::NEG_INFINITY, f64::max);
+            if facing > 0.1 {
+                assert!(seen, "front vertex {v} {p:?}");
+            }
+            if facing < -0.1 {
+                assert!(!seen, "back vertex {v} {p:?}");
+            }
+        }
     }
 }

@@ -14,6 +14,10 @@ fn dot(a: V3, b: V3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 #[inline]
+fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
 fn add_scaled(a: V3, b: V3, s: f64) -> V3 {
     [a[0] + b[0] * s, a[1] + b[1] * s, a[2] + b[2] * s]
 }
@@ -239,6 +243,75 @@ impl MeshBvh {
         best.distance = best2.sqrt();
         Some(best)
     }
+
+    /// Whether the ray `origin + s·dir` (s in (0, `max_s`]) hits a triangle: the
+    /// slab test on the boxes, Möller–Trumbore on the triangles.
+    pub fn ray_hits(&self, origin: V3, dir: V3, max_s: f64) -> bool {
+        self.ray_hit(origin, dir, max_s).is_some()
+    }
+
+    /// A hit of [`Self::ray_hits`] (not necessarily the nearest): `(s, triangle)`.
+    pub fn ray_hit(&self, origin: V3, dir: V3, max_s: f64) -> Option<(f64, u32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let inv = [1.0 / dir[0], 1.0 / dir[1], 1.0 / dir[2]];
+        let box_hit = |n: &Node| {
+            let (mut t0, mut t1) = (0.0f64, max_s);
+            for a in 0..3 {
+                let (mut lo, mut hi) = ((n.lo[a] - origin[a]) * inv[a], (n.hi[a] - origin[a]) * inv[a]);
+                if lo > hi {
+                    std::mem::swap(&mut lo, &mut hi);
+                }
+                // NaN (a zero direction component on the slab's plane) keeps the bounds.
+                if lo > t0 {
+                    t0 = lo;
+                }
+                if hi < t1 {
+                    t1 = hi;
+                }
+            }
+            t0 <= t1
+        };
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(id) = stack.pop() {
+            let n = &self.nodes[id as usize];
+            if !box_hit(n) {
+                continue;
+            }
+            if n.count == 0 {
+                stack.push(n.left);
+                stack.push(n.right);
+                continue;
+            }
+            for &t in &self.order[n.start as usize..(n.start + n.count) as usize] {
+                let tri = self.tris[t as usize];
+                let (a, b, c) = (self.verts[tri[0] as usize], self.verts[tri[1] as usize], self.verts[tri[2] as usize]);
+                let (e1, e2) = (sub(b, a), sub(c, a));
+                let pv = cross(dir, e2);
+                let det = dot(e1, pv);
+                if det.abs() < 1e-18 {
+                    continue;
+                }
+                let tv = sub(origin, a);
+                let u = dot(tv, pv) / det;
+                if !(0.0..=1.0).contains(&u) {
+                    continue;
+                }
+                let qv = cross(tv, e1);
+                let v = dot(dir, qv) / det;
+                if v < 0.0 || u + v > 1.0 {
+                    continue;
+                }
+                let s = dot(e2, qv) / det;
+                if s > 0.0 && s <= max_s {
+                    return Some((s, t));
+                }
+            }
+        }
+        None
+    }
 }
 
 #[cfg(test)]
@@ -284,5 +357,17 @@ mod tests {
             }
             assert!((got - want).abs() < 1e-12, "{got} vs {want}");
         }
+    }
+
+    #[test]
+    fn rays_hit_what_lies_in_their_way() {
+        // One triangle in the plane z = 1.
+        let bvh = MeshBvh::new(&[[-1.0, -1.0, 1.0], [1.0, -1.0, 1.0], [0.0, 1.0, 1.0]], &[[0, 1, 2]]);
+        assert!(bvh.ray_hits([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 10.0));
+        assert!(!bvh.ray_hits([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], 0.5), "beyond max_s");
+        assert!(!bvh.ray_hits([0.0, 0.0, 0.0], [0.0, 0.0, -1.0], 10.0), "behind the origin");
+        assert!(!bvh.ray_hits([3.0, 0.0, 0.0], [0.0, 0.0, 1.0], 10.0), "beside the triangle");
+        assert!(bvh.ray_hits([0.0, -3.0, 0.0], [0.0, 3.0, 1.0], 10.0), "oblique");
+        assert!(!MeshBvh::new(&[], &[]).ray_hits([0.0; 3], [0.0, 0.0, 1.0], 1.0));
     }
 }
