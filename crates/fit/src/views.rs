@@ -291,7 +291,8 @@ pub fn data_mask(colour: &Image<f32>, on_frame: &Image<u8>, hull: &Image<u8>, la
         }
     }
     let mut data = on_frame.map(|v| u8::from(v != 0));
-    let Some(skin) = hifihead_core::colour::SkinColour::from_samples(&reference).filter(|_| reference.len() >= 20) else {
+    let Some(skin) = hifihead_core::colour::SkinColour::from_samples(&reference).filter(|_| reference.len() >= 20)
+    else {
         return data;
     };
     let like: Vec<bool> = (0..w * h)
