@@ -29,9 +29,14 @@ pub const TARGETS: &[&str] = &[
     "rig_arkit_csv",
 ];
 
+/// The scratch root of this process ([`scratch`]); the replay test removes it.
+pub fn scratch_root() -> PathBuf {
+    std::env::temp_dir().join(format!("hifihead-fuzz-{}", std::process::id()))
+}
+
 /// A scratch folder of this process for the readers that take paths.
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("hifihead-fuzz-{}", std::process::id())).join(name);
+    let d = scratch_root().join(name);
     let _ = std::fs::create_dir_all(&d);
     d
 }

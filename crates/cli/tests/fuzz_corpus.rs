@@ -37,6 +37,8 @@ fn every_target_has_a_committed_corpus_and_every_input_parses_without_panic() {
         }
         total += files.len();
     }
+    // The readers that take paths wrote into this process's scratch folder.
+    let _ = std::fs::remove_dir_all(entries::scratch_root());
     // The fuzz targets in fuzz/Cargo.toml are exactly entries::TARGETS.
     let manifest = std::fs::read_to_string(root.join("../Cargo.toml")).expect("fuzz/Cargo.toml");
     let bins: Vec<&str> = manifest
