@@ -6,7 +6,9 @@
 //! relative to the landmarks (box centre offset and size in units of the landmarks'
 //! RMS radius about their centroid). On the next frame it places a box the same way
 //! around the previous landmarks, runs the predictor in it, places a box around the new
-//! landmarks and runs the predictor once more (the box catches up with the motion).
+//! landmarks and runs the predictor once more (the box catches up with the motion) —
+//! unless the two boxes overlap by at least [`TrackerOptions::refit_below_iou`] (1.0:
+//! always, as the second fit in the same box is the first).
 //!
 //! **Degradation** (any one triggers a re-detection on the same frame):
 //! * *box drift*: IoU of the box placed around the new landmarks with the seed box below
@@ -16,6 +18,9 @@
 //!   shape at the last detection, in units of the RMS radius, above
 //!   [`TrackerOptions::max_shape_residual`] (0.12) — the points no longer form the face
 //!   they formed (expressions move the mouth points, a 40 %-wide mouth opening costs ≈ 0.07);
+//!   with [`TrackerOptions::shape_from_previous`] the reference is the previous frame's
+//!   shape instead, so that a steady head turn (which changes the 2-D shape by more than
+//!   that over a few frames) does not re-detect, while a sudden deformation still does;
 //! * *jump*: median landmark displacement since the previous frame above
 //!   [`TrackerOptions::max_jump`] (0.5 RMS radii);
 //! * *age*: more than [`TrackerOptions::redetect_every`] frames since the last detection
@@ -88,6 +93,13 @@ pub struct TrackerOptions {
     /// frame only (1: every frame); the frames between search around where the face
     /// was last seen ([`Detect::detect_near`]) and report no face when it is not there.
     pub lost_full_every: usize,
+    /// The shape test compares with the previous frame's landmarks (true) or with those
+    /// at the last detection (false).
+    pub shape_from_previous: bool,
+    /// The second predictor run (in the box placed around the first run's landmarks)
+    /// only when that box overlaps the seed box by less than this IoU (1.0: always; an
+    /// identical box gives the same fit).
+    pub refit_below_iou: f64,
 }
 
 impl Default for TrackerOptions {
@@ -98,6 +110,8 @@ impl Default for TrackerOptions {
             max_jump: 0.5,
             redetect_every: 0,
             lost_full_every: 1,
+            shape_from_previous: false,
+            refit_below_iou: 1.0,
         }
     }
 }
@@ -252,7 +266,11 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let seed = box_around(&st.landmarks, &st.box_rel);
         let first = self.predictor.landmarks(frame, seed)?;
         let seed2 = box_around(&first, &st.box_rel);
-        let lm = self.predictor.landmarks(frame, seed2)?;
+        let (seed2, lm) = if iou(&seed, &seed2) < o.refit_below_iou {
+            (seed2, self.predictor.landmarks(frame, seed2)?)
+        } else {
+            (seed, first)
+        };
         let after = box_around(&lm, &st.box_rel);
         let (_, r) = frame_of(&st.landmarks);
         if iou(&seed2, &after) < o.min_seed_iou {
@@ -267,6 +285,9 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let face = TrackedFace { rect: seed2, landmarks: lm.clone(), detected: None, score: st.score };
         self.last_box = Some(seed2);
         if let Some(s) = &mut self.state {
+            if o.shape_from_previous {
+                s.reference = normalised(&lm);
+            }
             s.landmarks = lm;
             s.since_detection += 1;
         }
@@ -391,6 +412,55 @@ mod tests {
         // And goes on tracking from there.
         let f = t.track(&frame(604, 301)).unwrap().unwrap();
         assert!(f.detected.is_none());
+    }
+
+    /// The fake face, squashed vertically by `s` about its centre (a stand-in for the
+    /// 2-D shape change of a head turn).
+    struct SquashingPredictor {
+        squash: Cell<f32>,
+        calls: Cell<usize>,
+    }
+    impl Landmarks for SquashingPredictor {
+        fn landmarks(&self, f: &Image<u8>, _r: FaceBox) -> Result<Vec<[f32; 2]>> {
+            self.calls.set(self.calls.get() + 1);
+            let (x, y) = centre(f);
+            let s = self.squash.get();
+            Ok(truth((x, y)).iter().map(|p| [p[0], y as f32 + (p[1] - y as f32) * s]).collect())
+        }
+    }
+
+    #[test]
+    fn a_steady_shape_change_redetects_only_against_the_detection_shape() {
+        for from_previous in [false, true] {
+            let det = FakeDetector { calls: Cell::new(0) };
+            let lm = SquashingPredictor { squash: Cell::new(1.0), calls: Cell::new(0) };
+            let opts = TrackerOptions { shape_from_previous: from_previous, ..TrackerOptions::default() };
+            let mut t = Tracker::new(det, lm, opts);
+            // 3 % flatter per frame: 40 % after 17 frames, far past the 0.12 residual.
+            for i in 0..18 {
+                t.predictor.squash.set(1.0 - 0.03 * i as f32);
+                assert!(t.track(&frame(300, 200)).unwrap().is_some());
+            }
+            let calls = t.detector.calls.get();
+            if from_previous {
+                assert_eq!(calls, 1, "a steady change is followed");
+            } else {
+                assert!(calls > 1, "against the detection's shape it re-detects");
+            }
+        }
+    }
+
+    #[test]
+    fn the_second_fit_is_skipped_when_the_box_did_not_move() {
+        let det = FakeDetector { calls: Cell::new(0) };
+        let lm = SquashingPredictor { squash: Cell::new(1.0), calls: Cell::new(0) };
+        let opts = TrackerOptions { refit_below_iou: 0.9, ..TrackerOptions::default() };
+        let mut t = Tracker::new(det, lm, opts);
+        for _ in 0..5 {
+            assert!(t.track(&frame(300, 200)).unwrap().is_some());
+        }
+        // The detection's fit, then one fit per followed frame.
+        assert_eq!(t.predictor.calls.get(), 1 + 4);
     }
 
     #[test]
