@@ -47,6 +47,12 @@ fn main() {
     if let Some(k) = std::env::var("SELECT_LOSTK").ok().and_then(|s| s.parse().ok()) {
         opts.tracker.lost_full_every = k;
     }
+    if let Some(k) = std::env::var("SELECT_SHAPEPREV").ok().and_then(|s| s.parse().ok()) {
+        opts.tracker.shape_from_previous = k;
+    }
+    if let Some(k) = std::env::var("SELECT_REFIT").ok().and_then(|s| s.parse().ok()) {
+        opts.tracker.refit_below_iou = k;
+    }
     if let Some(k) = std::env::var("SELECT_KEEP").ok().and_then(|s| s.parse().ok()) {
         opts.keep_per_group = k;
     }

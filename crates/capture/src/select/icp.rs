@@ -19,6 +19,12 @@ use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 
 /// Most depth samples per frame.
 pub const MAX_SAMPLES: usize = 900;
+/// Most depth samples of [`FaceIcp::refine_quick`].
+pub const QUICK_SAMPLES: usize = 300;
+/// Iterations of [`FaceIcp::refine_quick`].
+pub const QUICK_ITERATIONS: usize = 4;
+/// Pair-distance threshold per iteration (metres).
+const FULL_SCHEDULE: [f64; 12] = [0.04, 0.03, 0.02, 0.015, 0.012, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01];
 const CELL_M: f64 = 0.01;
 
 /// The mean face, indexed for nearest-vertex queries.
@@ -246,13 +252,32 @@ impl FaceIcp {
     /// Refines `init` (`camera_from_head`) on the depth inside `rect` (`[x0, y0, x1,
     /// y1]`, pixels); `None` when too few samples pair up.
     pub fn refine(&self, depth: &DepthMap, camera: &Camera, rect: [usize; 4], init: &Pose) -> Option<IcpFit> {
+        self.refine_with(depth, camera, rect, init, MAX_SAMPLES, &FULL_SCHEDULE)
+    }
+
+    /// A cheap [`refine`](Self::refine) for ranking several starts: at most
+    /// [`QUICK_SAMPLES`] samples and the first [`QUICK_ITERATIONS`] thresholds of the
+    /// schedule (4 → 1.5 cm). Its RMS and pairs compare with other quick fits only.
+    pub fn refine_quick(&self, depth: &DepthMap, camera: &Camera, rect: [usize; 4], init: &Pose) -> Option<IcpFit> {
+        self.refine_with(depth, camera, rect, init, QUICK_SAMPLES, &FULL_SCHEDULE[..QUICK_ITERATIONS])
+    }
+
+    fn refine_with(
+        &self,
+        depth: &DepthMap,
+        camera: &Camera,
+        rect: [usize; 4],
+        init: &Pose,
+        max_samples: usize,
+        schedule: &[f64],
+    ) -> Option<IcpFit> {
         let (w, h) = depth.dims();
         let [x0, y0, x1, y1] = [rect[0].min(w), rect[1].min(h), rect[2].min(w), rect[3].min(h)];
         if x1 <= x0 + 4 || y1 <= y0 + 4 {
             return None;
         }
         let area = ((x1 - x0) * (y1 - y0)) as f64;
-        let step = ((area / MAX_SAMPLES as f64).sqrt().ceil() as usize).max(1);
+        let step = ((area / max_samples.max(1) as f64).sqrt().ceil() as usize).max(1);
         let mut samples: Vec<Vector3<f64>> = Vec::new();
         for y in (y0..y1).step_by(step) {
             for x in (x0..x1).step_by(step) {
@@ -270,7 +295,6 @@ impl FaceIcp {
         let hc = init.inverse();
         let mut r = hc.rotation_matrix();
         let mut t = Vector3::from(hc.translation);
-        let schedule = [0.04, 0.03, 0.02, 0.015, 0.012, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01];
         let mut last = (f64::NAN, 0usize);
         for (it, &thr) in schedule.iter().enumerate() {
             let mut a = Matrix6::<f64>::zeros();

@@ -349,7 +349,12 @@ impl Default for SelectOptions {
             min_inlier_fraction: 0.6,
             min_correspondences: 8,
             detector_upsample: None,
-            tracker: TrackerOptions { lost_full_every: 3, ..TrackerOptions::default() },
+            tracker: TrackerOptions {
+                lost_full_every: 3,
+                shape_from_previous: true,
+                refit_below_iou: 0.9,
+                ..TrackerOptions::default()
+            },
             refine_pose_on_depth: true,
             batch: 8,
             thumbnail_width: None,
@@ -563,11 +568,12 @@ pub struct ScreenedCounts {
 /// Wall-clock seconds per step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct SelectTimings {
-    /// Coarse pass: colour (reduced) and depth decoding, parallel batches.
+    /// Coarse pass: colour decoding (reduced), parallel batches.
     pub decode: f64,
     /// Tracker: detection + landmarks.
     pub landmarks: f64,
-    /// Coarse pass: PnP, depth ICP, openness, thumbnails.
+    /// Coarse pass: depth decoding (frames with a face only), PnP, depth ICP, openness,
+    /// thumbnails.
     pub analysis: f64,
     /// Stage 1b: full-resolution decode, landmarks, PnP, ICP, openness and blur score of
     /// the frames near the group centres.
@@ -581,6 +587,10 @@ pub struct SelectTimings {
     /// Loading the picks' colour, masks.
     pub views: f64,
     pub total: f64,
+    /// Wall time of the coarse pass (decode, landmarks and analysis overlap in it: the
+    /// tracker runs on one batch beside the previous batch's analysis and the next
+    /// batch's decoding).
+    pub coarse: f64,
     /// How many frames ran the CNN detector.
     pub detector_runs: usize,
     /// How many frames' depth was filtered.
@@ -896,77 +906,69 @@ pub fn select_frames(
     let mut todo = coarse.clone();
     // A capture whose sampled frames show no face gets every other frame analysed too
     // before it is declared faceless.
-    while !todo.is_empty() {
-        for chunk in todo.chunks(opts.batch.max(1)) {
-            let t = Instant::now();
-            let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> = chunk
-                .par_iter()
-                .map(|&i| (capture.load_rgb8_reduced(i, denom), icp.as_ref().map(|_| capture.load_depth(i))))
-                .collect();
-            timings.decode += t.elapsed().as_secs_f64();
-            let mut work: Vec<(usize, Image<u8>, Option<DepthMap>, Vec<[f64; 2]>)> = Vec::new();
-            for (&i, (img, depth)) in chunk.iter().zip(decoded) {
-                let rec = &mut records[i];
-                rec.pass = Pass::Coarse;
-                rec.status = FrameStatus::NoFace;
-                let img = match img {
-                    Ok(img) => img,
-                    Err(e) => {
-                        rec.status = FrameStatus::Unreadable;
-                        tracing::warn!("selection: frame {i}: {e}");
-                        first_error.get_or_insert(e);
-                        tracker.reset();
-                        continue;
-                    }
-                };
-                let depth = match depth {
+    //
+    // The tracker is sequential; it runs on one batch while the previous batch's
+    // analysis (depth decoding, PnP, ICP, openness) and the next batch's colour decoding
+    // run beside it (`rayon::join`).
+    let t_coarse = Instant::now();
+    let decode = |chunk: &[usize]| -> (Vec<(usize, crate::Result<Image<u8>>)>, f64) {
+        let t = Instant::now();
+        let v = chunk.par_iter().map(|&i| (i, capture.load_rgb8_reduced(i, denom))).collect();
+        (v, t.elapsed().as_secs_f64())
+    };
+    let analyse_batch = |work: Vec<CoarseWork>| -> (Vec<(usize, Analysis, bool)>, f64) {
+        let t = Instant::now();
+        let v = work
+            .into_par_iter()
+            .map(|(i, img, lm)| {
+                let (depth, failed) = match icp.as_ref().map(|_| capture.load_depth(i)) {
                     Some(Ok(mut d)) => {
                         if let Some(c) = &opts.clip {
                             clip_depth(&mut d, c);
                         }
-                        Some(d)
+                        (Some(d), false)
                     }
                     Some(Err(e)) => {
                         tracing::warn!("selection: frame {i} depth: {e}");
-                        depth_failures += 1;
-                        None
+                        (None, true)
                     }
-                    None => None,
+                    None => (None, false),
                 };
-                let t = Instant::now();
-                let face = tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
-                timings.landmarks += t.elapsed().as_secs_f64();
-                if let Some(face) = face {
-                    rec.detected = face.detected.is_some();
-                    if let Some(reason) = face.detected {
-                        tracing::debug!(
-                            "selection: frame {i}: detector ({reason:?}), {:.3} s, box {:?}",
-                            t.elapsed().as_secs_f64(),
-                            face.rect
-                        );
-                    }
-                    let full = |v: i64| crate::reduced_to_full(v as f64, denom).round() as i64;
-                    rec.rect = Some(face.rect.map(full));
-                    rec.status = FrameStatus::Candidate;
-                    let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
-                    work.push((i, img, depth, lm));
-                } else if let Some(w) = opts.thumbnail_width {
-                    rec.thumbnail = Some(thumbnail(&img, denom, (camera.width, camera.height), w));
-                }
+                let input =
+                    FrameInput { image: &img, denom, depth: depth.as_ref(), landmarks_image: &lm, hint: None };
+                (i, analyse(&input, camera, &pnp, icp.as_ref(), opts), failed)
+            })
+            .collect();
+        (v, t.elapsed().as_secs_f64())
+    };
+    let pass = if denom == 1 { Pass::Full } else { Pass::Coarse };
+    while !todo.is_empty() {
+        let chunks: Vec<&[usize]> = todo.chunks(opts.batch.max(1)).collect();
+        let mut next = chunks.first().map(|c| decode(c));
+        let mut pending: Vec<CoarseWork> = Vec::new();
+        for k in 0..=chunks.len() {
+            let (decoded, dt) = next.take().unwrap_or_default();
+            timings.decode += dt;
+            let following = chunks.get(k + 1).copied();
+            let prev = std::mem::take(&mut pending);
+            let mut track_state = TrackState {
+                tracker: &mut tracker,
+                records: &mut records,
+                first_error: &mut first_error,
+                seconds: 0.0,
+            };
+            let (tracked, ((results, ta), dec)) = rayon::join(
+                || track_batch(decoded, &mut track_state, denom, camera, opts),
+                || (analyse_batch(prev), following.map(|c| decode(c))),
+            );
+            timings.landmarks += track_state.seconds;
+            pending = tracked?;
+            next = dec;
+            for (i, a, failed) in results {
+                records[i].set_analysis(a, pass);
+                depth_failures += usize::from(failed);
             }
-            let t = Instant::now();
-            let results: Vec<(usize, Analysis)> = work
-                .par_iter()
-                .map(|(i, img, depth, lm)| {
-                    let input =
-                        FrameInput { image: img, denom, depth: depth.as_ref(), landmarks_image: lm, hint: None };
-                    (*i, analyse(&input, camera, &pnp, icp.as_ref(), opts))
-                })
-                .collect();
-            for (i, r) in results {
-                records[i].set_analysis(r, if denom == 1 { Pass::Full } else { Pass::Coarse });
-            }
-            timings.analysis += t.elapsed().as_secs_f64();
+            timings.analysis += ta;
         }
         if records.iter().any(|r| r.landmarks.is_some()) {
             break;
@@ -974,6 +976,7 @@ pub fn select_frames(
         todo = records.iter().filter(|r| r.pass == Pass::NotAnalysed).map(|r| r.frame).collect();
         coarse.extend_from_slice(&todo);
     }
+    timings.coarse = t_coarse.elapsed().as_secs_f64();
     timings.coarse_frames = coarse.len();
     if depth_failures > 0 {
         warnings.push(format!("{depth_failures} frames' depth could not be decoded: their poses are PnP only"));
@@ -1215,6 +1218,67 @@ pub fn select_frames(
     Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
 }
 
+/// A coarse-pass frame with a face, for [`analyse`]: index, colour as decoded, the
+/// tracker's landmarks in its pixels.
+type CoarseWork = (usize, Image<u8>, Vec<[f64; 2]>);
+
+/// What [`track_batch`] updates.
+struct TrackState<'t, 'm> {
+    tracker: &'t mut Tracker<DetRef<'m>, LmRef<'m>>,
+    records: &'t mut [FrameRecord],
+    first_error: &'t mut Option<CaptureError>,
+    /// Time spent in the tracker.
+    seconds: f64,
+}
+
+/// The tracker over one decoded batch of the coarse pass (in frame order): records each
+/// frame's outcome and returns the frames with a face for [`analyse`].
+fn track_batch(
+    decoded: Vec<(usize, crate::Result<Image<u8>>)>,
+    st: &mut TrackState,
+    denom: usize,
+    camera: &Camera,
+    opts: &SelectOptions,
+) -> Result<Vec<CoarseWork>, SelectError> {
+    let mut work: Vec<CoarseWork> = Vec::new();
+    for (i, img) in decoded {
+        let rec = &mut st.records[i];
+        rec.pass = Pass::Coarse;
+        rec.status = FrameStatus::NoFace;
+        let img = match img {
+            Ok(img) => img,
+            Err(e) => {
+                rec.status = FrameStatus::Unreadable;
+                tracing::warn!("selection: frame {i}: {e}");
+                st.first_error.get_or_insert(e);
+                st.tracker.reset();
+                continue;
+            }
+        };
+        let t = Instant::now();
+        let face = st.tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
+        st.seconds += t.elapsed().as_secs_f64();
+        if let Some(face) = face {
+            rec.detected = face.detected.is_some();
+            if let Some(reason) = face.detected {
+                tracing::debug!(
+                    "selection: frame {i}: detector ({reason:?}), {:.3} s, box {:?}",
+                    t.elapsed().as_secs_f64(),
+                    face.rect
+                );
+            }
+            let full = |v: i64| crate::reduced_to_full(v as f64, denom).round() as i64;
+            rec.rect = Some(face.rect.map(full));
+            rec.status = FrameStatus::Candidate;
+            let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+            work.push((i, img, lm));
+        } else if let Some(w) = opts.thumbnail_width {
+            rec.thumbnail = Some(thumbnail(&img, denom, (camera.width, camera.height), w));
+        }
+    }
+    Ok(work)
+}
+
 /// Lifted landmarks farther than this from the median depth of the inner ones are off
 /// the face (module documentation, step 7).
 const MAX_OFF_FACE_M: f64 = 0.08;
@@ -1289,27 +1353,38 @@ fn analyse(
                     fits.push(fit);
                 }
             }
-            // PnP is biased towards frontal on turned faces: also start from the PnP
-            // pose turned by ±20° and ±40° of yaw about the face centre, and keep the
-            // best fit.
+            // PnP is biased towards frontal on turned faces: unless the fit from the PnP
+            // pose is already right, also start from the PnP pose turned by ±20° and ±40°
+            // of yaw about the face centre. The turned starts are ranked by quick fits
+            // (fewer samples and iterations); the best of them is then fitted in full.
             let c = pnp.centre;
             let r0 = p.camera_from_head.rotation_matrix();
             let t0 = nalgebra::Vector3::from(p.camera_from_head.translation);
             // The face centre: where PnP puts it, or better on the depth (PnP's distance
             // follows the landmarks' spread, which shrinks when they collapse).
             let anchor = icp::depth_anchor(depth, camera, b).unwrap_or(r0 * c + t0);
-            for dyaw in [0.0f64, 20.0, -20.0, 40.0, -40.0] {
-                if done {
-                    break;
-                }
+            let start = |dyaw: f64| {
                 let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
                 let r = r0 * ry.into_inner();
                 let t = anchor - r * c;
-                let init = Pose::from_rt(&r, [t[0], t[1], t[2]]);
-                if let Some(fit) = icp.refine(depth, camera, b, &init) {
+                Pose::from_rt(&r, [t[0], t[1], t[2]])
+            };
+            if !done {
+                if let Some(fit) = icp.refine(depth, camera, b, &start(0.0)) {
                     // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
-                    done = dyaw == 0.0 && fit.rms_m < ICP_GOOD_RMS_M;
+                    done = fit.rms_m < ICP_GOOD_RMS_M;
                     fits.push(fit);
+                }
+            }
+            if !done {
+                let quick: Vec<icp::IcpFit> = [20.0f64, -20.0, 40.0, -40.0]
+                    .iter()
+                    .filter_map(|&dyaw| icp.refine_quick(depth, camera, b, &start(dyaw)))
+                    .collect();
+                if let Some(q) = best_fit(quick) {
+                    if let Some(fit) = icp.refine(depth, camera, b, &q.camera_from_head) {
+                        fits.push(fit);
+                    }
                 }
             }
             if let Some(fit) = best_fit(fits) {
