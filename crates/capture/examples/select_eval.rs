@@ -117,6 +117,8 @@ fn main() {
         }
     }
     println!("seed {seed}, {frames} frames: landmarks on {cnt} frames");
+    let det: Vec<(usize, Option<[i64; 4]>)> = sel.frames.iter().filter(|r| r.detected).map(|r| (r.frame, r.rect)).collect();
+    println!("  detector ran on {det:?}");
     for (k, name) in
         ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68", "used (PnP + depth ICP)"].iter().enumerate()
     {

@@ -20,6 +20,7 @@
 //! noise at selfie range that keeps the nose and lips.
 
 use hifihead_core::DepthMap;
+use rayon::prelude::*;
 
 /// Depth range kept by [`clip_depth`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -113,18 +114,12 @@ pub fn bilateral_grid(depth: &DepthMap, options: &BilateralOptions) -> DepthMap 
             c[1] += 1.0;
         }
     }
-    // Blur along z (contiguous), x (stride gz) and y (stride gx·gz) with [1 4 6 4 1]/16.
-    for l in 0..gx * gy {
-        blur_line(&mut grid, l * gz, 1, gz);
-    }
-    for yy in 0..gy {
-        for zz in 0..gz {
-            blur_line(&mut grid, yy * gx * gz + zz, gz, gx);
-        }
-    }
-    for l in 0..gx * gz {
-        blur_line(&mut grid, l, gx * gz, gy);
-    }
+    // Blur along z (contiguous), x (stride gz) and y (stride gx·gz) with [1 4 6 4 1]/16;
+    // along x and y whole contiguous rows of cells at once (cache-friendly), the planes
+    // of constant y in parallel.
+    grid.par_chunks_mut(gz).for_each(|line| blur_line(line, 0, 1, gz));
+    grid.par_chunks_mut(gx * gz).for_each(|plane| blur_rows(plane, gz, gx));
+    blur_rows(&mut grid, gx * gz, gy);
     // Slice: trilinear interpolation at each valid pixel.
     let o = out.data_mut();
     for y in 0..h {
@@ -165,9 +160,64 @@ pub fn bilateral_grid(depth: &DepthMap, options: &BilateralOptions) -> DepthMap 
 pub fn bilateral_grid_region(depth: &DepthMap, options: &BilateralOptions, region: [usize; 4]) -> DepthMap {
     let (w, h) = depth.dims();
     let mut out = DepthMap::new(w, h, 1, f32::NAN);
+    if let Some(block) = filter_block(depth, options, region) {
+        block.copy_into(&mut out);
+    }
+    out
+}
+
+/// Side of the tiles of [`bilateral_grid_tiled`], pixels.
+pub const TILE_PX: usize = 96;
+
+/// [`bilateral_grid`] of the whole map, in tiles of [`TILE_PX`]² pixels each filtered on
+/// its own grid like [`bilateral_grid_region`] (grown by the filter's reach), in
+/// parallel. A tile's grid spans only its own depth range, so the tiles hold far fewer
+/// cells than the whole frame's grid (whose range runs from the face to the wall) and
+/// fit in cache; values differ from [`bilateral_grid`]'s by a small fraction of the
+/// range cell (the cells are aligned at each tile's corner). Edges are kept the same
+/// way: no depth is averaged across a step larger than the range kernel.
+pub fn bilateral_grid_tiled(depth: &DepthMap, options: &BilateralOptions) -> DepthMap {
+    let (w, h) = depth.dims();
+    let mut out = DepthMap::new(w, h, 1, f32::NAN);
+    let tiles: Vec<[usize; 4]> = (0..h)
+        .step_by(TILE_PX)
+        .flat_map(|y| (0..w).step_by(TILE_PX).map(move |x| [x, y, (x + TILE_PX).min(w), (y + TILE_PX).min(h)]))
+        .collect();
+    let blocks: Vec<Block> = tiles.par_iter().filter_map(|&t| filter_block(depth, options, t)).collect();
+    for b in &blocks {
+        b.copy_into(&mut out);
+    }
+    out
+}
+
+/// A filtered region: the grown crop's filtered map and where the region lies in it.
+struct Block {
+    filtered: DepthMap,
+    /// The crop's corner in the map.
+    origin: [usize; 2],
+    region: [usize; 4],
+}
+
+impl Block {
+    fn copy_into(&self, out: &mut DepthMap) {
+        let w = out.width();
+        let [x0, y0, x1, y1] = self.region;
+        let (cw, [gx0, gy0]) = (self.filtered.width(), self.origin);
+        let (o, src) = (out.data_mut(), self.filtered.data());
+        for y in y0..y1 {
+            let (a, b) = (y * w, (y - gy0) * cw);
+            o[a + x0..a + x1].copy_from_slice(&src[b + x0 - gx0..b + x1 - gx0]);
+        }
+    }
+}
+
+/// `region` (`[x0, y0, x1, y1)`) grown by the filter's reach (three grid cells),
+/// cropped and filtered on its own grid; `None` for an empty region.
+fn filter_block(depth: &DepthMap, options: &BilateralOptions, region: [usize; 4]) -> Option<Block> {
+    let (w, h) = depth.dims();
     let [x0, y0, x1, y1] = [region[0].min(w), region[1].min(h), region[2].min(w), region[3].min(h)];
     if x1 <= x0 || y1 <= y0 {
-        return out;
+        return None;
     }
     let ss = if options.sigma_space_px.is_finite() && options.sigma_space_px > 0.0 {
         options.sigma_space_px
@@ -176,14 +226,30 @@ pub fn bilateral_grid_region(depth: &DepthMap, options: &BilateralOptions, regio
     };
     let m = (3.0 * ss).ceil() as usize + 1;
     let (gx0, gy0, gx1, gy1) = (x0.saturating_sub(m), y0.saturating_sub(m), (x1 + m).min(w), (y1 + m).min(h));
-    let Ok(crop) = depth.crop(gx0, gy0, gx1 - gx0, gy1 - gy0) else { return out };
-    let f = bilateral_grid(&crop, options);
-    let (cw, o, src) = (gx1 - gx0, out.data_mut(), f.data());
-    for y in y0..y1 {
-        let (a, b) = (y * w, (y - gy0) * cw);
-        o[a + x0..a + x1].copy_from_slice(&src[b + x0 - gx0..b + x1 - gx0]);
+    let crop = depth.crop(gx0, gy0, gx1 - gx0, gy1 - gy0).ok()?;
+    Some(Block { filtered: bilateral_grid(&crop, options), origin: [gx0, gy0], region: [x0, y0, x1, y1] })
+}
+
+/// [1 4 6 4 1]/16 across `len` consecutive rows of `row` cells (row `i` at `i·row`; zero
+/// outside): every column of cells as [`blur_line`] would blur it, rows at a time.
+fn blur_rows(grid: &mut [[f32; 2]], row: usize, len: usize) {
+    let zero = vec![[0f32; 2]; row];
+    // The original values of rows i−2 and i−1 as we overwrite.
+    let (mut m2, mut m1) = (zero.clone(), zero.clone());
+    let (mut c, mut v) = (zero.clone(), zero.clone());
+    for i in 0..len {
+        c.copy_from_slice(&grid[i * row..(i + 1) * row]);
+        let p1 = if i + 1 < len { &grid[(i + 1) * row..(i + 2) * row] } else { &zero[..] };
+        let p2 = if i + 2 < len { &grid[(i + 2) * row..(i + 3) * row] } else { &zero[..] };
+        for j in 0..row {
+            for k in 0..2 {
+                v[j][k] = (m2[j][k] + 4.0 * m1[j][k] + 6.0 * c[j][k] + 4.0 * p1[j][k] + p2[j][k]) / 16.0;
+            }
+        }
+        grid[i * row..(i + 1) * row].copy_from_slice(&v);
+        std::mem::swap(&mut m2, &mut m1);
+        m1.copy_from_slice(&c);
     }
-    out
 }
 
 /// [1 4 6 4 1]/16 along one strided line (zero outside).
@@ -214,6 +280,47 @@ fn blur_line(grid: &mut [[f32; 2]], start: usize, stride: usize, len: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_tiled_filter_agrees_with_the_whole_frame_one() {
+        // A tilted face-like plane in front of a wall, a step across tile borders, noise.
+        let (w, h) = (250, 200);
+        let mut d = DepthMap::new(w, h, 1, 0.0);
+        let mut state = 777u32;
+        for y in 0..h {
+            for x in 0..w {
+                state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                let n = ((state >> 16) % 1000) as f32 / 1000.0 - 0.5;
+                let base = if (x as i64 - 120).pow(2) + (y as i64 - 100).pow(2) < 70 * 70 { 0.4 } else { 0.9 };
+                d.set(x, y, 0, base + 0.0002 * y as f32 + 0.003 * n);
+            }
+        }
+        d.set(96, 96, 0, f32::NAN);
+        let o = BilateralOptions::default();
+        let (a, b) = (bilateral_grid(&d, &o), bilateral_grid_tiled(&d, &o));
+        assert!(b.get(96, 96, 0).is_nan());
+        let mut worst = 0f32;
+        for (p, q) in a.data().iter().zip(b.data()) {
+            assert_eq!(p.is_nan(), q.is_nan());
+            if p.is_finite() {
+                worst = worst.max((p - q).abs());
+            }
+        }
+        // A fraction of the 6-mm range cell, far under the 3-mm noise.
+        assert!(worst < 0.0015, "tiled vs whole: {worst} m");
+    }
+
+    #[test]
+    fn blur_rows_is_blur_line_on_every_column() {
+        let (row, len) = (3usize, 7usize);
+        let mut a: Vec<[f32; 2]> = (0..row * len).map(|i| [(i * 7 % 11) as f32, (i % 3) as f32]).collect();
+        let mut b = a.clone();
+        blur_rows(&mut a, row, len);
+        for j in 0..row {
+            blur_line(&mut b, j, row, len);
+        }
+        assert_eq!(a, b);
+    }
 
     #[test]
     fn blur_line_is_the_binomial_kernel() {

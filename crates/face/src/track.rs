@@ -29,7 +29,8 @@
 //! A re-detection first searches around the degraded track's box
 //! ([`Detect::detect_near`]: for the CNN detector a region of twice the box, at the one
 //! scale where the face is 120 px wide), and the whole frame only when that finds
-//! nothing.
+//! nothing; the first detection does the same around a box given by
+//! [`Tracker::hint`] (the caller's guess, e.g. from depth), if any.
 //!
 //! The detector and predictor come in through the small traits [`Detect`] and
 //! [`Landmarks`], implemented for [`FaceDetector`] (with its upsampling) and
@@ -237,6 +238,13 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         self.detections
     }
 
+    /// Where the face probably is (a box in the next frame's pixels, e.g. from depth):
+    /// a first or lost-face detection searches around it first
+    /// ([`Detect::detect_near`]), and the whole frame when nothing is there.
+    pub fn hint(&mut self, rect: FaceBox) {
+        self.last_box = Some(rect);
+    }
+
     /// Forget the track (the next frame detects).
     pub fn reset(&mut self) {
         self.state = None;
@@ -300,7 +308,11 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let prev = self.state.as_ref().map(|s| box_around(&s.landmarks, &s.box_rel));
         // A degraded or lost track is looked for around where it was first (cheaper);
         // a lost one in the whole frame only every `lost_full_every` frames.
-        let near = prev.or(if reason == DetectReason::Lost { self.last_box } else { None });
+        let near = prev.or(if matches!(reason, DetectReason::Lost | DetectReason::FirstFrame) {
+            self.last_box
+        } else {
+            None
+        });
         let mut dets = match near {
             Some(p) => self.detector.detect_near(frame, p)?,
             None => Vec::new(),
@@ -461,6 +473,43 @@ mod tests {
         }
         // The detection's fit, then one fit per followed frame.
         assert_eq!(t.predictor.calls.get(), 1 + 4);
+    }
+
+    /// Counts whole-frame and near searches apart.
+    struct NearDetector {
+        full: Cell<usize>,
+        near: Cell<usize>,
+    }
+    impl Detect for NearDetector {
+        fn detect_faces(&self, f: &Image<u8>) -> Result<Vec<Detection>> {
+            self.full.set(self.full.get() + 1);
+            FakeDetector { calls: Cell::new(0) }.detect_faces(f)
+        }
+        fn detect_near(&self, f: &Image<u8>, hint: FaceBox) -> Result<Vec<Detection>> {
+            self.near.set(self.near.get() + 1);
+            let (x, y) = centre(f);
+            let inside = (hint[0] as f64) < x && x < hint[2] as f64 && (hint[1] as f64) < y && y < hint[3] as f64;
+            if inside {
+                self.detect_faces(f).map(|d| {
+                    self.full.set(self.full.get() - 1);
+                    d
+                })
+            } else {
+                Ok(Vec::new())
+            }
+        }
+    }
+
+    #[test]
+    fn a_hint_makes_the_first_detection_a_near_search() {
+        for (hint, full) in [([250, 150, 350, 250], 0), ([0, 0, 40, 40], 1)] {
+            let det = NearDetector { full: Cell::new(0), near: Cell::new(0) };
+            let mut t = Tracker::new(det, FakePredictor, TrackerOptions::default());
+            t.hint(hint);
+            let f = t.track(&frame(300, 200)).unwrap().unwrap();
+            assert!((f.landmarks[30][0] - truth((300.0, 200.0))[30][0]).abs() < 1e-3);
+            assert_eq!((t.detector.near.get(), t.detector.full.get()), (1, full), "hint {hint:?}");
+        }
     }
 
     #[test]

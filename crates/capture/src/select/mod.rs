@@ -100,7 +100,9 @@ use hifihead_morph::MorphableModel;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::depth_filter::{bilateral_grid, bilateral_grid_region, clip_depth, BilateralOptions, DepthClip};
+use crate::depth_filter::{
+    bilateral_grid, bilateral_grid_region, bilateral_grid_tiled, clip_depth, BilateralOptions, DepthClip,
+};
 use crate::{Capture, CaptureError};
 pub use rigid::{kabsch, ransac_rigid, RansacOptions, RigidFit};
 
@@ -942,6 +944,11 @@ pub fn select_frames(
         (v, t.elapsed().as_secs_f64())
     };
     let pass = if denom == 1 { Pass::Full } else { Pass::Coarse };
+    // The first detection searches around the nearest surface first (a selfie's head).
+    if let Some(hint) = todo.first().and_then(|&i| capture.load_depth(i).ok()).and_then(|d| face_hint(&d, camera)) {
+        let reduced = |v: i64| ((v as f64 - 0.5 * (denom as f64 - 1.0)) / denom as f64).round() as i64;
+        tracker.hint(hint.map(reduced));
+    }
     while !todo.is_empty() {
         let chunks: Vec<&[usize]> = todo.chunks(opts.batch.max(1)).collect();
         let mut next = chunks.first().map(|c| decode(c));
@@ -1216,6 +1223,40 @@ pub fn select_frames(
     }
     timings.total = t_total.elapsed().as_secs_f64();
     Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
+}
+
+/// Width of a face detector's box at the depth of the face's front (metres; dlib's
+/// box spans brows to chin, ≈ 0.13 m on the synthetic subjects at 0.4 m).
+const FACE_BOX_M: f64 = 0.13;
+
+/// Where a selfie's face probably is, from depth alone: the head is the nearest surface.
+/// A box [`FACE_BOX_M`] wide at the nearest depth (1st percentile of the valid depth, so
+/// that flying pixels do not count), centred on the pixels within 3 cm behind it (nose,
+/// cheeks, brows); full-resolution pixels. Only a hint: the detector searches around it
+/// ([`Tracker::hint`]) and the whole frame when the face is not there.
+fn face_hint(depth: &DepthMap, camera: &Camera) -> Option<FaceBox> {
+    let (w, h) = depth.dims();
+    let mut zs: Vec<(f32, usize, usize)> = Vec::new();
+    for y in (0..h).step_by(4) {
+        for x in (0..w).step_by(4) {
+            let z = depth.get(x, y, 0);
+            if z.is_finite() && z > 0.1 && z < 1.5 {
+                zs.push((z, x, y));
+            }
+        }
+    }
+    if zs.len() < 50 {
+        return None;
+    }
+    zs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let z0 = zs[zs.len() / 100].0 as f64;
+    let front: Vec<&(f32, usize, usize)> = zs.iter().take_while(|p| (p.0 as f64) < z0 + 0.03).collect();
+    let n = front.len() as f64;
+    let cx = front.iter().map(|p| p.1 as f64).sum::<f64>() / n;
+    let cy = front.iter().map(|p| p.2 as f64).sum::<f64>() / n;
+    let half = 0.5 * camera.fx * FACE_BOX_M / z0;
+    let b = [cx - half, cy - half, cx + half, cy + half].map(|v| v.round() as i64);
+    (b[2] > b[0] && b[3] > b[1]).then_some(b)
 }
 
 /// A coarse-pass frame with a face, for [`analyse`]: index, colour as decoded, the
@@ -1638,7 +1679,7 @@ fn finish_view(
 ) -> Result<(), SelectError> {
     v.colour = capture.load_color(v.frame)?;
     if let Some(b) = &opts.bilateral {
-        v.depth = bilateral_grid(&v.depth, b);
+        v.depth = bilateral_grid_tiled(&v.depth, b);
     }
     let mut l3 = lift_landmarks(&v.depth, camera, &v.landmarks_2d, MAX_OFF_FACE_M);
     for (l, p) in l3.iter_mut().enumerate() {
