@@ -147,6 +147,21 @@ fn main() {
         flagged(&|r| truth[r.frame].blur > 0.0),
         flagged(&|r| truth[r.frame].blur > 0.0 && r.status == FrameStatus::Blurred),
     );
+    // Frames the truth flags (blink, mouth open, blurred) that passed the screening:
+    // in a group's kept pool (the frames the picks are taken from).
+    let flagged_gt = |t: &hifihead_capture::gt::FrameTruth| t.blink > 0.0 || t.mouth_open >= 0.05 || t.blur > 0.0;
+    let analysed = sel.frames.iter().filter(|r| r.pass == hifihead_capture::select::Pass::Full && flagged_gt(&truth[r.frame])).count();
+    let passed: Vec<String> = hifihead_capture::select::Group::ALL
+        .iter()
+        .flat_map(|&g| {
+            sel.kept(g).filter(|r| r.status != FrameStatus::Blurred && flagged_gt(&truth[r.frame])).map(move |r| (g, r))
+        })
+        .map(|(g, r)| {
+            let t = &truth[r.frame];
+            format!("{}:{} {:?} (blink {:.1} mouth {:.2} blur {:.0}; ear {:.3} eyec {:.2} mar {:.3})", g.name(), r.frame, r.status, t.blink, t.mouth_open, t.blur, r.eye_ratio, r.eye_contrast, r.mouth_ratio)
+        })
+        .collect();
+    println!("  flagged frames analysed at full resolution {analysed}, passed screening {}: {passed:?}", passed.len());
     println!("  screened: {}", serde_json::to_string(&sel.report().screened).unwrap());
     println!("  timings: {}", serde_json::to_string(&sel.report().timings_s).unwrap());
     if let Some(p) = args.get(3) {

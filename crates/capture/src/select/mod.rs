@@ -32,14 +32,22 @@
 //!      above 5 % of the inner-face box width (the landmarks are not a face seen from
 //!      that pose);
 //!    * `eyes_closed`: mean eye aspect ratio (EAR, `hifihead_face::openness`) below
-//!      0.2, or below 0.75 × the median EAR (a subject's open-eye EAR varies
-//!      0.22–0.35, so the fixed threshold alone misses half-closed lids), or an eye
-//!      contrast ([`eye_contrast`]) below 0.6 × the median;
-//!    * `mouth_open`: inner-lip aspect ratio (MAR) above 0.3, or above the median
-//!      MAR + 0.1; the medians are over the valid-pose frames of the frame's pose group
+//!      0.75 × the median EAR, or an eye contrast ([`eye_contrast`]) below 0.6 × the
+//!      median;
+//!    * `mouth_open`: inner-lip aspect ratio (MAR) above the median MAR + 0.1;
+//!    * the thresholds follow the subject's own distribution, as blinks and mouth
+//!      openings are short events and most frames show the subject at rest: a subject's
+//!      open-eye EAR varies 0.22–0.35 and dlib's MAR of a closed mouth 0.0–0.4 (seed 6's
+//!      synthetic subject reads 0.3–0.4 at rest), so the fixed thresholds of
+//!      `hifihead_face::openness` (EAR 0.2, MAR 0.3) both miss half-closed lids and
+//!      flag whole subjects; they apply only when a group has no median;
+//!    * the medians are over the valid-pose frames of the frame's pose group
 //!      (all of them for frames between groups), as the ratios change with the pose;
 //!    * both expression screens also take the frame on either side of a flagged
-//!      frame (blinks and mouth openings ramp in and out over several frames).
+//!      frame, and the frames between two frames flagged for the same reason at most
+//!      4 frames apart (blinks and mouth openings ramp in and out over several frames,
+//!      and the landmarks miss some of them: the predictor keeps the lips closed on
+//!      some frames of an opening).
 //! 4. **Grouping** ([`GroupThresholds`]): `front` |yaw| ≤ 10° and |pitch| ≤ 10°;
 //!    `left` (the subject turned to their left, yaw > 0) 20° ≤ yaw ≤ 60° and
 //!    |pitch| ≤ 15°; `right` the mirror; `up` 12° ≤ pitch ≤ 40° and |yaw| ≤ 12°; other
@@ -213,14 +221,16 @@ pub struct ScreeningThresholds {
     pub distance_m: [f64; 2],
     /// PnP RMS reprojection error above this fraction of the inner-face box width = invalid.
     pub max_rms_per_face_width: f64,
+    /// Eyes closed below this EAR when the frame's pose group has no median EAR.
     pub eyes_closed_below: f64,
-    /// Eyes closed also below this fraction of the median EAR of the frame's pose group.
+    /// Eyes closed below this fraction of the median EAR of the frame's pose group.
     pub eyes_closed_below_median: f64,
     /// Eyes closed also when the eye contrast ([`eye_contrast`]) is below this fraction
     /// of the median of the frame's pose group.
     pub eye_contrast_below_median: f64,
+    /// Mouth open above this MAR when the frame's pose group has no median MAR.
     pub mouth_open_above: f64,
-    /// Mouth open also above the median MAR of the frame's pose group plus this.
+    /// Mouth open above the median MAR of the frame's pose group plus this.
     pub mouth_open_above_median: f64,
     /// Frames on either side of an eyes-closed / mouth-open frame screened with it.
     pub expression_margin_frames: usize,
@@ -1783,12 +1793,10 @@ fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
         let ear_med = medians(g, &|r| r.eye_ratio);
         let mar_med = medians(g, &|r| r.mouth_ratio);
         let contrast_med = medians(g, &|r| r.eye_contrast);
-        let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
-        let mouth_thr = if mar_med.is_finite() {
-            s.mouth_open_above.min(mar_med + s.mouth_open_above_median)
-        } else {
-            s.mouth_open_above
-        };
+        let eye_thr =
+            if ear_med.is_finite() { s.eyes_closed_below_median * ear_med } else { s.eyes_closed_below };
+        let mouth_thr =
+            if mar_med.is_finite() { mar_med + s.mouth_open_above_median } else { s.mouth_open_above };
         thresholds.push((g, eye_thr, mouth_thr, s.eye_contrast_below_median * contrast_med));
     }
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
@@ -1806,10 +1814,21 @@ fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
             flagged.push((r.frame, FrameStatus::MouthOpen));
         }
     }
+    // An expression is an event over consecutive frames: the frames within the margin
+    // of a flagged frame, and those between two frames flagged for the same reason at
+    // most 2·margin + 2 apart (a frame of the event the measurement missed, as when the
+    // predictor keeps the lips closed on one frame of an opening), go with it.
     let m = s.expression_margin_frames;
-    for (f, status) in flagged {
-        let lo = f.saturating_sub(m);
-        let hi = (f + m).min(records.len().saturating_sub(1));
+    let last = records.len().saturating_sub(1);
+    let mut spans: Vec<(usize, usize, FrameStatus)> =
+        flagged.iter().map(|&(f, st)| (f.saturating_sub(m), (f + m).min(last), st)).collect();
+    for pair in flagged.windows(2) {
+        let ((a, sa), (b, sb)) = (pair[0], pair[1]);
+        if sa == sb && b > a && b - a <= 2 * m + 2 {
+            spans.push((a, b, sa));
+        }
+    }
+    for (lo, hi, status) in spans {
         for r in &mut records[lo..=hi] {
             if r.status == FrameStatus::Candidate {
                 r.status = status;
