@@ -1377,6 +1377,73 @@ fn best_fit(fits: Vec<icp::IcpFit>) -> Option<icp::IcpFit> {
     best
 }
 
+/// The head pose refined on the frame's depth (module documentation, step 2): ICP of
+/// the depth inside the landmark box against the mean face, from `hint` (a nearby
+/// frame's depth-refined pose) and the PnP pose and its turns. Returns the pose and the
+/// fit's RMS, or the PnP pose and NaN when no fit pairs up.
+fn pose_on_depth(
+    depth: &DepthMap,
+    camera: &Camera,
+    lm: &[[f64; 2]],
+    pnp_pose: &HeadPose,
+    hint: Option<Pose>,
+    pnp: &ModelPnp,
+    icp: &icp::FaceIcp,
+) -> (Option<HeadPose>, f64) {
+    let (w, h) = (camera.width, camera.height);
+    if let Some(b) = blur::landmark_box(&lm, 0..68, 0.1, w, h) {
+        let mut fits: Vec<icp::IcpFit> = Vec::new();
+        // A nearby frame's depth-refined pose is the best start (a few degrees off).
+        let mut done = false;
+        if let Some(hint) = hint {
+            if let Some(fit) = icp.refine(depth, camera, b, &hint) {
+                done = fit.rms_m < ICP_GOOD_RMS_M;
+                fits.push(fit);
+            }
+        }
+        // PnP is biased towards frontal on turned faces: unless the fit from the PnP
+        // pose is already right, also start from the PnP pose turned by ±20° and ±40°
+        // of yaw about the face centre. The turned starts are ranked by quick fits
+        // (fewer samples and iterations); the best of them is then fitted in full.
+        let c = pnp.centre;
+        let r0 = pnp_pose.camera_from_head.rotation_matrix();
+        let t0 = nalgebra::Vector3::from(pnp_pose.camera_from_head.translation);
+        // The face centre: where PnP puts it, or better on the depth (PnP's distance
+        // follows the landmarks' spread, which shrinks when they collapse).
+        let anchor = icp::depth_anchor(depth, camera, b).unwrap_or(r0 * c + t0);
+        let start = |dyaw: f64| {
+            let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
+            let r = r0 * ry.into_inner();
+            let t = anchor - r * c;
+            Pose::from_rt(&r, [t[0], t[1], t[2]])
+        };
+        if !done {
+            if let Some(fit) = icp.refine(depth, camera, b, &start(0.0)) {
+                // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
+                done = fit.rms_m < ICP_GOOD_RMS_M;
+                fits.push(fit);
+            }
+        }
+        if !done {
+            let quick: Vec<icp::IcpFit> = [20.0f64, -20.0, 40.0, -40.0]
+                .iter()
+                .filter_map(|&dyaw| icp.refine_quick(depth, camera, b, &start(dyaw)))
+                .collect();
+            if let Some(q) = best_fit(quick) {
+                if let Some(fit) = icp.refine(depth, camera, b, &q.camera_from_head) {
+                    fits.push(fit);
+                }
+            }
+        }
+        if let Some(fit) = best_fit(fits) {
+            let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
+            let pose = HeadPose { camera_from_head: fit.camera_from_head, yaw_deg, pitch_deg, roll_deg, rms_px: pnp_pose.rms_px };
+            return (Some(pose), fit.rms_m);
+        }
+    }
+    (Some(*pnp_pose), f64::NAN)
+}
+
 fn analyse(
     input: &FrameInput,
     camera: &Camera,
@@ -1391,66 +1458,10 @@ fn analyse(
         lm_img.iter().map(|p| [crate::reduced_to_full(p[0], d), crate::reduced_to_full(p[1], d)]).collect();
     let (w, h) = (camera.width, camera.height);
     let pnp_pose = pnp.estimate(&lm, camera).ok();
-    let mut pose = pnp_pose;
-    let mut icp_rms_m = f64::NAN;
-    if let (Some(p), Some(icp), Some(depth)) = (pnp_pose, icp, input.depth) {
-        if let Some(b) = blur::landmark_box(&lm, 0..68, 0.1, w, h) {
-            let mut fits: Vec<icp::IcpFit> = Vec::new();
-            // A nearby frame's depth-refined pose is the best start (a few degrees off).
-            let mut done = false;
-            if let Some(hint) = input.hint {
-                if let Some(fit) = icp.refine(depth, camera, b, &hint) {
-                    done = fit.rms_m < ICP_GOOD_RMS_M;
-                    fits.push(fit);
-                }
-            }
-            // PnP is biased towards frontal on turned faces: unless the fit from the PnP
-            // pose is already right, also start from the PnP pose turned by ±20° and ±40°
-            // of yaw about the face centre. The turned starts are ranked by quick fits
-            // (fewer samples and iterations); the best of them is then fitted in full.
-            let c = pnp.centre;
-            let r0 = p.camera_from_head.rotation_matrix();
-            let t0 = nalgebra::Vector3::from(p.camera_from_head.translation);
-            // The face centre: where PnP puts it, or better on the depth (PnP's distance
-            // follows the landmarks' spread, which shrinks when they collapse).
-            let anchor = icp::depth_anchor(depth, camera, b).unwrap_or(r0 * c + t0);
-            let start = |dyaw: f64| {
-                let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
-                let r = r0 * ry.into_inner();
-                let t = anchor - r * c;
-                Pose::from_rt(&r, [t[0], t[1], t[2]])
-            };
-            if !done {
-                if let Some(fit) = icp.refine(depth, camera, b, &start(0.0)) {
-                    // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
-                    done = fit.rms_m < ICP_GOOD_RMS_M;
-                    fits.push(fit);
-                }
-            }
-            if !done {
-                let quick: Vec<icp::IcpFit> = [20.0f64, -20.0, 40.0, -40.0]
-                    .iter()
-                    .filter_map(|&dyaw| icp.refine_quick(depth, camera, b, &start(dyaw)))
-                    .collect();
-                if let Some(q) = best_fit(quick) {
-                    if let Some(fit) = icp.refine(depth, camera, b, &q.camera_from_head) {
-                        fits.push(fit);
-                    }
-                }
-            }
-            if let Some(fit) = best_fit(fits) {
-                let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
-                pose = Some(HeadPose {
-                    camera_from_head: fit.camera_from_head,
-                    yaw_deg,
-                    pitch_deg,
-                    roll_deg,
-                    rms_px: p.rms_px,
-                });
-                icp_rms_m = fit.rms_m;
-            }
-        }
-    }
+    let (pose, icp_rms_m) = match (pnp_pose, icp, input.depth) {
+        (Some(p), Some(icp), Some(depth)) => pose_on_depth(depth, camera, &lm, &p, input.hint, pnp, icp),
+        _ => (pnp_pose, f64::NAN),
+    };
     let (mut eye_ratio, mut mouth_ratio) = (f64::NAN, f64::NAN);
     if let Ok(o) = openness(&lm, &OpennessThresholds::default()) {
         eye_ratio = 0.5 * (o.left_eye + o.right_eye);
