@@ -481,6 +481,10 @@ pub struct FrameRecord {
     pub pose: Option<HeadPose>,
     /// The PnP pose against the model's landmarks.
     pub pnp_pose: Option<HeadPose>,
+    /// `Some(sample)`: `pose` is that coarse sample's depth-refined pose (a frame refined
+    /// around it whose own depth has not been read; selection refines it when the frame
+    /// is tried).
+    pub pose_seed: Option<usize>,
     /// RMS point-to-plane distance of the depth refinement (NaN when not refined).
     pub icp_rms_m: f64,
     /// Mean eye aspect ratio and inner-lip aspect ratio (NaN without a face).
@@ -507,6 +511,7 @@ impl FrameRecord {
             detected: false,
             pose: None,
             pnp_pose: None,
+            pose_seed: None,
             icp_rms_m: f64::NAN,
             eye_ratio: f64::NAN,
             eye_contrast: f64::NAN,
@@ -521,6 +526,7 @@ impl FrameRecord {
         self.landmarks = Some(a.landmarks);
         self.pose = a.pose;
         self.pnp_pose = a.pnp_pose;
+        self.pose_seed = a.pose_seed;
         self.icp_rms_m = a.icp_rms_m;
         self.eye_ratio = a.eye_ratio;
         self.mouth_ratio = a.mouth_ratio;
@@ -594,7 +600,8 @@ pub struct SelectTimings {
     pub screening: f64,
     /// Depth decoding, clipping and filtering of the frames tried.
     pub depth: f64,
-    /// Lifting and RANSAC.
+    /// The candidates' own depth-refined poses (frames refined around a sample carry
+    /// its pose until tried), lifting and RANSAC.
     pub rigid: f64,
     /// Loading the picks' colour, masks.
     pub views: f64,
@@ -1119,6 +1126,10 @@ pub fn select_frames(
             }
         };
         let t = Instant::now();
+        if !own_pose(&mut records[i], &raw, camera, &pnp, icp.as_ref(), &opts.groups, Group::Front) {
+            timings.rigid += t.elapsed().as_secs_f64();
+            continue;
+        }
         let lm = records[i].landmarks.clone().unwrap_or_default();
         let l3 = lift_landmarks(&d, camera, &lm, MAX_OFF_FACE_M);
         timings.rigid += t.elapsed().as_secs_f64();
@@ -1163,6 +1174,10 @@ pub fn select_frames(
                 }
             };
             let t = Instant::now();
+            if !own_pose(&mut records[i], &raw, camera, &pnp, icp.as_ref(), &opts.groups, g) {
+                timings.rigid += t.elapsed().as_secs_f64();
+                continue;
+            }
             let lm = records[i].landmarks.clone().unwrap_or_default();
             let mut l3 = lift_landmarks(&d, camera, &lm, MAX_OFF_FACE_M);
             for (l, p) in l3.iter_mut().enumerate() {
@@ -1350,6 +1365,8 @@ struct Analysis {
     eye_contrast: f64,
     blur: f64,
     thumbnail: Option<(Image<u8>, f64)>,
+    /// The pose is this frame's sample's (stage 1b).
+    pose_seed: Option<usize>,
 }
 
 /// What [`analyse`] reads of one frame.
@@ -1483,6 +1500,7 @@ fn analyse(
         eye_contrast: eye_contrast(img, lm_img),
         blur,
         thumbnail: opts.thumbnail_width.map(|tw| thumbnail(img, d, (w, h), tw)),
+        pose_seed: None,
     }
 }
 
@@ -1515,7 +1533,11 @@ fn refine_frame(
 ) -> Result<Option<(Vec<[f64; 2]>, Analysis)>, SelectError> {
     let Some(rect) = seed.rect else { return Ok(None) };
     let img = capture.load_rgb8(i)?;
-    let depth = match icp {
+    // The frames around a sample carry its depth-refined pose until they are tried in
+    // selection (their own depth is read there): a frame of motion apart, the poses
+    // differ by a degree or two, which only the group boundaries care about.
+    let inherit = i != seed.frame && seed.icp_rms_m.is_finite() && seed.pose.is_some();
+    let depth = match icp.filter(|_| !inherit) {
         Some(_) => match capture.load_depth(i) {
             Ok(mut d) => {
                 if let Some(c) = &opts.clip {
@@ -1533,8 +1555,43 @@ fn refine_frame(
     let lm = refit_landmarks(predictor, &img, rect).map_err(|source| SelectError::Face { frame: i, source })?;
     let hint = seed.icp_rms_m.is_finite().then(|| seed.pose.map(|p| p.camera_from_head)).flatten();
     let input = FrameInput { image: &img, denom: 1, depth: depth.as_ref(), landmarks_image: &lm, hint };
-    let a = analyse(&input, camera, pnp, icp, opts);
+    let mut a = analyse(&input, camera, pnp, icp, opts);
+    if inherit {
+        if let (Some(sp), Some(own)) = (seed.pose, a.pnp_pose) {
+            a.pose = Some(HeadPose { rms_px: own.rms_px, ..sp });
+            a.pose_seed = Some(seed.frame);
+        }
+    }
     Ok(Some((lm, a)))
+}
+
+/// A candidate whose pose is its sample's ([`FrameRecord::pose_seed`]) gets its own
+/// depth-refined pose from `depth` (clipped); `false` (and the record's group and
+/// status updated) when that pose is not in group `g`.
+fn own_pose(
+    rec: &mut FrameRecord,
+    depth: &DepthMap,
+    camera: &Camera,
+    pnp: &ModelPnp,
+    icp: Option<&icp::FaceIcp>,
+    groups: &GroupThresholds,
+    g: Group,
+) -> bool {
+    let (Some(_), Some(icp), Some(pp), Some(lm)) = (rec.pose_seed, icp, rec.pnp_pose, rec.landmarks.as_ref()) else {
+        return true;
+    };
+    let hint = rec.pose.map(|p| p.camera_from_head);
+    let (pose, rms) = pose_on_depth(depth, camera, lm, &pp, hint, pnp, icp);
+    rec.pose = pose;
+    rec.icp_rms_m = rms;
+    rec.pose_seed = None;
+    let group = pose.and_then(|p| groups.group_of(p.yaw_deg, p.pitch_deg));
+    if group == Some(g) {
+        return true;
+    }
+    rec.group = group;
+    rec.status = if group.is_some() { FrameStatus::FarFromCentre } else { FrameStatus::BetweenGroups };
+    false
 }
 
 /// The frames of stage 1b (module documentation, step 4): per group, the
