@@ -104,11 +104,13 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     let Some(a) = support::assets() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let mut report = Vec::new();
-    // Seed 1 only, to keep the test short. With the coarse pass (every 3rd frame at 1/2
-    // scale; `select_eval`, 250 frames): seeds 1 and 3 give four views that meet the
-    // checks below; seed 2 has no right view and its left pick is the 7th sharpest of 7
-    // (the sharper ones fail the landmark rigidity test), seed 7 no left view (15
-    // frames non-rigid): dlib's landmarks are 40–60 px off on turned synthetic faces.
+    // Seed 1 only, to keep the test short (other seeds, on small captures:
+    // `picks_on_several_seeds_are_clean_and_in_their_groups`). With the coarse pass
+    // (`select_eval`, 250 frames) seeds 1–8 all give four views now that the tracker
+    // follows the shape (seeds 2 and 7 lost one while it re-detected on every turn); on
+    // seed 5 the left and right picks are the 11th and 2nd sharpest (the sharper ones
+    // fail the landmark rigidity test: dlib's landmarks are off on turned synthetic
+    // faces), which the blur-rank check below would refuse.
     #[allow(clippy::single_element_loop)]
     for seed in [1u64] {
         let dir = tmp.path().join(format!("s{seed}"));
@@ -126,11 +128,75 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     let (my, mp) = report.iter().fold((0.0, 0.0), |s, r| (s.0 + r.1, s.1 + r.2));
     let k = report.len() as f64;
     // Goal ≤ 3° (issue 9), over the frames with a pose (coarse samples and refined
-    // frames). Measured (250 frames, `select_eval`): seed 1 yaw 1.98° pitch 2.86°, seed 2
-    // 0.77° / 6.67°, seed 3 2.73° / 2.38°, seed 7 0.88° / 3.31°; the pitch goal is not
-    // met on every seed (a bias of the mean face against the subject): the bound guards
-    // against regressions.
+    // frames). Measured (250 frames, `select_eval`): seed 1 yaw 1.97° pitch 5.10°, seed 2
+    // 0.70° / 8.28°, seed 3 1.32° / 3.05°, seed 4 4.42° / 3.36°, seed 5 1.05° / 3.23°,
+    // seed 6 1.29° / 1.04°, seed 7 1.24° / 4.67°, seed 8 2.12° / 2.23°; the pitch goal is
+    // not met on every seed (a bias of the mean face against the subject): the bound
+    // guards against regressions.
     assert!(my / k <= 3.0 && mp / k <= 6.0, "PnP error yaw {:.2}° pitch {:.2}° (goal ≤ 3°)", my / k, mp / k);
+}
+
+/// Frames of the small captures of [`picks_on_several_seeds_are_clean_and_in_their_groups`].
+const SMALL_FRAMES: usize = 90;
+
+/// Issue 9's measurements on several seeds, on small captures (90 frames, one colour
+/// sample per pixel) to keep the test short: seeds 2 and 7 (they lost a view while the
+/// tracker re-detected on every head turn) and 5 (an opening mouth whose landmarks stay
+/// closed on one frame). Every seed gives the four views; no pick is a frame the truth
+/// flags (blink, mouth open, blurred); each pick's true pose lies in its group; the mean
+/// PnP + depth error over every frame with a pose is reported, yaw held to the goal
+/// (≤ 3°), pitch to 6° (the goal, 3°, is not met: the depth refinement fits the mean
+/// face, not the subject, which tilts some subjects by 4–8°; 250-frame captures of seeds
+/// 1–8: yaw 0.7–4.4°, pitch 1.0–8.3°, means 1.8° / 3.9°).
+#[test]
+fn picks_on_several_seeds_are_clean_and_in_their_groups() {
+    let Some(a) = support::assets() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let gates = SelectOptions::default().groups;
+    let flagged = |t: &hifihead_capture::gt::FrameTruth| t.blink > 0.0 || t.mouth_open >= 0.05 || t.blur > 0.0;
+    let (mut ey, mut ep, mut n) = (0.0, 0.0, 0usize);
+    for seed in [2u64, 5, 7] {
+        let dir = tmp.path().join(format!("s{seed}"));
+        support::synth_with(&a, seed, SMALL_FRAMES, 1, &dir);
+        let truth = support::ground_truth(&dir);
+        let cap = open_capture(&dir, &Default::default()).unwrap();
+        let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &SelectOptions::default()).unwrap();
+        let groups: Vec<Group> = sel.views.iter().map(|v| v.group).collect();
+        assert_eq!(groups, Group::ALL.to_vec(), "seed {seed}: {:?}", sel.warnings);
+        for v in &sel.views {
+            let t = &truth[v.frame];
+            assert!(!flagged(t), "seed {seed}: {} pick {} is flagged: {t:?}", v.group, v.frame);
+            assert_eq!(gates.group_of(t.yaw_deg, t.pitch_deg), Some(v.group), "seed {seed}: {} pick {}", v.group, v.frame);
+        }
+        // What the screening let through (reported): flagged frames among the pools the
+        // picks come from.
+        let passed: Vec<usize> = Group::ALL
+            .iter()
+            .flat_map(|&g| sel.kept(g))
+            .filter(|r| r.status != hifihead_capture::select::FrameStatus::Blurred && flagged(&truth[r.frame]))
+            .map(|r| r.frame)
+            .collect();
+        let (mut sy, mut sp, mut k) = (0.0, 0.0, 0usize);
+        for r in &sel.frames {
+            if let Some(p) = r.pose {
+                sy += (p.yaw_deg - truth[r.frame].yaw_deg).abs();
+                sp += (p.pitch_deg - truth[r.frame].pitch_deg).abs();
+                k += 1;
+            }
+        }
+        eprintln!(
+            "seed {seed}: picks {:?}; flagged frames that passed the screening {passed:?}; PnP mean |yaw err| {:.2}°, |pitch err| {:.2}° over {k} frames",
+            sel.views.iter().map(|v| (v.group.name(), v.frame)).collect::<Vec<_>>(),
+            sy / k.max(1) as f64,
+            sp / k.max(1) as f64
+        );
+        (ey, ep, n) = (ey + sy, ep + sp, n + k);
+    }
+    let (my, mp) = (ey / n.max(1) as f64, ep / n.max(1) as f64);
+    eprintln!("seeds 2, 5, 7: PnP mean |yaw err| {my:.2}°, |pitch err| {mp:.2}° (goal ≤ 3°)");
+    assert!(n > 0);
+    assert!(my <= 3.0, "PnP yaw error {my:.2}° (goal ≤ 3°)");
+    assert!(mp <= 6.0, "PnP pitch error {mp:.2}° (goal ≤ 3°, held to 6°)");
 }
 
 #[test]

@@ -8,24 +8,35 @@
 //!    batches, and the face tracker (`hifihead_face::track`: CNN detection on the first
 //!    frame and only when the fit degrades, the 68-point ERT seeded from the previous
 //!    sample's landmarks; the ERT reads the box it is given, so a half-size frame costs
-//!    it nothing more) on those; a re-detection searches around the track's last box
-//!    first, and while the face is lost (turned away, out of frame) the whole frame is
-//!    searched on every 3rd sample only (`TrackerOptions::lost_full_every`), the
-//!    others around where it was last seen. Frames without a face: `no_face`. When no sampled frame
-//!    has a face, every other frame is analysed the same way before the capture is
-//!    declared faceless. Frames the pass did not sample and the refinement (step 4)
-//!    does not reach are `skipped`.
+//!    it nothing more) on those. The tracker runs on one batch while the previous
+//!    batch's analysis (steps 2–3; its depth is decoded there, for the frames with a
+//!    face only) and the next batch's decoding run beside it. The first detection
+//!    searches around the nearest surface of the first frame's depth first (a selfie's
+//!    head; a box 13 cm wide at that depth), the whole frame only when no face is there;
+//!    its shape test compares each sample with the previous one
+//!    (`TrackerOptions::shape_from_previous`: a steady head turn changes the 2-D shape
+//!    past the threshold within a few samples and re-detected on every turn), and the
+//!    predictor's second run in the re-placed box is skipped when the box moved by less
+//!    than 0.1 IoU (`TrackerOptions::refit_below_iou` 0.9). A re-detection searches
+//!    around the track's last box first, and while the face is lost (turned away, out
+//!    of frame) the whole frame is searched on every 3rd sample only
+//!    (`TrackerOptions::lost_full_every`), the others around where it was last seen.
+//!    Frames without a face: `no_face`. When no sampled frame has a face, every other
+//!    frame is analysed the same way before the capture is declared faceless. Frames the
+//!    pass did not sample and the refinement (step 4) does not reach are `skipped`.
 //! 2. **Head pose** by PnP against the morphable model's own 3-D landmarks on its mean
 //!    shape ([`ModelPnp`]): EPnP + robust Gauss–Newton on the inner points 17–67, then
 //!    the jaw contour 0–16 slid to the silhouette of that pose
 //!    (`MorphableModel::landmark_points`) and a second solve on all 68 points; then
 //!    refined on the frame's depth by point-to-plane ICP against the model's mean face
 //!    ([`icp`]; from the PnP pose and, unless that fit is already within 2.6 mm RMS,
-//!    from it turned by ±20° and ±40° of yaw about the depth's face centre, keeping the
-//!    lowest-RMS fit among those pairing ≥ 70 % of the most samples; the mean face is
-//!    binned in a dense grid of 1-cm cells). On the synthetic
+//!    from it turned by ±20° and ±40° of yaw about the depth's face centre — those four
+//!    ranked by quick fits (300 samples, 4 iterations) and the best one fitted in full —
+//!    keeping the lowest-RMS fit among those pairing ≥ 70 % of the most samples; the
+//!    mean face is binned in a dense grid of 1-cm cells). On the synthetic
 //!    captures dlib's landmarks collapse towards frontal at 40° yaw and PnP alone is
-//!    off by ≈ 10° yaw on average; with the depth refinement ≈ 1° yaw, ≈ 3° pitch.
+//!    off by ≈ 10° yaw on average; with the depth refinement 0.7–4.4° yaw and 1–8°
+//!    pitch (seeds 1–8, 250 frames; the mean face tilts against some subjects).
 //! 3. **Screening** ([`ScreeningThresholds`]; defaults):
 //!    * `extreme_pose`: |yaw| > 65°, pitch > 45° up or > 30° down, |roll| > 35°, the
 //!      head nearer than 0.15 m or farther than 1.5 m, or a PnP RMS reprojection error
@@ -55,9 +66,13 @@
 //!    the ⌈[`SelectOptions::keep_per_group`] / step⌉ + 1 sampled frames nearest its
 //!    centre that passed are **refined**: they and the frames of their sampling cell
 //!    (the `step − 1` skipped frames around each) are decoded at full resolution, their
-//!    landmarks refitted in the sample's box (the predictor once), their depth ICP started from the sample's
-//!    depth-refined pose (the PnP starts only when that fit is not within 2.6 mm RMS),
-//!    and steps 2–3 rerun on the refined measurements. Sampled frames that were not
+//!    landmarks refitted in the sample's box (the predictor once), the sample's own
+//!    depth ICP started from its coarse depth-refined pose (the PnP starts only when
+//!    that fit is not within 2.6 mm RMS), and steps 2–3 rerun on the refined
+//!    measurements; the frames around a sample carry the sample's depth-refined pose
+//!    ([`FrameRecord::pose_seed`]; a frame of motion is a degree or two) and get their
+//!    own when selection tries them (steps 7–8: a frame whose own pose leaves the group
+//!    is `far_from_centre` or `between_groups` then). Sampled frames that were not
 //!    refined are `far_from_centre` (or `between_groups`). Each group keeps the
 //!    `keep_per_group` (15) refined frames nearest its centre — (0°, 0°), (±35°, 0°),
 //!    (0°, +22°) in (yaw, pitch) — the rest are `far_from_centre`.
@@ -67,8 +82,11 @@
 //!    over the inner face (larger = sharper), on the full-resolution frames only. Frames scoring below 0.6 × their group's
 //!    median are `blurred`.
 //! 6. **Depth**: only for the frames tried below — clipped to
-//!    [`crate::depth_filter::DepthClip`] (0.2–1.0 m) and bilateral-grid filtered
-//!    ([`crate::depth_filter::bilateral_grid`], edge-preserving).
+//!    [`crate::depth_filter::DepthClip`] (0.2–1.0 m), the frame's own depth-refined pose
+//!    (step 4) and its group checked again, and bilateral-grid filtered
+//!    ([`crate::depth_filter::bilateral_grid`], edge-preserving) over the landmark box;
+//!    the picks' whole maps in 96-px tiles on their own grids
+//!    ([`crate::depth_filter::bilateral_grid_tiled`]).
 //! 7. **Front**: the sharpest front frame whose inner landmarks have depth (≥ 8 lifted
 //!    points, else `no_depth`). Landmarks are lifted to 3-D with the median of the
 //!    valid filtered depth in a 5 × 5 window; a lifted point more than 8 cm off the
@@ -1222,7 +1240,7 @@ pub fn select_frames(
     for (g, why) in missing {
         warnings.push(format!("no usable {g} view ({why}); {} views instead of 4", views.len()));
     }
-    // The picks in full: colour, the whole depth map filtered, landmarks lifted on it.
+    // The picks in full: colour, the whole depth map filtered (in tiles), landmarks lifted on it.
     let t = Instant::now();
     views.par_iter_mut().try_for_each(|v| finish_view(capture, v, camera, &pnp, opts))?;
     timings.views += t.elapsed().as_secs_f64();

@@ -53,8 +53,13 @@ pub fn assets() -> Option<Assets> {
 
 /// Synthesises a capture of the default model's source generator into `dir`.
 pub fn synth(a: &Assets, seed: u64, frames: usize, dir: &Path) {
+    synth_with(a, seed, frames, hifihead_synth::SynthOptions::default().supersample, dir);
+}
+
+/// [`synth`] with `supersample` colour samples per pixel side (1: fastest).
+pub fn synth_with(a: &Assets, seed: u64, frames: usize, supersample: usize, dir: &Path) {
     let subject = hifihead_synth::Subject::default_random(a.model.clone(), a.anny.as_deref(), seed).unwrap();
-    let opts = hifihead_synth::SynthOptions { seed, frames, ..Default::default() };
+    let opts = hifihead_synth::SynthOptions { seed, frames, supersample, ..Default::default() };
     hifihead_synth::synthesize(&subject, &opts, dir).unwrap();
 }
 
