@@ -6,7 +6,9 @@
 //! machine's load: `exhaustive` (every frame decoded and analysed at full resolution:
 //! the path before the coarse pass, `coarse_step 1, coarse_denom 1`) and `fast` (the
 //! defaults: every 3rd frame at 1/2 scale, then full resolution near the group
-//! centres). Prints each run's `timings_s` breakdown and the ratio of the medians.
+//! centres). Prints each run's `timings_s` breakdown and the ratio of the medians. The
+//! coarse pass overlaps its decoding, tracking and analysis (`coarse` is its wall time;
+//! the three parts are each one's own time).
 #![allow(clippy::unwrap_used)]
 
 #[path = "../tests/support/mod.rs"]
@@ -39,8 +41,9 @@ fn main() {
             let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, opts).unwrap();
             let t = sel.timings;
             println!(
-                "{name:<10} run {run}: total {:.3} s = coarse decode {:.3} + landmarks {:.3} ({} detector runs) + coarse analysis (PnP, ICP, openness) {:.3} ({} frames) + refine {:.3} ({} frames) + screening {:.4} + depth filter {:.3} ({} frames) + rigid {:.4} + views {:.3}; picks {:?}",
+                "{name:<10} run {run}: total {:.3} s = coarse pass {:.3} (overlapping: decode {:.3}, landmarks {:.3} ({} detector runs), analysis (depth, PnP, ICP, openness) {:.3} ({} frames)) + refine {:.3} ({} frames) + screening {:.4} + depth filter {:.3} ({} frames) + rigid {:.4} + views {:.3}; picks {:?}",
                 t.total,
+                t.coarse,
                 t.decode,
                 t.landmarks,
                 t.detector_runs,
@@ -60,14 +63,16 @@ fn main() {
     }
     let m = |k: usize, f: &dyn Fn(&SelectTimings) -> f64| median(totals[k].iter().map(f).collect());
     println!("\nmedian of {runs} runs, seconds (exhaustive / fast = ratio):");
-    let steps: [(&str, &dyn Fn(&SelectTimings) -> f64); 7] = [
+    let steps: [(&str, &dyn Fn(&SelectTimings) -> f64); 9] = [
         ("total", &|t| t.total),
+        ("coarse pass (wall)", &|t| t.coarse),
         ("decode", &|t| t.decode),
         ("landmarks", &|t| t.landmarks),
         ("analysis", &|t| t.analysis),
         ("refine", &|t| t.refine),
         ("depth filter", &|t| t.depth),
-        ("landmarks+analysis+refine+decode", &|t| t.decode + t.landmarks + t.analysis + t.refine),
+        ("views", &|t| t.views),
+        ("coarse pass + refine", &|t| t.coarse + t.refine),
     ];
     for (name, f) in steps {
         let (e, q) = (m(0, f), m(1, f));
