@@ -117,7 +117,8 @@ fn main() {
         }
     }
     println!("seed {seed}, {frames} frames: landmarks on {cnt} frames");
-    let det: Vec<(usize, Option<[i64; 4]>)> = sel.frames.iter().filter(|r| r.detected).map(|r| (r.frame, r.rect)).collect();
+    let det: Vec<(usize, Option<[i64; 4]>)> =
+        sel.frames.iter().filter(|r| r.detected).map(|r| (r.frame, r.rect)).collect();
     println!("  detector ran on {det:?}");
     for (k, name) in
         ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68", "used (PnP + depth ICP)"].iter().enumerate()
@@ -150,7 +151,11 @@ fn main() {
     // Frames the truth flags (blink, mouth open, blurred) that passed the screening:
     // in a group's kept pool (the frames the picks are taken from).
     let flagged_gt = |t: &hifihead_capture::gt::FrameTruth| t.blink > 0.0 || t.mouth_open >= 0.05 || t.blur > 0.0;
-    let analysed = sel.frames.iter().filter(|r| r.pass == hifihead_capture::select::Pass::Full && flagged_gt(&truth[r.frame])).count();
+    let analysed = sel
+        .frames
+        .iter()
+        .filter(|r| r.pass == hifihead_capture::select::Pass::Full && flagged_gt(&truth[r.frame]))
+        .count();
     let passed: Vec<String> = hifihead_capture::select::Group::ALL
         .iter()
         .flat_map(|&g| {
@@ -158,7 +163,18 @@ fn main() {
         })
         .map(|(g, r)| {
             let t = &truth[r.frame];
-            format!("{}:{} {:?} (blink {:.1} mouth {:.2} blur {:.0}; ear {:.3} eyec {:.2} mar {:.3})", g.name(), r.frame, r.status, t.blink, t.mouth_open, t.blur, r.eye_ratio, r.eye_contrast, r.mouth_ratio)
+            format!(
+                "{}:{} {:?} (blink {:.1} mouth {:.2} blur {:.0}; ear {:.3} eyec {:.2} mar {:.3})",
+                g.name(),
+                r.frame,
+                r.status,
+                t.blink,
+                t.mouth_open,
+                t.blur,
+                r.eye_ratio,
+                r.eye_contrast,
+                r.mouth_ratio
+            )
         })
         .collect();
     println!("  flagged frames analysed at full resolution {analysed}, passed screening {}: {passed:?}", passed.len());

@@ -166,7 +166,13 @@ fn picks_on_several_seeds_are_clean_and_in_their_groups() {
         for v in &sel.views {
             let t = &truth[v.frame];
             assert!(!flagged(t), "seed {seed}: {} pick {} is flagged: {t:?}", v.group, v.frame);
-            assert_eq!(gates.group_of(t.yaw_deg, t.pitch_deg), Some(v.group), "seed {seed}: {} pick {}", v.group, v.frame);
+            assert_eq!(
+                gates.group_of(t.yaw_deg, t.pitch_deg),
+                Some(v.group),
+                "seed {seed}: {} pick {}",
+                v.group,
+                v.frame
+            );
         }
         // What the screening let through (reported): flagged frames among the pools the
         // picks come from.

@@ -308,11 +308,8 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let prev = self.state.as_ref().map(|s| box_around(&s.landmarks, &s.box_rel));
         // A degraded or lost track is looked for around where it was first (cheaper);
         // a lost one in the whole frame only every `lost_full_every` frames.
-        let near = prev.or(if matches!(reason, DetectReason::Lost | DetectReason::FirstFrame) {
-            self.last_box
-        } else {
-            None
-        });
+        let near =
+            prev.or(if matches!(reason, DetectReason::Lost | DetectReason::FirstFrame) { self.last_box } else { None });
         let mut dets = match near {
             Some(p) => self.detector.detect_near(frame, p)?,
             None => Vec::new(),
@@ -490,10 +487,7 @@ mod tests {
             let (x, y) = centre(f);
             let inside = (hint[0] as f64) < x && x < hint[2] as f64 && (hint[1] as f64) < y && y < hint[3] as f64;
             if inside {
-                self.detect_faces(f).map(|d| {
-                    self.full.set(self.full.get() - 1);
-                    d
-                })
+                FakeDetector { calls: Cell::new(0) }.detect_faces(f)
             } else {
                 Ok(Vec::new())
             }

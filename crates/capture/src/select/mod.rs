@@ -971,8 +971,7 @@ pub fn select_frames(
                     }
                     None => (None, false),
                 };
-                let input =
-                    FrameInput { image: &img, denom, depth: depth.as_ref(), landmarks_image: &lm, hint: None };
+                let input = FrameInput { image: &img, denom, depth: depth.as_ref(), landmarks_image: &lm, hint: None };
                 (i, analyse(&input, camera, &pnp, icp.as_ref(), opts), failed)
             })
             .collect();
@@ -1001,7 +1000,7 @@ pub fn select_frames(
             };
             let (tracked, ((results, ta), dec)) = rayon::join(
                 || track_batch(decoded, &mut track_state, denom, camera, opts),
-                || (analyse_batch(prev), following.map(|c| decode(c))),
+                || (analyse_batch(prev), following.map(&decode)),
             );
             timings.landmarks += track_state.seconds;
             pending = tracked?;
@@ -1426,7 +1425,7 @@ fn pose_on_depth(
     icp: &icp::FaceIcp,
 ) -> (Option<HeadPose>, f64) {
     let (w, h) = (camera.width, camera.height);
-    if let Some(b) = blur::landmark_box(&lm, 0..68, 0.1, w, h) {
+    if let Some(b) = blur::landmark_box(lm, 0..68, 0.1, w, h) {
         let mut fits: Vec<icp::IcpFit> = Vec::new();
         // A nearby frame's depth-refined pose is the best start (a few degrees off).
         let mut done = false;
@@ -1472,7 +1471,13 @@ fn pose_on_depth(
         }
         if let Some(fit) = best_fit(fits) {
             let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
-            let pose = HeadPose { camera_from_head: fit.camera_from_head, yaw_deg, pitch_deg, roll_deg, rms_px: pnp_pose.rms_px };
+            let pose = HeadPose {
+                camera_from_head: fit.camera_from_head,
+                yaw_deg,
+                pitch_deg,
+                roll_deg,
+                rms_px: pnp_pose.rms_px,
+            };
             return (Some(pose), fit.rms_m);
         }
     }
@@ -1879,10 +1884,8 @@ fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
         let ear_med = medians(g, &|r| r.eye_ratio);
         let mar_med = medians(g, &|r| r.mouth_ratio);
         let contrast_med = medians(g, &|r| r.eye_contrast);
-        let eye_thr =
-            if ear_med.is_finite() { s.eyes_closed_below_median * ear_med } else { s.eyes_closed_below };
-        let mouth_thr =
-            if mar_med.is_finite() { mar_med + s.mouth_open_above_median } else { s.mouth_open_above };
+        let eye_thr = if ear_med.is_finite() { s.eyes_closed_below_median * ear_med } else { s.eyes_closed_below };
+        let mouth_thr = if mar_med.is_finite() { mar_med + s.mouth_open_above_median } else { s.mouth_open_above };
         thresholds.push((g, eye_thr, mouth_thr, s.eye_contrast_below_median * contrast_med));
     }
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
