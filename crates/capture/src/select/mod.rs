@@ -54,9 +54,12 @@
 //!      flag whole subjects; they apply only when a group has no median;
 //!    * the medians are over the valid-pose frames of the frame's pose group
 //!      (all of them for frames between groups), as the ratios change with the pose;
-//!    * both expression screens also take the frame on either side of a flagged
+//!    * both expression screens also take the 2 frames on either side of a flagged
 //!      frame, and the frames between two frames flagged for the same reason at most
-//!      4 frames apart (blinks and mouth openings ramp in and out over several frames,
+//!      6 frames apart; a frame refused as `extreme_pose` whose angles lie in a group
+//!      counts as flagged for this (an open mouth is one reason the landmarks fit no
+//!      rigid face) but keeps its status, and so does a flag of the coarse screening on
+//!      a sample that was not refined (blinks and mouth openings ramp in and out over several frames,
 //!      and the landmarks miss some of them: the predictor keeps the lips closed on
 //!      some frames of an opening).
 //! 4. **Grouping** ([`GroupThresholds`]): `front` |yaw| ≤ 10° and |pitch| ≤ 10°;
@@ -269,7 +272,7 @@ impl Default for ScreeningThresholds {
             eye_contrast_below_median: 0.6,
             mouth_open_above: o.mouth_open_above,
             mouth_open_above_median: 0.1,
-            expression_margin_frames: 1,
+            expression_margin_frames: 2,
         }
     }
 }
@@ -1890,17 +1893,32 @@ fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
     }
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
     for r in records.iter_mut() {
-        if r.status != FrameStatus::Candidate {
+        // A frame refused for its pose fit whose angles lie in a group still shows its
+        // expression (an open mouth is one reason the landmarks fit no rigid face): its
+        // flag counts for its neighbours, its own status stays.
+        // A flag of an earlier pass (the coarse screening of a sample not refined) counts
+        // the same.
+        if matches!(r.status, FrameStatus::EyesClosed | FrameStatus::MouthOpen) {
+            flagged.push((r.frame, r.status));
+            continue;
+        }
+        let evidence_only = r.status == FrameStatus::ExtremePose && r.group.is_some() && r.landmarks.is_some();
+        if r.status != FrameStatus::Candidate && !evidence_only {
             continue;
         }
         let th = thresholds.iter().find(|t| t.0 == r.group).unwrap_or(&thresholds[0]);
         let (eye_thr, mouth_thr, contrast_thr) = (th.1, th.2, th.3);
-        if r.eye_ratio.is_nan() || r.eye_ratio < eye_thr || r.eye_contrast < contrast_thr {
-            r.status = FrameStatus::EyesClosed;
-            flagged.push((r.frame, FrameStatus::EyesClosed));
-        } else if r.mouth_ratio.is_nan() || r.mouth_ratio > mouth_thr {
-            r.status = FrameStatus::MouthOpen;
-            flagged.push((r.frame, FrameStatus::MouthOpen));
+        // Both screens count for the neighbours (a frame can blink with its mouth open);
+        // the frame's status is the first.
+        let eyes = r.eye_ratio.is_nan() || r.eye_ratio < eye_thr || r.eye_contrast < contrast_thr;
+        let mouth = r.mouth_ratio.is_nan() || r.mouth_ratio > mouth_thr;
+        for (hit, flag) in [(eyes, FrameStatus::EyesClosed), (mouth, FrameStatus::MouthOpen)] {
+            if hit {
+                if !evidence_only && r.status == FrameStatus::Candidate {
+                    r.status = flag;
+                }
+                flagged.push((r.frame, flag));
+            }
         }
     }
     // An expression is an event over consecutive frames: the frames within the margin
@@ -1911,10 +1929,12 @@ fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
     let last = records.len().saturating_sub(1);
     let mut spans: Vec<(usize, usize, FrameStatus)> =
         flagged.iter().map(|&(f, st)| (f.saturating_sub(m), (f + m).min(last), st)).collect();
-    for pair in flagged.windows(2) {
-        let ((a, sa), (b, sb)) = (pair[0], pair[1]);
-        if sa == sb && b > a && b - a <= 2 * m + 2 {
-            spans.push((a, b, sa));
+    for reason in [FrameStatus::EyesClosed, FrameStatus::MouthOpen] {
+        let frames: Vec<usize> = flagged.iter().filter(|f| f.1 == reason).map(|f| f.0).collect();
+        for pair in frames.windows(2) {
+            if pair[1] > pair[0] && pair[1] - pair[0] <= 2 * m + 2 {
+                spans.push((pair[0], pair[1], reason));
+            }
         }
     }
     for (lo, hi, status) in spans {
