@@ -6,7 +6,9 @@
 //! relative to the landmarks (box centre offset and size in units of the landmarks'
 //! RMS radius about their centroid). On the next frame it places a box the same way
 //! around the previous landmarks, runs the predictor in it, places a box around the new
-//! landmarks and runs the predictor once more (the box catches up with the motion).
+//! landmarks and runs the predictor once more (the box catches up with the motion) —
+//! unless the two boxes overlap by at least [`TrackerOptions::refit_below_iou`] (1.0:
+//! always, as the second fit in the same box is the first).
 //!
 //! **Degradation** (any one triggers a re-detection on the same frame):
 //! * *box drift*: IoU of the box placed around the new landmarks with the seed box below
@@ -16,6 +18,9 @@
 //!   shape at the last detection, in units of the RMS radius, above
 //!   [`TrackerOptions::max_shape_residual`] (0.12) — the points no longer form the face
 //!   they formed (expressions move the mouth points, a 40 %-wide mouth opening costs ≈ 0.07);
+//!   with [`TrackerOptions::shape_from_previous`] the reference is the previous frame's
+//!   shape instead, so that a steady head turn (which changes the 2-D shape by more than
+//!   that over a few frames) does not re-detect, while a sudden deformation still does;
 //! * *jump*: median landmark displacement since the previous frame above
 //!   [`TrackerOptions::max_jump`] (0.5 RMS radii);
 //! * *age*: more than [`TrackerOptions::redetect_every`] frames since the last detection
@@ -24,7 +29,8 @@
 //! A re-detection first searches around the degraded track's box
 //! ([`Detect::detect_near`]: for the CNN detector a region of twice the box, at the one
 //! scale where the face is 120 px wide), and the whole frame only when that finds
-//! nothing.
+//! nothing; the first detection does the same around a box given by
+//! [`Tracker::hint`] (the caller's guess, e.g. from depth), if any.
 //!
 //! The detector and predictor come in through the small traits [`Detect`] and
 //! [`Landmarks`], implemented for [`FaceDetector`] (with its upsampling) and
@@ -88,6 +94,13 @@ pub struct TrackerOptions {
     /// frame only (1: every frame); the frames between search around where the face
     /// was last seen ([`Detect::detect_near`]) and report no face when it is not there.
     pub lost_full_every: usize,
+    /// The shape test compares with the previous frame's landmarks (true) or with those
+    /// at the last detection (false).
+    pub shape_from_previous: bool,
+    /// The second predictor run (in the box placed around the first run's landmarks)
+    /// only when that box overlaps the seed box by less than this IoU (1.0: always; an
+    /// identical box gives the same fit).
+    pub refit_below_iou: f64,
 }
 
 impl Default for TrackerOptions {
@@ -98,6 +111,8 @@ impl Default for TrackerOptions {
             max_jump: 0.5,
             redetect_every: 0,
             lost_full_every: 1,
+            shape_from_previous: false,
+            refit_below_iou: 1.0,
         }
     }
 }
@@ -223,6 +238,13 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         self.detections
     }
 
+    /// Where the face probably is (a box in the next frame's pixels, e.g. from depth):
+    /// a first or lost-face detection searches around it first
+    /// ([`Detect::detect_near`]), and the whole frame when nothing is there.
+    pub fn hint(&mut self, rect: FaceBox) {
+        self.last_box = Some(rect);
+    }
+
     /// Forget the track (the next frame detects).
     pub fn reset(&mut self) {
         self.state = None;
@@ -252,7 +274,11 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let seed = box_around(&st.landmarks, &st.box_rel);
         let first = self.predictor.landmarks(frame, seed)?;
         let seed2 = box_around(&first, &st.box_rel);
-        let lm = self.predictor.landmarks(frame, seed2)?;
+        let (seed2, lm) = if iou(&seed, &seed2) < o.refit_below_iou {
+            (seed2, self.predictor.landmarks(frame, seed2)?)
+        } else {
+            (seed, first)
+        };
         let after = box_around(&lm, &st.box_rel);
         let (_, r) = frame_of(&st.landmarks);
         if iou(&seed2, &after) < o.min_seed_iou {
@@ -267,6 +293,9 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let face = TrackedFace { rect: seed2, landmarks: lm.clone(), detected: None, score: st.score };
         self.last_box = Some(seed2);
         if let Some(s) = &mut self.state {
+            if o.shape_from_previous {
+                s.reference = normalised(&lm);
+            }
             s.landmarks = lm;
             s.since_detection += 1;
         }
@@ -279,7 +308,8 @@ impl<D: Detect, L: Landmarks> Tracker<D, L> {
         let prev = self.state.as_ref().map(|s| box_around(&s.landmarks, &s.box_rel));
         // A degraded or lost track is looked for around where it was first (cheaper);
         // a lost one in the whole frame only every `lost_full_every` frames.
-        let near = prev.or(if reason == DetectReason::Lost { self.last_box } else { None });
+        let near =
+            prev.or(if matches!(reason, DetectReason::Lost | DetectReason::FirstFrame) { self.last_box } else { None });
         let mut dets = match near {
             Some(p) => self.detector.detect_near(frame, p)?,
             None => Vec::new(),
@@ -391,6 +421,89 @@ mod tests {
         // And goes on tracking from there.
         let f = t.track(&frame(604, 301)).unwrap().unwrap();
         assert!(f.detected.is_none());
+    }
+
+    /// The fake face, squashed vertically by `s` about its centre (a stand-in for the
+    /// 2-D shape change of a head turn).
+    struct SquashingPredictor {
+        squash: Cell<f32>,
+        calls: Cell<usize>,
+    }
+    impl Landmarks for SquashingPredictor {
+        fn landmarks(&self, f: &Image<u8>, _r: FaceBox) -> Result<Vec<[f32; 2]>> {
+            self.calls.set(self.calls.get() + 1);
+            let (x, y) = centre(f);
+            let s = self.squash.get();
+            Ok(truth((x, y)).iter().map(|p| [p[0], y as f32 + (p[1] - y as f32) * s]).collect())
+        }
+    }
+
+    #[test]
+    fn a_steady_shape_change_redetects_only_against_the_detection_shape() {
+        for from_previous in [false, true] {
+            let det = FakeDetector { calls: Cell::new(0) };
+            let lm = SquashingPredictor { squash: Cell::new(1.0), calls: Cell::new(0) };
+            let opts = TrackerOptions { shape_from_previous: from_previous, ..TrackerOptions::default() };
+            let mut t = Tracker::new(det, lm, opts);
+            // 3 % flatter per frame: 40 % after 17 frames, far past the 0.12 residual.
+            for i in 0..18 {
+                t.predictor.squash.set(1.0 - 0.03 * i as f32);
+                assert!(t.track(&frame(300, 200)).unwrap().is_some());
+            }
+            let calls = t.detector.calls.get();
+            if from_previous {
+                assert_eq!(calls, 1, "a steady change is followed");
+            } else {
+                assert!(calls > 1, "against the detection's shape it re-detects");
+            }
+        }
+    }
+
+    #[test]
+    fn the_second_fit_is_skipped_when_the_box_did_not_move() {
+        let det = FakeDetector { calls: Cell::new(0) };
+        let lm = SquashingPredictor { squash: Cell::new(1.0), calls: Cell::new(0) };
+        let opts = TrackerOptions { refit_below_iou: 0.9, ..TrackerOptions::default() };
+        let mut t = Tracker::new(det, lm, opts);
+        for _ in 0..5 {
+            assert!(t.track(&frame(300, 200)).unwrap().is_some());
+        }
+        // The detection's fit, then one fit per followed frame.
+        assert_eq!(t.predictor.calls.get(), 1 + 4);
+    }
+
+    /// Counts whole-frame and near searches apart.
+    struct NearDetector {
+        full: Cell<usize>,
+        near: Cell<usize>,
+    }
+    impl Detect for NearDetector {
+        fn detect_faces(&self, f: &Image<u8>) -> Result<Vec<Detection>> {
+            self.full.set(self.full.get() + 1);
+            FakeDetector { calls: Cell::new(0) }.detect_faces(f)
+        }
+        fn detect_near(&self, f: &Image<u8>, hint: FaceBox) -> Result<Vec<Detection>> {
+            self.near.set(self.near.get() + 1);
+            let (x, y) = centre(f);
+            let inside = (hint[0] as f64) < x && x < hint[2] as f64 && (hint[1] as f64) < y && y < hint[3] as f64;
+            if inside {
+                FakeDetector { calls: Cell::new(0) }.detect_faces(f)
+            } else {
+                Ok(Vec::new())
+            }
+        }
+    }
+
+    #[test]
+    fn a_hint_makes_the_first_detection_a_near_search() {
+        for (hint, full) in [([250, 150, 350, 250], 0), ([0, 0, 40, 40], 1)] {
+            let det = NearDetector { full: Cell::new(0), near: Cell::new(0) };
+            let mut t = Tracker::new(det, FakePredictor, TrackerOptions::default());
+            t.hint(hint);
+            let f = t.track(&frame(300, 200)).unwrap().unwrap();
+            assert!((f.landmarks[30][0] - truth((300.0, 200.0))[30][0]).abs() < 1e-3);
+            assert_eq!((t.detector.near.get(), t.detector.full.get()), (1, full), "hint {hint:?}");
+        }
     }
 
     #[test]

@@ -8,38 +8,60 @@
 //!    batches, and the face tracker (`hifihead_face::track`: CNN detection on the first
 //!    frame and only when the fit degrades, the 68-point ERT seeded from the previous
 //!    sample's landmarks; the ERT reads the box it is given, so a half-size frame costs
-//!    it nothing more) on those; a re-detection searches around the track's last box
-//!    first, and while the face is lost (turned away, out of frame) the whole frame is
-//!    searched on every 3rd sample only (`TrackerOptions::lost_full_every`), the
-//!    others around where it was last seen. Frames without a face: `no_face`. When no sampled frame
-//!    has a face, every other frame is analysed the same way before the capture is
-//!    declared faceless. Frames the pass did not sample and the refinement (step 4)
-//!    does not reach are `skipped`.
+//!    it nothing more) on those. The tracker runs on one batch while the previous
+//!    batch's analysis (steps 2–3; its depth is decoded there, for the frames with a
+//!    face only) and the next batch's decoding run beside it. The first detection
+//!    searches around the nearest surface of the first frame's depth first (a selfie's
+//!    head; a box 13 cm wide at that depth), the whole frame only when no face is there;
+//!    its shape test compares each sample with the previous one
+//!    (`TrackerOptions::shape_from_previous`: a steady head turn changes the 2-D shape
+//!    past the threshold within a few samples and re-detected on every turn), and the
+//!    predictor's second run in the re-placed box is skipped when the box moved by less
+//!    than 0.1 IoU (`TrackerOptions::refit_below_iou` 0.9). A re-detection searches
+//!    around the track's last box first, and while the face is lost (turned away, out
+//!    of frame) the whole frame is searched on every 3rd sample only
+//!    (`TrackerOptions::lost_full_every`), the others around where it was last seen.
+//!    Frames without a face: `no_face`. When no sampled frame has a face, every other
+//!    frame is analysed the same way before the capture is declared faceless. Frames the
+//!    pass did not sample and the refinement (step 4) does not reach are `skipped`.
 //! 2. **Head pose** by PnP against the morphable model's own 3-D landmarks on its mean
 //!    shape ([`ModelPnp`]): EPnP + robust Gauss–Newton on the inner points 17–67, then
 //!    the jaw contour 0–16 slid to the silhouette of that pose
 //!    (`MorphableModel::landmark_points`) and a second solve on all 68 points; then
 //!    refined on the frame's depth by point-to-plane ICP against the model's mean face
 //!    ([`icp`]; from the PnP pose and, unless that fit is already within 2.6 mm RMS,
-//!    from it turned by ±20° and ±40° of yaw about the depth's face centre, keeping the
-//!    lowest-RMS fit among those pairing ≥ 70 % of the most samples; the mean face is
-//!    binned in a dense grid of 1-cm cells). On the synthetic
+//!    from it turned by ±20° and ±40° of yaw about the depth's face centre — those four
+//!    ranked by quick fits (300 samples, 4 iterations) and the best one fitted in full —
+//!    keeping the lowest-RMS fit among those pairing ≥ 70 % of the most samples; the
+//!    mean face is binned in a dense grid of 1-cm cells). On the synthetic
 //!    captures dlib's landmarks collapse towards frontal at 40° yaw and PnP alone is
-//!    off by ≈ 10° yaw on average; with the depth refinement ≈ 1° yaw, ≈ 3° pitch.
+//!    off by ≈ 10° yaw on average; with the depth refinement 0.7–4.4° yaw and 1–8°
+//!    pitch (seeds 1–8, 250 frames; the mean face tilts against some subjects).
 //! 3. **Screening** ([`ScreeningThresholds`]; defaults):
 //!    * `extreme_pose`: |yaw| > 65°, pitch > 45° up or > 30° down, |roll| > 35°, the
 //!      head nearer than 0.15 m or farther than 1.5 m, or a PnP RMS reprojection error
 //!      above 5 % of the inner-face box width (the landmarks are not a face seen from
 //!      that pose);
 //!    * `eyes_closed`: mean eye aspect ratio (EAR, `hifihead_face::openness`) below
-//!      0.2, or below 0.75 × the median EAR (a subject's open-eye EAR varies
-//!      0.22–0.35, so the fixed threshold alone misses half-closed lids), or an eye
-//!      contrast ([`eye_contrast`]) below 0.6 × the median;
-//!    * `mouth_open`: inner-lip aspect ratio (MAR) above 0.3, or above the median
-//!      MAR + 0.1; the medians are over the valid-pose frames of the frame's pose group
+//!      0.75 × the median EAR, or an eye contrast ([`eye_contrast`]) below 0.6 × the
+//!      median;
+//!    * `mouth_open`: inner-lip aspect ratio (MAR) above the median MAR + 0.1;
+//!    * the thresholds follow the subject's own distribution, as blinks and mouth
+//!      openings are short events and most frames show the subject at rest: a subject's
+//!      open-eye EAR varies 0.22–0.35 and dlib's MAR of a closed mouth 0.0–0.4 (seed 6's
+//!      synthetic subject reads 0.3–0.4 at rest), so the fixed thresholds of
+//!      `hifihead_face::openness` (EAR 0.2, MAR 0.3) both miss half-closed lids and
+//!      flag whole subjects; they apply only when a group has no median;
+//!    * the medians are over the valid-pose frames of the frame's pose group
 //!      (all of them for frames between groups), as the ratios change with the pose;
-//!    * both expression screens also take the frame on either side of a flagged
-//!      frame (blinks and mouth openings ramp in and out over several frames).
+//!    * both expression screens also take the 2 frames on either side of a flagged
+//!      frame, and the frames between two frames flagged for the same reason at most
+//!      6 frames apart; a frame refused as `extreme_pose` whose angles lie in a group
+//!      counts as flagged for this (an open mouth is one reason the landmarks fit no
+//!      rigid face) but keeps its status, and so does a flag of the coarse screening on
+//!      a sample that was not refined (blinks and mouth openings ramp in and out over several frames,
+//!      and the landmarks miss some of them: the predictor keeps the lips closed on
+//!      some frames of an opening).
 //! 4. **Grouping** ([`GroupThresholds`]): `front` |yaw| ≤ 10° and |pitch| ≤ 10°;
 //!    `left` (the subject turned to their left, yaw > 0) 20° ≤ yaw ≤ 60° and
 //!    |pitch| ≤ 15°; `right` the mirror; `up` 12° ≤ pitch ≤ 40° and |yaw| ≤ 12°; other
@@ -47,9 +69,13 @@
 //!    the ⌈[`SelectOptions::keep_per_group`] / step⌉ + 1 sampled frames nearest its
 //!    centre that passed are **refined**: they and the frames of their sampling cell
 //!    (the `step − 1` skipped frames around each) are decoded at full resolution, their
-//!    landmarks refitted in the sample's box (the predictor once), their depth ICP started from the sample's
-//!    depth-refined pose (the PnP starts only when that fit is not within 2.6 mm RMS),
-//!    and steps 2–3 rerun on the refined measurements. Sampled frames that were not
+//!    landmarks refitted in the sample's box (the predictor once), the sample's own
+//!    depth ICP started from its coarse depth-refined pose (the PnP starts only when
+//!    that fit is not within 2.6 mm RMS), and steps 2–3 rerun on the refined
+//!    measurements; the frames around a sample carry the sample's depth-refined pose
+//!    ([`FrameRecord::pose_seed`]; a frame of motion is a degree or two) and get their
+//!    own when selection tries them (steps 7–8: a frame whose own pose leaves the group
+//!    is `far_from_centre` or `between_groups` then). Sampled frames that were not
 //!    refined are `far_from_centre` (or `between_groups`). Each group keeps the
 //!    `keep_per_group` (15) refined frames nearest its centre — (0°, 0°), (±35°, 0°),
 //!    (0°, +22°) in (yaw, pitch) — the rest are `far_from_centre`.
@@ -59,8 +85,11 @@
 //!    over the inner face (larger = sharper), on the full-resolution frames only. Frames scoring below 0.6 × their group's
 //!    median are `blurred`.
 //! 6. **Depth**: only for the frames tried below — clipped to
-//!    [`crate::depth_filter::DepthClip`] (0.2–1.0 m) and bilateral-grid filtered
-//!    ([`crate::depth_filter::bilateral_grid`], edge-preserving).
+//!    [`crate::depth_filter::DepthClip`] (0.2–1.0 m), the frame's own depth-refined pose
+//!    (step 4) and its group checked again, and bilateral-grid filtered
+//!    ([`crate::depth_filter::bilateral_grid`], edge-preserving) over the landmark box;
+//!    the picks' whole maps in 96-px tiles on their own grids
+//!    ([`crate::depth_filter::bilateral_grid_tiled`]).
 //! 7. **Front**: the sharpest front frame whose inner landmarks have depth (≥ 8 lifted
 //!    points, else `no_depth`). Landmarks are lifted to 3-D with the median of the
 //!    valid filtered depth in a 5 × 5 window; a lifted point more than 8 cm off the
@@ -100,7 +129,9 @@ use hifihead_morph::MorphableModel;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::depth_filter::{bilateral_grid, bilateral_grid_region, clip_depth, BilateralOptions, DepthClip};
+use crate::depth_filter::{
+    bilateral_grid, bilateral_grid_region, bilateral_grid_tiled, clip_depth, BilateralOptions, DepthClip,
+};
 use crate::{Capture, CaptureError};
 pub use rigid::{kabsch, ransac_rigid, RansacOptions, RigidFit};
 
@@ -211,14 +242,16 @@ pub struct ScreeningThresholds {
     pub distance_m: [f64; 2],
     /// PnP RMS reprojection error above this fraction of the inner-face box width = invalid.
     pub max_rms_per_face_width: f64,
+    /// Eyes closed below this EAR when the frame's pose group has no median EAR.
     pub eyes_closed_below: f64,
-    /// Eyes closed also below this fraction of the median EAR of the frame's pose group.
+    /// Eyes closed below this fraction of the median EAR of the frame's pose group.
     pub eyes_closed_below_median: f64,
     /// Eyes closed also when the eye contrast ([`eye_contrast`]) is below this fraction
     /// of the median of the frame's pose group.
     pub eye_contrast_below_median: f64,
+    /// Mouth open above this MAR when the frame's pose group has no median MAR.
     pub mouth_open_above: f64,
-    /// Mouth open also above the median MAR of the frame's pose group plus this.
+    /// Mouth open above the median MAR of the frame's pose group plus this.
     pub mouth_open_above_median: f64,
     /// Frames on either side of an eyes-closed / mouth-open frame screened with it.
     pub expression_margin_frames: usize,
@@ -239,7 +272,7 @@ impl Default for ScreeningThresholds {
             eye_contrast_below_median: 0.6,
             mouth_open_above: o.mouth_open_above,
             mouth_open_above_median: 0.1,
-            expression_margin_frames: 1,
+            expression_margin_frames: 2,
         }
     }
 }
@@ -349,7 +382,12 @@ impl Default for SelectOptions {
             min_inlier_fraction: 0.6,
             min_correspondences: 8,
             detector_upsample: None,
-            tracker: TrackerOptions { lost_full_every: 3, ..TrackerOptions::default() },
+            tracker: TrackerOptions {
+                lost_full_every: 3,
+                shape_from_previous: true,
+                refit_below_iou: 0.9,
+                ..TrackerOptions::default()
+            },
             refine_pose_on_depth: true,
             batch: 8,
             thumbnail_width: None,
@@ -464,6 +502,10 @@ pub struct FrameRecord {
     pub pose: Option<HeadPose>,
     /// The PnP pose against the model's landmarks.
     pub pnp_pose: Option<HeadPose>,
+    /// `Some(sample)`: `pose` is that coarse sample's depth-refined pose (a frame refined
+    /// around it whose own depth has not been read; selection refines it when the frame
+    /// is tried).
+    pub pose_seed: Option<usize>,
     /// RMS point-to-plane distance of the depth refinement (NaN when not refined).
     pub icp_rms_m: f64,
     /// Mean eye aspect ratio and inner-lip aspect ratio (NaN without a face).
@@ -490,6 +532,7 @@ impl FrameRecord {
             detected: false,
             pose: None,
             pnp_pose: None,
+            pose_seed: None,
             icp_rms_m: f64::NAN,
             eye_ratio: f64::NAN,
             eye_contrast: f64::NAN,
@@ -504,6 +547,7 @@ impl FrameRecord {
         self.landmarks = Some(a.landmarks);
         self.pose = a.pose;
         self.pnp_pose = a.pnp_pose;
+        self.pose_seed = a.pose_seed;
         self.icp_rms_m = a.icp_rms_m;
         self.eye_ratio = a.eye_ratio;
         self.mouth_ratio = a.mouth_ratio;
@@ -563,11 +607,12 @@ pub struct ScreenedCounts {
 /// Wall-clock seconds per step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct SelectTimings {
-    /// Coarse pass: colour (reduced) and depth decoding, parallel batches.
+    /// Coarse pass: colour decoding (reduced), parallel batches.
     pub decode: f64,
     /// Tracker: detection + landmarks.
     pub landmarks: f64,
-    /// Coarse pass: PnP, depth ICP, openness, thumbnails.
+    /// Coarse pass: depth decoding (frames with a face only), PnP, depth ICP, openness,
+    /// thumbnails.
     pub analysis: f64,
     /// Stage 1b: full-resolution decode, landmarks, PnP, ICP, openness and blur score of
     /// the frames near the group centres.
@@ -576,11 +621,16 @@ pub struct SelectTimings {
     pub screening: f64,
     /// Depth decoding, clipping and filtering of the frames tried.
     pub depth: f64,
-    /// Lifting and RANSAC.
+    /// The candidates' own depth-refined poses (frames refined around a sample carry
+    /// its pose until tried), lifting and RANSAC.
     pub rigid: f64,
     /// Loading the picks' colour, masks.
     pub views: f64,
     pub total: f64,
+    /// Wall time of the coarse pass (decode, landmarks and analysis overlap in it: the
+    /// tracker runs on one batch beside the previous batch's analysis and the next
+    /// batch's decoding).
+    pub coarse: f64,
     /// How many frames ran the CNN detector.
     pub detector_runs: usize,
     /// How many frames' depth was filtered.
@@ -896,77 +946,73 @@ pub fn select_frames(
     let mut todo = coarse.clone();
     // A capture whose sampled frames show no face gets every other frame analysed too
     // before it is declared faceless.
-    while !todo.is_empty() {
-        for chunk in todo.chunks(opts.batch.max(1)) {
-            let t = Instant::now();
-            let decoded: Vec<(crate::Result<Image<u8>>, Option<crate::Result<DepthMap>>)> = chunk
-                .par_iter()
-                .map(|&i| (capture.load_rgb8_reduced(i, denom), icp.as_ref().map(|_| capture.load_depth(i))))
-                .collect();
-            timings.decode += t.elapsed().as_secs_f64();
-            let mut work: Vec<(usize, Image<u8>, Option<DepthMap>, Vec<[f64; 2]>)> = Vec::new();
-            for (&i, (img, depth)) in chunk.iter().zip(decoded) {
-                let rec = &mut records[i];
-                rec.pass = Pass::Coarse;
-                rec.status = FrameStatus::NoFace;
-                let img = match img {
-                    Ok(img) => img,
-                    Err(e) => {
-                        rec.status = FrameStatus::Unreadable;
-                        tracing::warn!("selection: frame {i}: {e}");
-                        first_error.get_or_insert(e);
-                        tracker.reset();
-                        continue;
-                    }
-                };
-                let depth = match depth {
+    //
+    // The tracker is sequential; it runs on one batch while the previous batch's
+    // analysis (depth decoding, PnP, ICP, openness) and the next batch's colour decoding
+    // run beside it (`rayon::join`).
+    let t_coarse = Instant::now();
+    let decode = |chunk: &[usize]| -> (Vec<(usize, crate::Result<Image<u8>>)>, f64) {
+        let t = Instant::now();
+        let v = chunk.par_iter().map(|&i| (i, capture.load_rgb8_reduced(i, denom))).collect();
+        (v, t.elapsed().as_secs_f64())
+    };
+    let analyse_batch = |work: Vec<CoarseWork>| -> (Vec<(usize, Analysis, bool)>, f64) {
+        let t = Instant::now();
+        let v = work
+            .into_par_iter()
+            .map(|(i, img, lm)| {
+                let (depth, failed) = match icp.as_ref().map(|_| capture.load_depth(i)) {
                     Some(Ok(mut d)) => {
                         if let Some(c) = &opts.clip {
                             clip_depth(&mut d, c);
                         }
-                        Some(d)
+                        (Some(d), false)
                     }
                     Some(Err(e)) => {
                         tracing::warn!("selection: frame {i} depth: {e}");
-                        depth_failures += 1;
-                        None
+                        (None, true)
                     }
-                    None => None,
+                    None => (None, false),
                 };
-                let t = Instant::now();
-                let face = tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
-                timings.landmarks += t.elapsed().as_secs_f64();
-                if let Some(face) = face {
-                    rec.detected = face.detected.is_some();
-                    if let Some(reason) = face.detected {
-                        tracing::debug!(
-                            "selection: frame {i}: detector ({reason:?}), {:.3} s, box {:?}",
-                            t.elapsed().as_secs_f64(),
-                            face.rect
-                        );
-                    }
-                    let full = |v: i64| crate::reduced_to_full(v as f64, denom).round() as i64;
-                    rec.rect = Some(face.rect.map(full));
-                    rec.status = FrameStatus::Candidate;
-                    let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
-                    work.push((i, img, depth, lm));
-                } else if let Some(w) = opts.thumbnail_width {
-                    rec.thumbnail = Some(thumbnail(&img, denom, (camera.width, camera.height), w));
-                }
+                let input = FrameInput { image: &img, denom, depth: depth.as_ref(), landmarks_image: &lm, hint: None };
+                (i, analyse(&input, camera, &pnp, icp.as_ref(), opts), failed)
+            })
+            .collect();
+        (v, t.elapsed().as_secs_f64())
+    };
+    let pass = if denom == 1 { Pass::Full } else { Pass::Coarse };
+    // The first detection searches around the nearest surface first (a selfie's head).
+    if let Some(hint) = todo.first().and_then(|&i| capture.load_depth(i).ok()).and_then(|d| face_hint(&d, camera)) {
+        let reduced = |v: i64| ((v as f64 - 0.5 * (denom as f64 - 1.0)) / denom as f64).round() as i64;
+        tracker.hint(hint.map(reduced));
+    }
+    while !todo.is_empty() {
+        let chunks: Vec<&[usize]> = todo.chunks(opts.batch.max(1)).collect();
+        let mut next = chunks.first().map(|c| decode(c));
+        let mut pending: Vec<CoarseWork> = Vec::new();
+        for k in 0..=chunks.len() {
+            let (decoded, dt) = next.take().unwrap_or_default();
+            timings.decode += dt;
+            let following = chunks.get(k + 1).copied();
+            let prev = std::mem::take(&mut pending);
+            let mut track_state = TrackState {
+                tracker: &mut tracker,
+                records: &mut records,
+                first_error: &mut first_error,
+                seconds: 0.0,
+            };
+            let (tracked, ((results, ta), dec)) = rayon::join(
+                || track_batch(decoded, &mut track_state, denom, camera, opts),
+                || (analyse_batch(prev), following.map(&decode)),
+            );
+            timings.landmarks += track_state.seconds;
+            pending = tracked?;
+            next = dec;
+            for (i, a, failed) in results {
+                records[i].set_analysis(a, pass);
+                depth_failures += usize::from(failed);
             }
-            let t = Instant::now();
-            let results: Vec<(usize, Analysis)> = work
-                .par_iter()
-                .map(|(i, img, depth, lm)| {
-                    let input =
-                        FrameInput { image: img, denom, depth: depth.as_ref(), landmarks_image: lm, hint: None };
-                    (*i, analyse(&input, camera, &pnp, icp.as_ref(), opts))
-                })
-                .collect();
-            for (i, r) in results {
-                records[i].set_analysis(r, if denom == 1 { Pass::Full } else { Pass::Coarse });
-            }
-            timings.analysis += t.elapsed().as_secs_f64();
+            timings.analysis += ta;
         }
         if records.iter().any(|r| r.landmarks.is_some()) {
             break;
@@ -974,6 +1020,7 @@ pub fn select_frames(
         todo = records.iter().filter(|r| r.pass == Pass::NotAnalysed).map(|r| r.frame).collect();
         coarse.extend_from_slice(&todo);
     }
+    timings.coarse = t_coarse.elapsed().as_secs_f64();
     timings.coarse_frames = coarse.len();
     if depth_failures > 0 {
         warnings.push(format!("{depth_failures} frames' depth could not be decoded: their poses are PnP only"));
@@ -1099,6 +1146,10 @@ pub fn select_frames(
             }
         };
         let t = Instant::now();
+        if !own_pose(&mut records[i], &raw, camera, &pnp, icp.as_ref(), &opts.groups, Group::Front) {
+            timings.rigid += t.elapsed().as_secs_f64();
+            continue;
+        }
         let lm = records[i].landmarks.clone().unwrap_or_default();
         let l3 = lift_landmarks(&d, camera, &lm, MAX_OFF_FACE_M);
         timings.rigid += t.elapsed().as_secs_f64();
@@ -1143,6 +1194,10 @@ pub fn select_frames(
                 }
             };
             let t = Instant::now();
+            if !own_pose(&mut records[i], &raw, camera, &pnp, icp.as_ref(), &opts.groups, g) {
+                timings.rigid += t.elapsed().as_secs_f64();
+                continue;
+            }
             let lm = records[i].landmarks.clone().unwrap_or_default();
             let mut l3 = lift_landmarks(&d, camera, &lm, MAX_OFF_FACE_M);
             for (l, p) in l3.iter_mut().enumerate() {
@@ -1187,7 +1242,7 @@ pub fn select_frames(
     for (g, why) in missing {
         warnings.push(format!("no usable {g} view ({why}); {} views instead of 4", views.len()));
     }
-    // The picks in full: colour, the whole depth map filtered, landmarks lifted on it.
+    // The picks in full: colour, the whole depth map filtered (in tiles), landmarks lifted on it.
     let t = Instant::now();
     views.par_iter_mut().try_for_each(|v| finish_view(capture, v, camera, &pnp, opts))?;
     timings.views += t.elapsed().as_secs_f64();
@@ -1215,6 +1270,101 @@ pub fn select_frames(
     Ok(Selection { views, frames: records, screened, warnings, timings, camera: *camera })
 }
 
+/// Width of a face detector's box at the depth of the face's front (metres; dlib's
+/// box spans brows to chin, ≈ 0.13 m on the synthetic subjects at 0.4 m).
+const FACE_BOX_M: f64 = 0.13;
+
+/// Where a selfie's face probably is, from depth alone: the head is the nearest surface.
+/// A box [`FACE_BOX_M`] wide at the nearest depth (1st percentile of the valid depth, so
+/// that flying pixels do not count), centred on the pixels within 3 cm behind it (nose,
+/// cheeks, brows); full-resolution pixels. Only a hint: the detector searches around it
+/// ([`Tracker::hint`]) and the whole frame when the face is not there.
+fn face_hint(depth: &DepthMap, camera: &Camera) -> Option<FaceBox> {
+    let (w, h) = depth.dims();
+    let mut zs: Vec<(f32, usize, usize)> = Vec::new();
+    for y in (0..h).step_by(4) {
+        for x in (0..w).step_by(4) {
+            let z = depth.get(x, y, 0);
+            if z.is_finite() && z > 0.1 && z < 1.5 {
+                zs.push((z, x, y));
+            }
+        }
+    }
+    if zs.len() < 50 {
+        return None;
+    }
+    zs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let z0 = zs[zs.len() / 100].0 as f64;
+    let front: Vec<&(f32, usize, usize)> = zs.iter().take_while(|p| (p.0 as f64) < z0 + 0.03).collect();
+    let n = front.len() as f64;
+    let cx = front.iter().map(|p| p.1 as f64).sum::<f64>() / n;
+    let cy = front.iter().map(|p| p.2 as f64).sum::<f64>() / n;
+    let half = 0.5 * camera.fx * FACE_BOX_M / z0;
+    let b = [cx - half, cy - half, cx + half, cy + half].map(|v| v.round() as i64);
+    (b[2] > b[0] && b[3] > b[1]).then_some(b)
+}
+
+/// A coarse-pass frame with a face, for [`analyse`]: index, colour as decoded, the
+/// tracker's landmarks in its pixels.
+type CoarseWork = (usize, Image<u8>, Vec<[f64; 2]>);
+
+/// What [`track_batch`] updates.
+struct TrackState<'t, 'm> {
+    tracker: &'t mut Tracker<DetRef<'m>, LmRef<'m>>,
+    records: &'t mut [FrameRecord],
+    first_error: &'t mut Option<CaptureError>,
+    /// Time spent in the tracker.
+    seconds: f64,
+}
+
+/// The tracker over one decoded batch of the coarse pass (in frame order): records each
+/// frame's outcome and returns the frames with a face for [`analyse`].
+fn track_batch(
+    decoded: Vec<(usize, crate::Result<Image<u8>>)>,
+    st: &mut TrackState,
+    denom: usize,
+    camera: &Camera,
+    opts: &SelectOptions,
+) -> Result<Vec<CoarseWork>, SelectError> {
+    let mut work: Vec<CoarseWork> = Vec::new();
+    for (i, img) in decoded {
+        let rec = &mut st.records[i];
+        rec.pass = Pass::Coarse;
+        rec.status = FrameStatus::NoFace;
+        let img = match img {
+            Ok(img) => img,
+            Err(e) => {
+                rec.status = FrameStatus::Unreadable;
+                tracing::warn!("selection: frame {i}: {e}");
+                st.first_error.get_or_insert(e);
+                st.tracker.reset();
+                continue;
+            }
+        };
+        let t = Instant::now();
+        let face = st.tracker.track(&img).map_err(|source| SelectError::Face { frame: i, source })?;
+        st.seconds += t.elapsed().as_secs_f64();
+        if let Some(face) = face {
+            rec.detected = face.detected.is_some();
+            if let Some(reason) = face.detected {
+                tracing::debug!(
+                    "selection: frame {i}: detector ({reason:?}), {:.3} s, box {:?}",
+                    t.elapsed().as_secs_f64(),
+                    face.rect
+                );
+            }
+            let full = |v: i64| crate::reduced_to_full(v as f64, denom).round() as i64;
+            rec.rect = Some(face.rect.map(full));
+            rec.status = FrameStatus::Candidate;
+            let lm: Vec<[f64; 2]> = face.landmarks.iter().map(|p| [p[0] as f64, p[1] as f64]).collect();
+            work.push((i, img, lm));
+        } else if let Some(w) = opts.thumbnail_width {
+            rec.thumbnail = Some(thumbnail(&img, denom, (camera.width, camera.height), w));
+        }
+    }
+    Ok(work)
+}
+
 /// Lifted landmarks farther than this from the median depth of the inner ones are off
 /// the face (module documentation, step 7).
 const MAX_OFF_FACE_M: f64 = 0.08;
@@ -1235,6 +1385,8 @@ struct Analysis {
     eye_contrast: f64,
     blur: f64,
     thumbnail: Option<(Image<u8>, f64)>,
+    /// The pose is this frame's sample's (stage 1b).
+    pose_seed: Option<usize>,
 }
 
 /// What [`analyse`] reads of one frame.
@@ -1262,6 +1414,79 @@ fn best_fit(fits: Vec<icp::IcpFit>) -> Option<icp::IcpFit> {
     best
 }
 
+/// The head pose refined on the frame's depth (module documentation, step 2): ICP of
+/// the depth inside the landmark box against the mean face, from `hint` (a nearby
+/// frame's depth-refined pose) and the PnP pose and its turns. Returns the pose and the
+/// fit's RMS, or the PnP pose and NaN when no fit pairs up.
+fn pose_on_depth(
+    depth: &DepthMap,
+    camera: &Camera,
+    lm: &[[f64; 2]],
+    pnp_pose: &HeadPose,
+    hint: Option<Pose>,
+    pnp: &ModelPnp,
+    icp: &icp::FaceIcp,
+) -> (Option<HeadPose>, f64) {
+    let (w, h) = (camera.width, camera.height);
+    if let Some(b) = blur::landmark_box(lm, 0..68, 0.1, w, h) {
+        let mut fits: Vec<icp::IcpFit> = Vec::new();
+        // A nearby frame's depth-refined pose is the best start (a few degrees off).
+        let mut done = false;
+        if let Some(hint) = hint {
+            if let Some(fit) = icp.refine(depth, camera, b, &hint) {
+                done = fit.rms_m < ICP_GOOD_RMS_M;
+                fits.push(fit);
+            }
+        }
+        // PnP is biased towards frontal on turned faces: unless the fit from the PnP
+        // pose is already right, also start from the PnP pose turned by ±20° and ±40°
+        // of yaw about the face centre. The turned starts are ranked by quick fits
+        // (fewer samples and iterations); the best of them is then fitted in full.
+        let c = pnp.centre;
+        let r0 = pnp_pose.camera_from_head.rotation_matrix();
+        let t0 = nalgebra::Vector3::from(pnp_pose.camera_from_head.translation);
+        // The face centre: where PnP puts it, or better on the depth (PnP's distance
+        // follows the landmarks' spread, which shrinks when they collapse).
+        let anchor = icp::depth_anchor(depth, camera, b).unwrap_or(r0 * c + t0);
+        let start = |dyaw: f64| {
+            let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
+            let r = r0 * ry.into_inner();
+            let t = anchor - r * c;
+            Pose::from_rt(&r, [t[0], t[1], t[2]])
+        };
+        if !done {
+            if let Some(fit) = icp.refine(depth, camera, b, &start(0.0)) {
+                // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
+                done = fit.rms_m < ICP_GOOD_RMS_M;
+                fits.push(fit);
+            }
+        }
+        if !done {
+            let quick: Vec<icp::IcpFit> = [20.0f64, -20.0, 40.0, -40.0]
+                .iter()
+                .filter_map(|&dyaw| icp.refine_quick(depth, camera, b, &start(dyaw)))
+                .collect();
+            if let Some(q) = best_fit(quick) {
+                if let Some(fit) = icp.refine(depth, camera, b, &q.camera_from_head) {
+                    fits.push(fit);
+                }
+            }
+        }
+        if let Some(fit) = best_fit(fits) {
+            let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
+            let pose = HeadPose {
+                camera_from_head: fit.camera_from_head,
+                yaw_deg,
+                pitch_deg,
+                roll_deg,
+                rms_px: pnp_pose.rms_px,
+            };
+            return (Some(pose), fit.rms_m);
+        }
+    }
+    (Some(*pnp_pose), f64::NAN)
+}
+
 fn analyse(
     input: &FrameInput,
     camera: &Camera,
@@ -1276,55 +1501,10 @@ fn analyse(
         lm_img.iter().map(|p| [crate::reduced_to_full(p[0], d), crate::reduced_to_full(p[1], d)]).collect();
     let (w, h) = (camera.width, camera.height);
     let pnp_pose = pnp.estimate(&lm, camera).ok();
-    let mut pose = pnp_pose;
-    let mut icp_rms_m = f64::NAN;
-    if let (Some(p), Some(icp), Some(depth)) = (pnp_pose, icp, input.depth) {
-        if let Some(b) = blur::landmark_box(&lm, 0..68, 0.1, w, h) {
-            let mut fits: Vec<icp::IcpFit> = Vec::new();
-            // A nearby frame's depth-refined pose is the best start (a few degrees off).
-            let mut done = false;
-            if let Some(hint) = input.hint {
-                if let Some(fit) = icp.refine(depth, camera, b, &hint) {
-                    done = fit.rms_m < ICP_GOOD_RMS_M;
-                    fits.push(fit);
-                }
-            }
-            // PnP is biased towards frontal on turned faces: also start from the PnP
-            // pose turned by ±20° and ±40° of yaw about the face centre, and keep the
-            // best fit.
-            let c = pnp.centre;
-            let r0 = p.camera_from_head.rotation_matrix();
-            let t0 = nalgebra::Vector3::from(p.camera_from_head.translation);
-            // The face centre: where PnP puts it, or better on the depth (PnP's distance
-            // follows the landmarks' spread, which shrinks when they collapse).
-            let anchor = icp::depth_anchor(depth, camera, b).unwrap_or(r0 * c + t0);
-            for dyaw in [0.0f64, 20.0, -20.0, 40.0, -40.0] {
-                if done {
-                    break;
-                }
-                let ry = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), dyaw.to_radians());
-                let r = r0 * ry.into_inner();
-                let t = anchor - r * c;
-                let init = Pose::from_rt(&r, [t[0], t[1], t[2]]);
-                if let Some(fit) = icp.refine(depth, camera, b, &init) {
-                    // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
-                    done = dyaw == 0.0 && fit.rms_m < ICP_GOOD_RMS_M;
-                    fits.push(fit);
-                }
-            }
-            if let Some(fit) = best_fit(fits) {
-                let [yaw_deg, pitch_deg, roll_deg] = fit.camera_from_head.head_yaw_pitch_roll_deg();
-                pose = Some(HeadPose {
-                    camera_from_head: fit.camera_from_head,
-                    yaw_deg,
-                    pitch_deg,
-                    roll_deg,
-                    rms_px: p.rms_px,
-                });
-                icp_rms_m = fit.rms_m;
-            }
-        }
-    }
+    let (pose, icp_rms_m) = match (pnp_pose, icp, input.depth) {
+        (Some(p), Some(icp), Some(depth)) => pose_on_depth(depth, camera, &lm, &p, input.hint, pnp, icp),
+        _ => (pnp_pose, f64::NAN),
+    };
     let (mut eye_ratio, mut mouth_ratio) = (f64::NAN, f64::NAN);
     if let Ok(o) = openness(&lm, &OpennessThresholds::default()) {
         eye_ratio = 0.5 * (o.left_eye + o.right_eye);
@@ -1346,6 +1526,7 @@ fn analyse(
         eye_contrast: eye_contrast(img, lm_img),
         blur,
         thumbnail: opts.thumbnail_width.map(|tw| thumbnail(img, d, (w, h), tw)),
+        pose_seed: None,
     }
 }
 
@@ -1378,7 +1559,11 @@ fn refine_frame(
 ) -> Result<Option<(Vec<[f64; 2]>, Analysis)>, SelectError> {
     let Some(rect) = seed.rect else { return Ok(None) };
     let img = capture.load_rgb8(i)?;
-    let depth = match icp {
+    // The frames around a sample carry its depth-refined pose until they are tried in
+    // selection (their own depth is read there): a frame of motion apart, the poses
+    // differ by a degree or two, which only the group boundaries care about.
+    let inherit = i != seed.frame && seed.icp_rms_m.is_finite() && seed.pose.is_some();
+    let depth = match icp.filter(|_| !inherit) {
         Some(_) => match capture.load_depth(i) {
             Ok(mut d) => {
                 if let Some(c) = &opts.clip {
@@ -1396,8 +1581,43 @@ fn refine_frame(
     let lm = refit_landmarks(predictor, &img, rect).map_err(|source| SelectError::Face { frame: i, source })?;
     let hint = seed.icp_rms_m.is_finite().then(|| seed.pose.map(|p| p.camera_from_head)).flatten();
     let input = FrameInput { image: &img, denom: 1, depth: depth.as_ref(), landmarks_image: &lm, hint };
-    let a = analyse(&input, camera, pnp, icp, opts);
+    let mut a = analyse(&input, camera, pnp, icp, opts);
+    if inherit {
+        if let (Some(sp), Some(own)) = (seed.pose, a.pnp_pose) {
+            a.pose = Some(HeadPose { rms_px: own.rms_px, ..sp });
+            a.pose_seed = Some(seed.frame);
+        }
+    }
     Ok(Some((lm, a)))
+}
+
+/// A candidate whose pose is its sample's ([`FrameRecord::pose_seed`]) gets its own
+/// depth-refined pose from `depth` (clipped); `false` (and the record's group and
+/// status updated) when that pose is not in group `g`.
+fn own_pose(
+    rec: &mut FrameRecord,
+    depth: &DepthMap,
+    camera: &Camera,
+    pnp: &ModelPnp,
+    icp: Option<&icp::FaceIcp>,
+    groups: &GroupThresholds,
+    g: Group,
+) -> bool {
+    let (Some(_), Some(icp), Some(pp), Some(lm)) = (rec.pose_seed, icp, rec.pnp_pose, rec.landmarks.as_ref()) else {
+        return true;
+    };
+    let hint = rec.pose.map(|p| p.camera_from_head);
+    let (pose, rms) = pose_on_depth(depth, camera, lm, &pp, hint, pnp, icp);
+    rec.pose = pose;
+    rec.icp_rms_m = rms;
+    rec.pose_seed = None;
+    let group = pose.and_then(|p| groups.group_of(p.yaw_deg, p.pitch_deg));
+    if group == Some(g) {
+        return true;
+    }
+    rec.group = group;
+    rec.status = if group.is_some() { FrameStatus::FarFromCentre } else { FrameStatus::BetweenGroups };
+    false
 }
 
 /// The frames of stage 1b (module documentation, step 4): per group, the
@@ -1563,7 +1783,7 @@ fn finish_view(
 ) -> Result<(), SelectError> {
     v.colour = capture.load_color(v.frame)?;
     if let Some(b) = &opts.bilateral {
-        v.depth = bilateral_grid(&v.depth, b);
+        v.depth = bilateral_grid_tiled(&v.depth, b);
     }
     let mut l3 = lift_landmarks(&v.depth, camera, &v.landmarks_2d, MAX_OFF_FACE_M);
     for (l, p) in l3.iter_mut().enumerate() {
@@ -1667,33 +1887,57 @@ fn screen_expressions(records: &mut [FrameRecord], opts: &SelectOptions) {
         let ear_med = medians(g, &|r| r.eye_ratio);
         let mar_med = medians(g, &|r| r.mouth_ratio);
         let contrast_med = medians(g, &|r| r.eye_contrast);
-        let eye_thr = s.eyes_closed_below.max(s.eyes_closed_below_median * ear_med);
-        let mouth_thr = if mar_med.is_finite() {
-            s.mouth_open_above.min(mar_med + s.mouth_open_above_median)
-        } else {
-            s.mouth_open_above
-        };
+        let eye_thr = if ear_med.is_finite() { s.eyes_closed_below_median * ear_med } else { s.eyes_closed_below };
+        let mouth_thr = if mar_med.is_finite() { mar_med + s.mouth_open_above_median } else { s.mouth_open_above };
         thresholds.push((g, eye_thr, mouth_thr, s.eye_contrast_below_median * contrast_med));
     }
     let mut flagged: Vec<(usize, FrameStatus)> = Vec::new();
     for r in records.iter_mut() {
-        if r.status != FrameStatus::Candidate {
+        // A frame refused for its pose fit whose angles lie in a group still shows its
+        // expression (an open mouth is one reason the landmarks fit no rigid face): its
+        // flag counts for its neighbours, its own status stays.
+        // A flag of an earlier pass (the coarse screening of a sample not refined) counts
+        // the same.
+        if matches!(r.status, FrameStatus::EyesClosed | FrameStatus::MouthOpen) {
+            flagged.push((r.frame, r.status));
+            continue;
+        }
+        let evidence_only = r.status == FrameStatus::ExtremePose && r.group.is_some() && r.landmarks.is_some();
+        if r.status != FrameStatus::Candidate && !evidence_only {
             continue;
         }
         let th = thresholds.iter().find(|t| t.0 == r.group).unwrap_or(&thresholds[0]);
         let (eye_thr, mouth_thr, contrast_thr) = (th.1, th.2, th.3);
-        if r.eye_ratio.is_nan() || r.eye_ratio < eye_thr || r.eye_contrast < contrast_thr {
-            r.status = FrameStatus::EyesClosed;
-            flagged.push((r.frame, FrameStatus::EyesClosed));
-        } else if r.mouth_ratio.is_nan() || r.mouth_ratio > mouth_thr {
-            r.status = FrameStatus::MouthOpen;
-            flagged.push((r.frame, FrameStatus::MouthOpen));
+        // Both screens count for the neighbours (a frame can blink with its mouth open);
+        // the frame's status is the first.
+        let eyes = r.eye_ratio.is_nan() || r.eye_ratio < eye_thr || r.eye_contrast < contrast_thr;
+        let mouth = r.mouth_ratio.is_nan() || r.mouth_ratio > mouth_thr;
+        for (hit, flag) in [(eyes, FrameStatus::EyesClosed), (mouth, FrameStatus::MouthOpen)] {
+            if hit {
+                if !evidence_only && r.status == FrameStatus::Candidate {
+                    r.status = flag;
+                }
+                flagged.push((r.frame, flag));
+            }
         }
     }
+    // An expression is an event over consecutive frames: the frames within the margin
+    // of a flagged frame, and those between two frames flagged for the same reason at
+    // most 2·margin + 2 apart (a frame of the event the measurement missed, as when the
+    // predictor keeps the lips closed on one frame of an opening), go with it.
     let m = s.expression_margin_frames;
-    for (f, status) in flagged {
-        let lo = f.saturating_sub(m);
-        let hi = (f + m).min(records.len().saturating_sub(1));
+    let last = records.len().saturating_sub(1);
+    let mut spans: Vec<(usize, usize, FrameStatus)> =
+        flagged.iter().map(|&(f, st)| (f.saturating_sub(m), (f + m).min(last), st)).collect();
+    for reason in [FrameStatus::EyesClosed, FrameStatus::MouthOpen] {
+        let frames: Vec<usize> = flagged.iter().filter(|f| f.1 == reason).map(|f| f.0).collect();
+        for pair in frames.windows(2) {
+            if pair[1] > pair[0] && pair[1] - pair[0] <= 2 * m + 2 {
+                spans.push((pair[0], pair[1], reason));
+            }
+        }
+    }
+    for (lo, hi, status) in spans {
         for r in &mut records[lo..=hi] {
             if r.status == FrameStatus::Candidate {
                 r.status = status;
