@@ -174,8 +174,9 @@ pub struct BuildRow {
 }
 
 /// The stage columns of the build table: `report.json` keys and their headers.
-const STAGE_COLUMNS: [(&str, &str); 10] = [
+const STAGE_COLUMNS: [(&str, &str); 11] = [
     ("load", "load"),
+    ("landmarks", "landmarks"),
     ("select", "select"),
     ("initial_fit", "initial fit"),
     ("optimize", "optimise"),
