@@ -592,11 +592,9 @@ pub fn optimize(
     let mut adam = Adam::new(np);
     let mut curve = Vec::with_capacity(opts.iterations + 1);
     let mut cost = IterationCost::default();
-    let ropts = RenderOptions::default();
     let mut id_cache: Vec<Option<(f64, Image<f32>)>> = vec![None; nv];
     let mut id_evals = 0usize;
     let n = model.vertex_count();
-    let tau_mm = w.depth_truncation_mm;
     let iterations = opts.iterations;
     let halves: Vec<FitView> =
         if opts.coarse_iterations > 0 { views.iter().map(FitView::half).collect() } else { Vec::new() };
@@ -616,151 +614,79 @@ pub fn optimize(
         let mut rec = LossRecord { iteration: it, ..Default::default() };
         let (mut dep_abs, mut dep_n) = (0.0f64, 0usize);
         let coarse = it < opts.coarse_iterations;
-        for (vi, full_view) in views.iter().enumerate() {
-            let view = if coarse { &halves[vi] } else { full_view };
+        let ctx = StepContext {
+            losses,
+            weights: &w,
+            face_tri: &face_tri,
+            triangles: &front_tris,
+            shape: &shape,
+            albedo: &albedo,
+            model,
+            descriptor,
+            fraction: 1.0 / nv as f64,
+            identity_due: it % opts.id_every.max(1) == 0 && it < iterations,
+            last: it == iterations,
+        };
+        // The views are independent until their gradients are summed: one rayon task
+        // each (the descriptor's layers are too small to spread over the cores alone).
+        let steps: Vec<ViewStep> = views
+            .par_iter()
+            .zip(id_cache.par_iter_mut())
+            .enumerate()
+            .map(|(vi, (full_view, cache))| {
+                let view = if coarse { &halves[vi] } else { full_view };
+                let o = off_v + 33 * vi;
+                let pose = Pose::from_params([x[o + 27], x[o + 28], x[o + 29], x[o + 30], x[o + 31], x[o + 32]]);
+                view_step(&ctx, view, full_view, pose, to_sh(&x[o..o + 27]), targets[vi].as_deref(), cache)
+            })
+            .collect::<Result<_>>()?;
+        for (vi, st) in steps.into_iter().enumerate() {
             let o = off_v + 33 * vi;
-            let pose = Pose::from_params([x[o + 27], x[o + 28], x[o + 29], x[o + 30], x[o + 31], x[o + 32]]);
-            let sh = to_sh(&x[o..o + 27]);
-            let scene = Scene { positions: &shape, triangles: &front_tris, albedo: Albedo::PerVertex(&albedo) };
-            let rview = View { camera: view.camera, camera_from_head: pose, sh };
-            let t = Instant::now();
-            let frame: Frame<f32> = render(&scene, &rview, &ropts)?;
-            cost.render_ms += t.elapsed().as_secs_f64() * 1e3;
-            let t = Instant::now();
-            let s = view.camera.width;
-            let mut g_rgb = Image::new(s, s, 3, 0.0f32);
-            let mut g_dep = Image::new(s, s, 1, 0.0f32);
-            let (mut l_rgb, mut n_rgb, mut l_dep, mut n_dep) = (0.0f64, 0usize, 0.0f64, 0usize);
-            for y in 0..s {
-                for xx in 0..s {
-                    let tri = frame.triangle.get(xx, y, 0);
-                    if tri == NO_TRIANGLE || !face_tri[tri as usize] || view.data.get(xx, y, 0) == 0 {
-                        continue;
-                    }
-                    if losses.rgb {
-                        let d = [0, 1, 2].map(|c| frame.rgb.get(xx, y, c) - view.colour.get(xx, y, c));
-                        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                        l_rgb += norm as f64;
-                        n_rgb += 1;
-                        if norm > 1e-6 {
-                            for c in 0..3 {
-                                g_rgb.set(xx, y, c, d[c] / norm);
-                            }
-                        }
-                    }
-                    let zo = view.depth.get(xx, y, 0);
-                    if zo.is_finite() && zo > 0.0 {
-                        let dz = (frame.depth.get(xx, y, 0) - zo) as f64 * 1e3;
-                        dep_abs += dz.abs();
-                        dep_n += 1;
-                        if losses.dep {
-                            n_dep += 1;
-                            if dz.abs() < tau_mm {
-                                l_dep += dz * dz;
-                                g_dep.set(xx, y, 0, (2.0 * dz * 1e3) as f32);
-                            } else {
-                                l_dep += tau_mm * tau_mm;
-                            }
-                        }
-                    }
-                }
-            }
-            let frac = 1.0 / nv as f64;
-            if n_rgb > 0 {
-                let sc = (w.rgb * frac / n_rgb as f64) as f32;
-                g_rgb.data_mut().iter_mut().for_each(|g| *g *= sc);
-                rec.rgb += w.rgb * frac * l_rgb / n_rgb as f64;
-            }
-            if n_dep > 0 {
-                let sc = (w.dep * frac / n_dep as f64) as f32;
-                g_dep.data_mut().iter_mut().for_each(|g| *g *= sc);
-                rec.dep += w.dep * frac * l_dep / n_dep as f64;
-            }
-            cost.losses_ms += t.elapsed().as_secs_f64() * 1e3;
-            // Identity.
-            if let (Some(desc), Some(target)) = (descriptor, &targets[vi]) {
-                let t = Instant::now();
-                let stale = id_cache[vi].as_ref().is_none_or(|(_, g)| g.width() != s);
-                if it % opts.id_every.max(1) == 0 || stale {
-                    let mut comp = view.colour.clone();
-                    for y in 0..s {
-                        for xx in 0..s {
-                            if frame.triangle.get(xx, y, 0) != NO_TRIANGLE {
-                                for c in 0..3 {
-                                    comp.set(xx, y, c, frame.rgb.get(xx, y, c));
-                                }
-                            }
-                        }
-                    }
-                    let (d, g) = desc.linear_image_distance_gradient(&comp, &view.landmarks_2d, target)?;
-                    id_cache[vi] = Some((d as f64, g));
-                    id_evals += 1;
-                }
-                if let Some((d, g)) = &id_cache[vi] {
-                    rec.id += w.id * frac * d * d;
-                    let sc = (w.id * frac * 2.0 * d) as f32;
-                    for y in 0..s {
-                        for xx in 0..s {
-                            if frame.triangle.get(xx, y, 0) != NO_TRIANGLE {
-                                for c in 0..3 {
-                                    let v = g_rgb.get(xx, y, c) + sc * g.get(xx, y, c);
-                                    g_rgb.set(xx, y, c, v);
-                                }
-                            }
-                        }
-                    }
-                }
-                cost.identity_ms += t.elapsed().as_secs_f64() * 1e3;
-            }
-            let t = Instant::now();
-            let use_rgb = losses.rgb || (losses.id && descriptor.is_some());
-            let g = backward(
-                &scene,
-                &rview,
-                &frame,
-                &ImageGrads { rgb: use_rgb.then_some(&g_rgb), depth: losses.dep.then_some(&g_dep) },
-            )?;
-            for i in 0..n {
-                for a in 0..3 {
-                    gx[i][a] += g.positions[i][a] as f64;
-                }
-            }
-            if !g.albedo_vertex.is_empty() {
-                for i in 0..n {
-                    for c in 0..3 {
-                        ga[i][c] += g.albedo_vertex[i][c];
-                    }
-                }
-            }
-            for c in 0..27 {
-                grad[o + c] += g.sh[c] as f64;
-            }
-            for c in 0..6 {
-                grad[o + 27 + c] += g.pose[c] as f64;
-            }
-            cost.backward_ms += t.elapsed().as_secs_f64() * 1e3;
-            if losses.lan {
-                let t = Instant::now();
-                let term = landmark_term(model, &shape, &pose, &full_view.camera, &full_view.landmark_targets);
-                let sc = w.lan * frac;
-                rec.lan += sc * term.loss;
-                for (vtx, gv) in term.vertex_grads {
+            if let Some(g) = &st.grads {
+                for (acc, g) in gx.iter_mut().zip(&g.positions) {
                     for a in 0..3 {
-                        gx[vtx as usize][a] += sc * gv[a];
+                        acc[a] += g[a] as f64;
                     }
+                }
+                for (acc, g) in ga.iter_mut().zip(&g.albedo_vertex) {
+                    for c in 0..3 {
+                        acc[c] += g[c];
+                    }
+                }
+                for c in 0..27 {
+                    grad[o + c] += g.sh[c] as f64;
                 }
                 for c in 0..6 {
-                    grad[o + 27 + c] += sc * term.pose_grad[c];
+                    grad[o + 27 + c] += g.pose[c] as f64;
                 }
-                cost.landmarks_ms += t.elapsed().as_secs_f64() * 1e3;
             }
+            for c in 0..6 {
+                grad[o + 27 + c] += st.landmark_pose[c];
+            }
+            for (vtx, gv) in &st.landmark_vertices {
+                for a in 0..3 {
+                    gx[*vtx as usize][a] += gv[a];
+                }
+            }
+            rec.rgb += st.rec.rgb;
+            rec.dep += st.rec.dep;
+            rec.id += st.rec.id;
+            rec.lan += st.rec.lan;
+            dep_abs += st.dep_abs;
+            dep_n += st.dep_n;
+            id_evals += st.identity_evaluated as usize;
+            cost.render_ms += st.cost.render_ms;
+            cost.losses_ms += st.cost.losses_ms;
+            cost.identity_ms += st.cost.identity_ms;
+            cost.backward_ms += st.cost.backward_ms;
+            cost.landmarks_ms += st.cost.landmarks_ms;
         }
         let t = Instant::now();
-        if k > 0 {
+        if k > 0 && it < iterations {
             let ga_shape = shape_pull_back(model, k, &gx, &front_vertices);
             grad[..k].copy_from_slice(&ga_shape);
         }
-        if ka > 0 {
+        if ka > 0 && it < iterations {
             if let Some(a) = valb {
                 let gb = a.pull_back(&ga, &slope);
                 grad[off_b..off_b + ka].copy_from_slice(&gb[..ka]);
@@ -825,4 +751,173 @@ pub fn optimize(
             .collect(),
     };
     Ok(Optimized { state, curve, cost, identity_evaluations: id_evals })
+}
+
+/// What every view's step of one iteration shares.
+struct StepContext<'a> {
+    losses: crate::Losses,
+    weights: &'a crate::LossWeights,
+    face_tri: &'a [bool],
+    triangles: &'a [[u32; 3]],
+    shape: &'a [[f32; 3]],
+    albedo: &'a [[f32; 3]],
+    model: &'a MorphableModel,
+    descriptor: Option<&'a FaceDescriptor>,
+    /// Each view's share of the data terms (1 / views).
+    fraction: f64,
+    /// Recompute the identity gradient at this iteration (else reuse the cached one).
+    identity_due: bool,
+    /// The last iteration only records the losses (no step follows it): no backward.
+    last: bool,
+}
+
+/// One view's contribution to an iteration.
+struct ViewStep {
+    /// `None` at the last iteration.
+    grads: Option<hifihead_render::Gradients<f32>>,
+    /// The landmark term's gradient on its vertices and on the view's pose (weighted).
+    landmark_vertices: Vec<(u32, [f64; 3])>,
+    landmark_pose: [f64; 6],
+    /// The weighted loss terms of this view (`rgb`, `dep`, `id`, `lan`).
+    rec: LossRecord,
+    dep_abs: f64,
+    dep_n: usize,
+    identity_evaluated: bool,
+    /// Time spent in each part by this view's task.
+    cost: IterationCost,
+}
+
+/// Render `view`, form the image gradients of the RGB, depth and identity terms,
+/// back-propagate them, and add the landmark term (always at `full_view`'s resolution).
+fn view_step(
+    ctx: &StepContext,
+    view: &FitView,
+    full_view: &FitView,
+    pose: Pose,
+    sh: [f32; 27],
+    target: Option<&[f32]>,
+    id_cache: &mut Option<(f64, Image<f32>)>,
+) -> Result<ViewStep> {
+    let (losses, w, frac) = (ctx.losses, ctx.weights, ctx.fraction);
+    let tau_mm = w.depth_truncation_mm;
+    let mut cost = IterationCost::default();
+    let mut rec = LossRecord::default();
+    let scene = Scene { positions: ctx.shape, triangles: ctx.triangles, albedo: Albedo::PerVertex(ctx.albedo) };
+    let rview = View { camera: view.camera, camera_from_head: pose, sh };
+    let t = Instant::now();
+    let frame: Frame<f32> = render(&scene, &rview, &RenderOptions::default())?;
+    cost.render_ms += t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let s = view.camera.width;
+    let mut g_rgb = Image::new(s, s, 3, 0.0f32);
+    let mut g_dep = Image::new(s, s, 1, 0.0f32);
+    let (mut l_rgb, mut n_rgb, mut l_dep, mut n_dep) = (0.0f64, 0usize, 0.0f64, 0usize);
+    let (mut dep_abs, mut dep_n) = (0.0f64, 0usize);
+    for y in 0..s {
+        for xx in 0..s {
+            let tri = frame.triangle.get(xx, y, 0);
+            if tri == NO_TRIANGLE || !ctx.face_tri[tri as usize] || view.data.get(xx, y, 0) == 0 {
+                continue;
+            }
+            if losses.rgb {
+                let d = [0, 1, 2].map(|c| frame.rgb.get(xx, y, c) - view.colour.get(xx, y, c));
+                let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                l_rgb += norm as f64;
+                n_rgb += 1;
+                if norm > 1e-6 {
+                    for c in 0..3 {
+                        g_rgb.set(xx, y, c, d[c] / norm);
+                    }
+                }
+            }
+            let zo = view.depth.get(xx, y, 0);
+            if zo.is_finite() && zo > 0.0 {
+                let dz = (frame.depth.get(xx, y, 0) - zo) as f64 * 1e3;
+                dep_abs += dz.abs();
+                dep_n += 1;
+                if losses.dep {
+                    n_dep += 1;
+                    if dz.abs() < tau_mm {
+                        l_dep += dz * dz;
+                        g_dep.set(xx, y, 0, (2.0 * dz * 1e3) as f32);
+                    } else {
+                        l_dep += tau_mm * tau_mm;
+                    }
+                }
+            }
+        }
+    }
+    if n_rgb > 0 {
+        let sc = (w.rgb * frac / n_rgb as f64) as f32;
+        g_rgb.data_mut().iter_mut().for_each(|g| *g *= sc);
+        rec.rgb += w.rgb * frac * l_rgb / n_rgb as f64;
+    }
+    if n_dep > 0 {
+        let sc = (w.dep * frac / n_dep as f64) as f32;
+        g_dep.data_mut().iter_mut().for_each(|g| *g *= sc);
+        rec.dep += w.dep * frac * l_dep / n_dep as f64;
+    }
+    cost.losses_ms += t.elapsed().as_secs_f64() * 1e3;
+    let mut identity_evaluated = false;
+    if let (Some(desc), Some(target)) = (ctx.descriptor, target) {
+        let t = Instant::now();
+        let stale = id_cache.as_ref().is_none_or(|(_, g)| g.width() != s);
+        if ctx.identity_due || stale {
+            let mut comp = view.colour.clone();
+            for y in 0..s {
+                for xx in 0..s {
+                    if frame.triangle.get(xx, y, 0) != NO_TRIANGLE {
+                        for c in 0..3 {
+                            comp.set(xx, y, c, frame.rgb.get(xx, y, c));
+                        }
+                    }
+                }
+            }
+            let (d, g) = desc.linear_image_distance_gradient(&comp, &view.landmarks_2d, target)?;
+            *id_cache = Some((d as f64, g));
+            identity_evaluated = true;
+        }
+        if let Some((d, g)) = id_cache.as_ref() {
+            rec.id += w.id * frac * d * d;
+            let sc = (w.id * frac * 2.0 * d) as f32;
+            for y in 0..s {
+                for xx in 0..s {
+                    if frame.triangle.get(xx, y, 0) != NO_TRIANGLE {
+                        for c in 0..3 {
+                            let v = g_rgb.get(xx, y, c) + sc * g.get(xx, y, c);
+                            g_rgb.set(xx, y, c, v);
+                        }
+                    }
+                }
+            }
+        }
+        cost.identity_ms += t.elapsed().as_secs_f64() * 1e3;
+    }
+    let t = Instant::now();
+    let use_rgb = losses.rgb || (losses.id && ctx.descriptor.is_some());
+    let grads = if ctx.last {
+        None
+    } else {
+        Some(backward(
+            &scene,
+            &rview,
+            &frame,
+            &ImageGrads { rgb: use_rgb.then_some(&g_rgb), depth: losses.dep.then_some(&g_dep) },
+        )?)
+    };
+    cost.backward_ms += t.elapsed().as_secs_f64() * 1e3;
+    let mut landmark_vertices = Vec::new();
+    let mut landmark_pose = [0.0f64; 6];
+    if losses.lan {
+        let t = Instant::now();
+        let term = landmark_term(ctx.model, ctx.shape, &pose, &full_view.camera, &full_view.landmark_targets);
+        let sc = w.lan * frac;
+        rec.lan += sc * term.loss;
+        landmark_vertices = term.vertex_grads.into_iter().map(|(v, g)| (v, g.map(|x| sc * x))).collect();
+        for c in 0..6 {
+            landmark_pose[c] = sc * term.pose_grad[c];
+        }
+        cost.landmarks_ms += t.elapsed().as_secs_f64() * 1e3;
+    }
+    Ok(ViewStep { grads, landmark_vertices, landmark_pose, rec, dep_abs, dep_n, identity_evaluated, cost })
 }

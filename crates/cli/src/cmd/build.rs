@@ -45,6 +45,13 @@ pub struct Args {
     /// Optimisation iterations (the paper: 150).
     #[arg(long, default_value_t = 150)]
     pub iterations: usize,
+    /// Recompute the identity loss's gradient every N iterations and reuse it in
+    /// between (the descriptor is the optimisation's dearest term).
+    #[arg(long, value_name = "N", default_value_t = FitOptions::default().id_every)]
+    pub id_every: usize,
+    /// Render the first N iterations at half resolution (coarse to fine).
+    #[arg(long, value_name = "N", default_value_t = FitOptions::default().coarse_iterations)]
+    pub coarse_iterations: usize,
     /// Do not write OUT/debug/ (overlays, depth residuals, loss curves, selection sheet).
     #[arg(long)]
     pub no_debug: bool,
@@ -83,6 +90,9 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     if args.iterations > 10_000 {
         return Err(CliError::usage(anyhow!("--iterations must be at most 10000, got {}", args.iterations)));
     }
+    if args.id_every == 0 {
+        return Err(CliError::usage(anyhow!("--id-every must be at least 1")));
+    }
     // Fail fast on an unreadable capture (its first frame decoded too), before setup
     // (which may build the model).
     hifihead_capture::open_capture(&args.capture, &hifihead_capture::OpenOptions { intrinsics, ..Default::default() })
@@ -95,6 +105,8 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         initial_fit: !args.no_initial_fit,
         refine,
         iterations: args.iterations,
+        id_every: args.id_every,
+        coarse_iterations: args.coarse_iterations,
         ..Default::default()
     };
     let mut inputs =
