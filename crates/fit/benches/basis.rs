@@ -1,6 +1,10 @@
 //! The optimisation's per-iteration basis products on the default model (issue 10's
 //! speed target): shape `μ + U diag(σ) α` and the per-vertex albedo at the vertices
-//! the views can see, and their pull-backs `diag(σ) Uᵀ g`, each timed over 200 runs.
+//! the views can see, and their pull-backs `diag(σ) Uᵀ g`, each timed over 200 runs:
+//! the f32 products on the model's own bases (the baseline, as the optimisation ran
+//! them before) beside the bfloat16 copies it uses now (`hifihead_fit::basis`), then
+//! the same pairs again with the caches flushed before each run (as inside the loop,
+//! where the renderer and the descriptor run between the products).
 //! `cargo bench -p hifihead-fit --bench basis`. Needs the default model
 //! (`hifihead setup`); says so and stops without it.
 #![allow(clippy::unwrap_used)]
@@ -9,16 +13,96 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use hifihead_assets::AssetStore;
-use hifihead_fit::optimize::{front_part, shape_pull_back, shape_subset, VertexAlbedo};
+use hifihead_core::dot::dot_f32;
+use hifihead_fit::basis::CompactBasis;
+use hifihead_fit::optimize::{front_part, VertexAlbedo};
 use hifihead_morph::MorphableModel;
+use rayon::prelude::*;
 
-fn time(name: &str, runs: usize, mut f: impl FnMut()) {
+fn time(_name: &str, runs: usize, flush: bool, mut f: impl FnMut()) -> f64 {
+    let mut junk = if flush { vec![1u8; 64 << 20] } else { Vec::new() };
     f();
-    let t = Instant::now();
-    for _ in 0..runs {
+    let mut total = 0.0;
+    for r in 0..runs {
+        if flush {
+            // Touch 64 MiB so the bases are evicted, as between the loop's products.
+            junk.iter_mut().step_by(64).for_each(|b| *b = b.wrapping_add(r as u8));
+            black_box(&junk);
+        }
+        let t = Instant::now();
         f();
+        total += t.elapsed().as_secs_f64();
     }
-    println!("{name:<28} {:>8.3} ms", t.elapsed().as_secs_f64() * 1e3 / runs as f64);
+    total * 1e3 / runs as f64
+}
+
+/// Baseline: `μ + U diag(σ) α` at `which` from the model's f32 basis.
+fn shape_subset(model: &MorphableModel, alpha: &[f64], which: &[u32], out: &mut [[f32; 3]]) {
+    let kk = model.shape_components();
+    let k = alpha.len().min(kk);
+    let w: Vec<f32> = (0..k).map(|q| (alpha[q] * model.shape.sigma[q] as f64) as f32).collect();
+    let vals: Vec<[f32; 3]> = which
+        .par_iter()
+        .map(|&v| {
+            let mut p = model.mean[v as usize];
+            let rows = model.shape.vertex_rows(v as usize);
+            for a in 0..3 {
+                p[a] += dot_f32(&rows[a * kk..a * kk + k], &w);
+            }
+            p
+        })
+        .collect();
+    for (&v, p) in which.iter().zip(vals) {
+        out[v as usize] = p;
+    }
+}
+
+/// Baseline: `diag(σ) Uᵀ g` over `which` from the model's f32 basis, f64 sums.
+fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]], which: &[u32]) -> Vec<f64> {
+    let kk = model.shape_components();
+    let k = k.min(kk);
+    let mut out = which
+        .par_chunks(which.len().div_ceil(64).max(1))
+        .map(|chunk| {
+            let mut acc = vec![0.0f64; k];
+            for &v in chunk {
+                if g[v as usize] == [0.0; 3] {
+                    continue;
+                }
+                let rows = model.shape.vertex_rows(v as usize);
+                for a in 0..3 {
+                    for q in 0..k {
+                        acc[q] += rows[a * kk + q] as f64 * g[v as usize][a];
+                    }
+                }
+            }
+            acc
+        })
+        .reduce(|| vec![0.0; k], |a, b| a.iter().zip(&b).map(|(x, y)| x + y).collect());
+    out.iter_mut().enumerate().for_each(|(q, o)| *o *= model.shape.sigma[q] as f64);
+    out
+}
+
+/// Baseline: dL/dβ from the f32 per-vertex albedo basis, f64 sums.
+fn albedo_pull_back(valb: &VertexAlbedo, g: &[[f32; 3]], slope: &[[f32; 3]]) -> Vec<f64> {
+    let k = valb.k;
+    (0..g.len())
+        .collect::<Vec<_>>()
+        .par_chunks(g.len().div_ceil(64).max(1))
+        .map(|chunk| {
+            let mut acc = vec![0.0f64; k];
+            for &v in chunk {
+                for c in 0..3 {
+                    let gv = g[v][c] * slope[v][c];
+                    if gv != 0.0 {
+                        let row = &valb.basis[(3 * v + c) * k..(3 * v + c + 1) * k];
+                        acc.iter_mut().zip(row).for_each(|(a, &r)| *a += (r * gv) as f64);
+                    }
+                }
+            }
+            acc
+        })
+        .reduce(|| vec![0.0; k], |a, b| a.iter().zip(&b).map(|(x, y)| x + y).collect())
 }
 
 fn main() {
@@ -29,7 +113,6 @@ fn main() {
         return;
     }
     let model = MorphableModel::load(&path).unwrap();
-    counts(&model);
     let valb = VertexAlbedo::from_model(&model).unwrap();
     let (front, _) = front_part(&model);
     let n = model.vertex_count();
@@ -51,24 +134,36 @@ fn main() {
         (0..n).map(|v| if face[v] > 0.5 { [1e-3 * (v as f64).sin(), 2e-3, -1e-3] } else { [0.0; 3] }).collect();
     let ga: Vec<[f32; 3]> = gx.iter().map(|g| g.map(|x| x as f32)).collect();
     let (_, slope) = valb.eval_at(&beta, &front);
-    time("shape_subset", 200, || shape_subset(&model, &alpha, &front, black_box(&mut shape)));
-    time("albedo eval_at", 200, || {
-        black_box(valb.eval_at(&beta, &front));
-    });
-    time("shape_pull_back", 200, || {
-        black_box(shape_pull_back(&model, k, &gx, &front));
-    });
-    time("albedo pull_back", 200, || {
-        black_box(valb.pull_back(&ga, &slope));
-    });
-}
-#[allow(dead_code)]
-fn counts(model: &MorphableModel) {
-    let n = model.vertex_count();
-    for name in ["face", "intermediate", "overlap", "back_head", "eyes", "nose", "mouth"] {
-        if let Some(m) = model.regions.get(name) {
-            println!("{name}: {}", m.weights.iter().filter(|&&w| w > 0.5).count());
-        }
+    let cs = CompactBasis::shape(&model, k, &front);
+    let ca = valb.compact(&front);
+    println!("| product | flushed | f32 (ms) | bf16 (ms) | ratio |\n|---|---|---|---|---|");
+    for flush in [false, true] {
+        let row = |name: &str, a: f64, b: f64| println!("| {name} | {flush} | {a:.3} | {b:.3} | {:.2} |", a / b);
+        let a = time("shape", 100, flush, || shape_subset(&model, &alpha, &front, black_box(&mut shape)));
+        let b = time("shape", 100, flush, || {
+            black_box(cs.eval(&model.mean, &alpha));
+        });
+        row("shape", a, b);
+        let a = time("albedo", 100, flush, || {
+            black_box(valb.eval_at(&beta, &front));
+        });
+        let b = time("albedo", 100, flush, || {
+            black_box(valb.eval_compact(&ca, &beta));
+        });
+        row("albedo (with sRGB decode)", a, b);
+        let a = time("shape pull-back", 100, flush, || {
+            black_box(shape_pull_back(&model, k, &gx, &front));
+        });
+        let b = time("shape pull-back", 100, flush, || {
+            black_box(cs.pull_back(|v| gx[v].map(|x| x as f32)));
+        });
+        row("shape pull-back", a, b);
+        let a = time("albedo pull-back", 100, flush, || {
+            black_box(albedo_pull_back(&valb, &ga, &slope));
+        });
+        let b = time("albedo pull-back", 100, flush, || {
+            black_box(ca.pull_back(|v| [0, 1, 2].map(|c| ga[v][c] * slope[v][c])));
+        });
+        row("albedo pull-back", a, b);
     }
-    let _ = n;
 }

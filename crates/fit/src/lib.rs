@@ -27,6 +27,7 @@
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod adam;
+pub mod basis;
 pub mod debug;
 pub mod initial;
 pub mod landmarks;
@@ -231,7 +232,7 @@ impl Default for FitOptions {
             lr_decay_every: 10,
             render_size: 300,
             coarse_iterations: 100,
-            id_every: 15,
+            id_every: 25,
             shape_components: None,
             initial_landmark_noise_mm: 3.0,
             refine_smoothness: 0.5,

@@ -7,8 +7,11 @@
 //! per-pixel gradients of the RGB (ℓ2,1) and truncated depth terms on the face region,
 //! add the identity term's image gradient (recomputed every `id_every` iterations and
 //! reused in between), back-propagate, and add the landmark term analytically. The
-//! vertex gradients of all views are pulled back through the shape basis
-//! (`dL/dα = diag(σ) Uᵀ dL/dX`), the albedo gradients through the albedo basis.
+//! views are independent tasks until their gradients are summed (in view order, so
+//! the result does not depend on the thread count). The vertex gradients of all views
+//! are pulled back through the shape basis (`dL/dα = diag(σ) Uᵀ dL/dX`), the albedo
+//! gradients through the albedo basis; both products, and the evaluation of shape and
+//! albedo, read a bfloat16 copy of the bases at the front vertices ([`crate::basis`]).
 //!
 //! Parameter units for Adam (a step of the learning rate moves a parameter by that
 //! much times its unit): shape and albedo coefficients 1 σ, SH coefficients 0.2,
@@ -28,6 +31,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::adam::{scheduled_lr, Adam};
+use crate::basis::CompactBasis;
 use crate::landmarks::landmark_term;
 use crate::views::FitView;
 use crate::{FitError, FitOptions, Result};
@@ -122,65 +126,50 @@ impl VertexAlbedo {
     pub fn eval_at(&self, beta: &[f64], which: &[u32]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
         let k = self.k.min(beta.len());
         let b: Vec<f32> = beta.iter().take(k).map(|&x| x as f32).collect();
-        let vals: Vec<([f32; 3], [f32; 3])> = which
+        let encoded: Vec<[f32; 3]> = which
             .par_iter()
             .map(|&v| {
                 let v = v as usize;
                 let mut a = self.mean[v];
-                let mut d = [1.0f32; 3];
                 for c in 0..3 {
-                    let row = &self.basis[(3 * v + c) * self.k..(3 * v + c) * self.k + k];
-                    a[c] += dot_f32(row, &b);
-                    if self.srgb {
-                        (a[c], d[c]) = linear_and_slope_from_srgb(a[c]);
-                    } else {
-                        d[c] = if (0.0..=1.0).contains(&a[c]) { 1.0 } else { 0.0 };
-                        a[c] = a[c].clamp(0.0, 1.0);
-                    }
+                    a[c] += dot_f32(&self.basis[(3 * v + c) * self.k..(3 * v + c) * self.k + k], &b);
                 }
-                (a, d)
+                a
             })
             .collect();
+        self.decode(which, &encoded)
+    }
+
+    /// The optimisation's bfloat16 copy of the basis at the vertices `which`.
+    pub fn compact(&self, which: &[u32]) -> CompactBasis {
+        CompactBasis::new(which, self.k, |v, c, q| self.basis[(3 * v + c) * self.k + q])
+    }
+
+    /// [`Self::eval_at`] from the compact copy `cb` (at its vertices).
+    pub fn eval_compact(&self, cb: &CompactBasis, beta: &[f64]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+        let encoded = cb.eval(&self.mean, beta);
+        self.decode(&cb.vertices, &encoded)
+    }
+
+    /// Linear values and slopes from model-encoded values at `which`; every other
+    /// vertex keeps its mean (encoded) and slope 0.
+    fn decode(&self, which: &[u32], encoded: &[[f32; 3]]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
         let mut albedo = self.mean.clone();
         let mut slope = vec![[0.0f32; 3]; self.mean.len()];
-        for (&v, (a, d)) in which.iter().zip(vals) {
+        for (&v, e) in which.iter().zip(encoded) {
+            let (mut a, mut d) = (*e, [1.0f32; 3]);
+            for c in 0..3 {
+                if self.srgb {
+                    (a[c], d[c]) = linear_and_slope_from_srgb(a[c]);
+                } else {
+                    d[c] = if (0.0..=1.0).contains(&a[c]) { 1.0 } else { 0.0 };
+                    a[c] = a[c].clamp(0.0, 1.0);
+                }
+            }
             albedo[v as usize] = a;
             slope[v as usize] = d;
         }
         (albedo, slope)
-    }
-
-    /// dL/dβ from dL/d(linear albedo) per vertex (`slope` from [`Self::eval`]).
-    pub fn pull_back(&self, g: &[[f32; 3]], slope: &[[f32; 3]]) -> Vec<f64> {
-        let k = self.k;
-        let chunks = 64;
-        let n = self.mean.len();
-        let step = n.div_ceil(chunks).max(1);
-        (0..n.div_ceil(step))
-            .into_par_iter()
-            .map(|ci| {
-                let mut acc = vec![0.0f64; k];
-                for v in ci * step..((ci + 1) * step).min(n) {
-                    for c in 0..3 {
-                        let gv = g[v][c] * slope[v][c];
-                        if gv == 0.0 {
-                            continue;
-                        }
-                        let row = &self.basis[(3 * v + c) * k..(3 * v + c + 1) * k];
-                        for q in 0..k {
-                            acc[q] += (row[q] * gv) as f64;
-                        }
-                    }
-                }
-                acc
-            })
-            .reduce(
-                || vec![0.0; k],
-                |mut a, b| {
-                    a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                    a
-                },
-            )
     }
 }
 
@@ -196,30 +185,6 @@ fn linear_and_slope_from_srgb(s: f32) -> (f32, f32) {
         let t = (s + 0.055) / 1.055;
         let lin = t.powf(2.4);
         (lin, 2.4 * lin / t / 1.055)
-    }
-}
-
-/// Writes `μ + U diag(σ) α` (first `alpha.len()` components) into `out` at the
-/// vertices `which`, over chunks in parallel (the model's own `shape` is one thread).
-pub fn shape_subset(model: &MorphableModel, alpha: &[f64], which: &[u32], out: &mut [[f32; 3]]) {
-    let kk = model.shape_components();
-    let k = alpha.len().min(kk);
-    let w: Vec<f32> = (0..k).map(|q| (alpha[q] * model.shape.sigma[q] as f64) as f32).collect();
-    let vals: Vec<[f32; 3]> = which
-        .par_iter()
-        .map(|&v| {
-            let mut p = model.mean[v as usize];
-            if k > 0 {
-                let rows = model.shape.vertex_rows(v as usize);
-                for a in 0..3 {
-                    p[a] += dot_f32(&rows[a * kk..a * kk + k], &w);
-                }
-            }
-            p
-        })
-        .collect();
-    for (&v, p) in which.iter().zip(vals) {
-        out[v as usize] = p;
     }
 }
 
@@ -243,49 +208,6 @@ pub fn front_part(model: &MorphableModel) -> (Vec<u32>, Vec<[u32; 3]>) {
         }
     }
     ((0..n as u32).filter(|&v| used[v as usize]).collect(), tris)
-}
-
-/// dL/dα = diag(σ) Uᵀ dL/dX over the first `k` components and the vertices `which`
-/// (where the gradient can be non-zero).
-pub fn shape_pull_back(model: &MorphableModel, k: usize, g: &[[f64; 3]], which: &[u32]) -> Vec<f64> {
-    let kk = model.shape_components();
-    let k = k.min(kk);
-    let n = which.len();
-    let step = n.div_ceil(64).max(1);
-    let mut out = (0..n.div_ceil(step))
-        .into_par_iter()
-        .map(|ci| {
-            let mut acc = vec![0.0f64; k];
-            for &v in &which[ci * step..((ci + 1) * step).min(n)] {
-                let v = v as usize;
-                if v >= g.len() {
-                    continue;
-                }
-                if g[v] == [0.0; 3] {
-                    continue;
-                }
-                let rows = model.shape.vertex_rows(v);
-                for a in 0..3 {
-                    let gv = g[v][a];
-                    let row = &rows[a * kk..a * kk + k];
-                    for q in 0..k {
-                        acc[q] += row[q] as f64 * gv;
-                    }
-                }
-            }
-            acc
-        })
-        .reduce(
-            || vec![0.0; k],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        );
-    for (q, o) in out.iter_mut().enumerate() {
-        *o *= model.shape.sigma[q] as f64;
-    }
-    out
 }
 
 /// The parameters being optimised.
@@ -560,6 +482,8 @@ pub fn optimize(
         front_tris.iter().map(|t| it.by_ref().find(|(u, _)| *u == t).is_some_and(|(_, &f)| f)).collect()
     };
     let mut shape = model.mean.to_vec();
+    let shape_basis = CompactBasis::shape(model, k, &front_vertices);
+    let albedo_basis = valb.filter(|_| ka > 0).map(|a| a.compact(&front_vertices));
     let targets: Vec<Option<Vec<f32>>> = match (losses.id, descriptor) {
         (true, Some(d)) => views.iter().map(|v| target_descriptor(d, v).map(Some)).collect::<Result<_>>()?,
         _ => vec![None; nv],
@@ -601,10 +525,12 @@ pub fn optimize(
     for it in 0..=iterations {
         let t_it = Instant::now();
         let t = Instant::now();
-        shape_subset(model, &x[..k], &front_vertices, &mut shape);
+        for (&v, p) in front_vertices.iter().zip(shape_basis.eval(&model.mean, &x[..k])) {
+            shape[v as usize] = p;
+        }
         let beta = &x[off_b..off_b + ka];
-        let (albedo, slope) = match valb {
-            Some(a) if ka > 0 => a.eval_at(beta, &front_vertices),
+        let (albedo, slope) = match (valb, &albedo_basis) {
+            (Some(a), Some(cb)) => a.eval_compact(cb, beta),
             _ => (vec![[0.7f32, 0.55, 0.5]; n], vec![[1.0f32; 3]; n]),
         };
         cost.shape_ms += t.elapsed().as_secs_f64() * 1e3;
@@ -683,14 +609,13 @@ pub fn optimize(
         }
         let t = Instant::now();
         if k > 0 && it < iterations {
-            let ga_shape = shape_pull_back(model, k, &gx, &front_vertices);
-            grad[..k].copy_from_slice(&ga_shape);
+            let ga_shape = shape_basis.pull_back(|v| gx[v].map(|g| g as f32));
+            let m = ga_shape.len().min(k);
+            grad[..m].copy_from_slice(&ga_shape[..m]);
         }
-        if ka > 0 && it < iterations {
-            if let Some(a) = valb {
-                let gb = a.pull_back(&ga, &slope);
-                grad[off_b..off_b + ka].copy_from_slice(&gb[..ka]);
-            }
+        if let (Some(cb), true) = (&albedo_basis, it < iterations) {
+            let gb = cb.pull_back(|v| [0, 1, 2].map(|c| ga[v][c] * slope[v][c]));
+            grad[off_b..off_b + ka].copy_from_slice(&gb[..ka]);
         }
         cost.pull_back_ms += t.elapsed().as_secs_f64() * 1e3;
         if losses.reg {
