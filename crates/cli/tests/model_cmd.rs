@@ -73,6 +73,12 @@ fn info_and_sample_on_a_model_file() {
         assert!(j.get(key).is_some(), "model info lacks {key}: {j}");
     }
     assert_eq!(j["vertices"], 210);
+    // The UV layout's figures (issue 11 point 0): the toy's UVs cover part of the square.
+    let head = &j["uv_layout"]["head"];
+    let frac = head["area_fraction"].as_f64().unwrap_or(f64::NAN);
+    assert!(frac > 0.0 && frac <= 1.0, "{head}");
+    assert!(head["texels_per_mm_2048"].as_f64().is_some_and(|t| t > 0.0), "{head}");
+    assert!(head["angle_mean"].as_f64().is_some_and(|a| a >= 1.0), "{head}");
     assert_eq!(j["expressions"].as_array().unwrap().len(), 52);
     assert!(j["source"].as_str().unwrap().contains("MakeHuman"), "{}", j["source"]);
     let o = hifihead(&["model", "info", s(&model)], &home);

@@ -216,6 +216,9 @@ fn info(a: &InfoArgs, ctx: &Ctx) -> CmdResult {
     let mut json = model.info_json();
     json["path"] = path.display().to_string().into();
     let mut text = format!("{}\n  file: {}", model.info_text().trim_end(), path.display());
+    let (uv_json, uv_text) = uv_layout(&model);
+    json["uv_layout"] = uv_json;
+    text.push_str(&uv_text);
     // Built models carry the cache key of what built them (hifihead_builder::cache).
     let key = model.metadata.get("cache_key").and_then(|k| k.as_str());
     json["cache_key"] = key.into();
@@ -229,6 +232,43 @@ fn info(a: &InfoArgs, ctx: &Ctx) -> CmdResult {
         None => text.push_str("\n  cache key: none (not built by the default-model cache)"),
     }
     Ok(Outcome::new(json, text))
+}
+
+/// The UV layout's share of the square, texel density at 2048² and distortion, for
+/// the model's face region and for the whole mesh (issue 11 point 0).
+fn uv_layout(model: &MorphableModel) -> (serde_json::Value, String) {
+    let topo = &model.topology;
+    if topo.uvs.is_empty() || topo.uv_triangles.len() != topo.triangles.len() {
+        return (serde_json::Value::Null, "\n  UV layout: none".into());
+    }
+    let n = model.vertex_count();
+    let face: Vec<bool> = match model.regions.get(hifihead_morph::model::region::FACE) {
+        Some(m) if m.weights.len() == n => {
+            topo.triangles.iter().map(|t| t.iter().all(|&v| m.weights[v as usize] > 0.5)).collect()
+        }
+        _ => vec![true; topo.triangles.len()],
+    };
+    let all = vec![true; topo.triangles.len()];
+    let mut json = serde_json::Map::new();
+    let mut text = String::from("\n  UV layout (at 2048²):");
+    for (name, keep) in [("face", &face), ("head", &all)] {
+        let s =
+            hifihead_geometry::uv_layout::measure(&model.mean, &topo.triangles, &topo.uvs, &topo.uv_triangles, keep);
+        text.push_str(&format!(
+            "\n    {name}: {:.1} % of the square, {:.2} texels/mm (p10–p90 {:.2}–{:.2}× the mean), angle distortion {:.2} mean, {:.2} p95, {} folded triangles",
+            100.0 * s.area_fraction,
+            s.texels_per_mm(2048),
+            s.density_p10,
+            s.density_p90,
+            s.angle_mean,
+            s.angle_p95,
+            s.flipped
+        ));
+        let mut v = serde_json::to_value(s).unwrap_or_default();
+        v["texels_per_mm_2048"] = s.texels_per_mm(2048).into();
+        json.insert(name.into(), v);
+    }
+    (json.into(), text)
 }
 
 fn parse_expression(s: &str) -> Result<(String, f32), CliError> {
