@@ -8,10 +8,10 @@
 //! time of the same products on a warm cache). Half the bytes is half the time.
 //!
 //! bfloat16 keeps f32's exponent and 8 bits of mantissa: each stored number is within
-//! 2⁻⁹ (0.2 %) of its f32 value, and its conversion back is a shift (portable, no CPU
-//! feature needed). The errors of the 175 terms are independent, so a 1 cm displacement
-//! is off by about 20 µm (the fit's error is 600–900 µm), and an albedo by less than
-//! a step of 8-bit sRGB. The optimisation only steers with these numbers: the result's
+//! 2⁻⁸ (0.4 %) of its f32 value (0.2 % rms), and its conversion back is a shift
+//! (portable, no CPU feature needed). The errors of the 175 terms are independent, so
+//! a 1 cm displacement is off by about 20–40 µm (the fit's error is 600–900 µm), and
+//! an albedo by about a step of 8-bit sRGB. The optimisation only steers with these numbers: the result's
 //! shape and albedo are evaluated from the model's f32 bases.
 
 use rayon::prelude::*;
@@ -149,7 +149,7 @@ mod tests {
     fn bf16_rounds_to_nearest_within_its_precision() {
         for x in [0.0f32, 1.0, -1.0, 2.9, 1e-6, -2.5e-3, 123456.0, f32::MIN_POSITIVE] {
             let y = f32_from_bf16(bf16_from_f32(x));
-            assert!((y - x).abs() <= x.abs() * 2f32.powi(-9), "{x} -> {y}");
+            assert!((y - x).abs() <= x.abs() * 2f32.powi(-8), "{x} -> {y}");
         }
         // Ties go to the even mantissa.
         let tie = f32::from_bits(0x3f80_8000); // 1 + 2⁻⁸: halfway between two bf16

@@ -217,6 +217,13 @@ pub struct FitOptions {
     /// After the initial fit, re-register each view rigidly on its depth (point-to-plane
     /// ICP on the initial shape): the landmark Kabsch carries the detector's bias.
     pub initial_depth_icp: bool,
+    /// Grey light: the three colour channels share each view's 9 SH coefficients
+    /// (the camera white-balances, so the skin's colour is the albedo's). Coloured
+    /// SH light (27 free coefficients) can explain a skin tone the albedo prior
+    /// resists by a tinted light instead; measured on synthetic captures whose light
+    /// has a ±8 % tint, grey light raises the fitted albedo's PSNR by 0.1–2.9 dB and
+    /// leaves the geometry unchanged.
+    pub grey_light: bool,
 }
 
 impl Default for FitOptions {
@@ -241,6 +248,7 @@ impl Default for FitOptions {
             refine_whole_front: false,
             refine_eye_data: false,
             initial_depth_icp: true,
+            grey_light: true,
         }
     }
 }

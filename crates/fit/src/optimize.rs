@@ -288,7 +288,9 @@ pub(crate) fn to_sh(v: &[f64]) -> [f32; 27] {
 }
 
 /// SH light of one view by linear least squares: `I_c = a_c Σ_k L_ck B_k(n)` over the
-/// face pixels of a render with albedo `albedo`; ambient 1 when too few pixels.
+/// face pixels of a render with albedo `albedo`; ambient 1 when too few pixels. With
+/// `grey`, one set of 9 coefficients for all three channels (`L_ck = L_k`), fitted to
+/// the three channels together.
 pub fn estimate_light(
     model: &MorphableModel,
     shape: &[[f32; 3]],
@@ -296,6 +298,7 @@ pub fn estimate_light(
     face_tri: &[bool],
     view: &FitView,
     pose: &Pose,
+    grey: bool,
 ) -> Result<Vec<f64>> {
     let scene = Scene { positions: shape, triangles: &model.topology.triangles, albedo: Albedo::PerVertex(albedo) };
     let opts = RenderOptions {
@@ -307,37 +310,40 @@ pub fn estimate_light(
     let (Some(nimg), Some(aimg)) = (&f.normal, &f.albedo) else {
         return Ok(hifihead_core::sh::ambient(1.0).to_vec());
     };
-    let mut out = vec![0.0f64; 27];
-    for c in 0..3 {
-        let mut ata = nalgebra::SMatrix::<f64, 9, 9>::zeros();
-        let mut atb = nalgebra::SVector::<f64, 9>::zeros();
-        let mut n = 0usize;
-        for y in 0..f.height() {
-            for x in 0..f.width() {
-                let t = f.triangle.get(x, y, 0);
-                if t == NO_TRIANGLE || !face_tri[t as usize] || view.data.get(x, y, 0) == 0 {
-                    continue;
-                }
-                let nn = [nimg.get(x, y, 0) as f64, nimg.get(x, y, 1) as f64, nimg.get(x, y, 2) as f64];
-                let b = lambert_basis(nn);
+    let ambient = hifihead_core::sh::ambient(1.0);
+    // The normal equations of each channel, or (grey) of all three summed.
+    let mut systems = vec![(nalgebra::SMatrix::<f64, 9, 9>::zeros(), nalgebra::SVector::<f64, 9>::zeros(), 0usize); 3];
+    for y in 0..f.height() {
+        for x in 0..f.width() {
+            let t = f.triangle.get(x, y, 0);
+            if t == NO_TRIANGLE || !face_tri[t as usize] || view.data.get(x, y, 0) == 0 {
+                continue;
+            }
+            let nn = [nimg.get(x, y, 0) as f64, nimg.get(x, y, 1) as f64, nimg.get(x, y, 2) as f64];
+            let b = lambert_basis(nn);
+            for c in 0..3 {
                 let a = aimg.get(x, y, c) as f64;
                 let row = nalgebra::SVector::<f64, 9>::from_fn(|k, _| a * b[k]);
-                ata += row * row.transpose();
-                atb += row * view.colour.get(x, y, c) as f64;
-                n += 1;
+                let s = &mut systems[if grey { 0 } else { c }];
+                s.0 += row * row.transpose();
+                s.1 += row * view.colour.get(x, y, c) as f64;
+                s.2 += 1;
             }
         }
-        if n < 50 {
-            return Ok(hifihead_core::sh::ambient(1.0).to_vec());
+    }
+    let mut out = ambient.to_vec();
+    for c in 0..3 {
+        let (mut ata, mut atb, n) = systems[if grey { 0 } else { c }];
+        if n < 50 * if grey { 3 } else { 1 } {
+            return Ok(ambient.to_vec());
         }
         for k in 0..9 {
             ata[(k, k)] += 1e-3 * n as f64;
         }
-        atb[0] += 1e-3 * n as f64 * hifihead_core::sh::ambient(1.0)[c * 9];
-        let sol = ata.cholesky().map(|ch| ch.solve(&atb));
-        match sol {
+        atb[0] += 1e-3 * n as f64 * ambient[c * 9];
+        match ata.cholesky().map(|ch| ch.solve(&atb)) {
             Some(s) if s.iter().all(|v| v.is_finite()) => out[c * 9..c * 9 + 9].copy_from_slice(s.as_slice()),
-            _ => out[c * 9..c * 9 + 9].copy_from_slice(&hifihead_core::sh::ambient(1.0)[c * 9..c * 9 + 9]),
+            _ => out[c * 9..c * 9 + 9].copy_from_slice(&ambient[c * 9..c * 9 + 9]),
         }
     }
     Ok(out)
@@ -503,6 +509,14 @@ pub fn optimize(
             x[o + c] = init.sh[v].get(c).copied().unwrap_or(0.0);
             scale[o + c] = if optimise_light { 0.2 } else { 0.0 };
         }
+        if opts.grey_light {
+            for q in 0..9 {
+                let m = (x[o + q] + x[o + 9 + q] + x[o + 18 + q]) / 3.0;
+                for c in 0..3 {
+                    x[o + c * 9 + q] = m;
+                }
+            }
+        }
         let p = init.poses[v].params();
         for c in 0..6 {
             x[o + 27 + c] = p[c];
@@ -606,6 +620,20 @@ pub fn optimize(
             cost.identity_ms += st.cost.identity_ms;
             cost.backward_ms += st.cost.backward_ms;
             cost.landmarks_ms += st.cost.landmarks_ms;
+        }
+        if opts.grey_light {
+            // One light for the three channels: each shared coefficient takes the sum
+            // of its channels' gradients, so Adam moves the three copies together
+            // (they start equal, see `estimate_light`).
+            for v in 0..nv {
+                let o = off_v + 33 * v;
+                for q in 0..9 {
+                    let g = grad[o + q] + grad[o + 9 + q] + grad[o + 18 + q];
+                    for c in 0..3 {
+                        grad[o + c * 9 + q] = g;
+                    }
+                }
+            }
         }
         let t = Instant::now();
         if k > 0 && it < iterations {

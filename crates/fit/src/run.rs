@@ -187,14 +187,14 @@ pub fn fit(
     };
     let mut sh: Vec<Vec<f64>> = Vec::new();
     for (vi, v) in views.iter().enumerate() {
-        sh.push(estimate_light(model, &shape0, &albedo0, &face_tri, v, &poses[vi])?);
+        sh.push(estimate_light(model, &shape0, &albedo0, &face_tri, v, &poses[vi], opts.grey_light)?);
     }
     let mut albedo = vec![0.0f64; ka];
     if let (Some(a), true) = (&valb, opts.initial_fit && (opts.losses.rgb || opts.losses.id)) {
         albedo = initial_albedo(model, a, &shape0, &views, &poses, &sh)?;
         let (alb1, _) = a.eval(&albedo);
         for (vi, v) in views.iter().enumerate() {
-            sh[vi] = estimate_light(model, &shape0, &alb1, &face_tri, v, &poses[vi])?;
+            sh[vi] = estimate_light(model, &shape0, &alb1, &face_tri, v, &poses[vi], opts.grey_light)?;
         }
     }
     timings.initial_fit = t.elapsed().as_secs_f64();

@@ -52,6 +52,10 @@ pub struct Args {
     /// Render the first N iterations at half resolution (coarse to fine).
     #[arg(long, value_name = "N", default_value_t = FitOptions::default().coarse_iterations)]
     pub coarse_iterations: usize,
+    /// Fit a coloured SH light per view (27 coefficients) instead of a grey one (the
+    /// same 9 for the three channels, as from a white-balanced camera).
+    #[arg(long)]
+    pub coloured_light: bool,
     /// Do not write OUT/debug/ (overlays, depth residuals, loss curves, selection sheet).
     #[arg(long)]
     pub no_debug: bool,
@@ -107,6 +111,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
         iterations: args.iterations,
         id_every: args.id_every,
         coarse_iterations: args.coarse_iterations,
+        grey_light: !args.coloured_light,
         ..Default::default()
     };
     let mut inputs =
