@@ -9,7 +9,8 @@
 //! 2. [`initial`] — the initial fit of paper §5.1: per-view rigid pose (weighted Kabsch
 //!    on the depth-lifted 3D landmarks, the jaw contour sliding with the pose)
 //!    alternating with a ridge regression of the shape coefficients on the same
-//!    landmarks; SH light by linear least squares on the shading of the mean albedo;
+//!    landmarks; SH light by linear least squares on the shading of the mean albedo
+//!    (grey by default: one set of 9 coefficients for the three channels);
 //!    albedo coefficients by a ridge regression on the delit per-vertex colours.
 //! 3. [`optimize`] — paper §5.2: Adam over shared shape and albedo coefficients and
 //!    per-view SH light and pose, through the differentiable renderer, with the RGB

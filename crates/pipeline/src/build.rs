@@ -25,6 +25,7 @@ use std::time::Instant;
 use hifihead_assets::{AssetStore, DlibModel};
 use hifihead_capture::select::{select_frames, sheet, FaceModels, SelectOptions};
 use hifihead_capture::{open_capture, OpenOptions};
+use hifihead_core::Image;
 use hifihead_face::descriptor::FaceDescriptor;
 use hifihead_face::detect::FaceDetector;
 use hifihead_face::shape::ShapePredictor;
@@ -432,8 +433,20 @@ fn build_texture(
 ) -> Result<TextureMaps> {
     let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
     let model_albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
+    // Which photo pixels are the face's skin: inside the landmark hull (brows, eyes,
+    // lips) or skin-coloured outside it; hair over the forehead is neither. The fit's
+    // own data mask, at the frame's size.
+    let masks: Vec<Option<Image<u8>>> = views
+        .iter()
+        .map(|sv| {
+            (sv.face_mask.dims() == sv.colour.dims()).then(|| {
+                let on = Image::new(sv.colour.width(), sv.colour.height(), 1, 1u8);
+                hifihead_fit::views::data_mask(&sv.colour, &on, &sv.face_mask, &sv.landmarks_2d)
+            })
+        })
+        .collect();
     let mut inputs_views = Vec::new();
-    for (sv, vf) in views.iter().zip(&fit.views) {
+    for ((sv, vf), mask) in views.iter().zip(&fit.views).zip(&masks) {
         if sv.frame != vf.frame || vf.sh.len() != 27 {
             return Err(PipelineError::Options(format!(
                 "texture: the fit's view of frame {} does not match the selected frame {}",
@@ -448,6 +461,7 @@ fn build_texture(
             camera: *camera,
             camera_from_head: vf.camera_from_head,
             sh,
+            mask: mask.as_ref(),
         });
     }
     let n = model.vertex_count();

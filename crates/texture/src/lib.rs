@@ -38,7 +38,7 @@
 //! let colour = Image::new(64, 64, 3, 0.4f32);
 //! let camera = Camera::new(150.0, 150.0, 31.5, 31.5, 64, 64);
 //! let view = ViewInput { name: "front", colour: &colour, camera,
-//!     camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]), sh: sh::ambient(1.0) };
+//!     camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]), sh: sh::ambient(1.0), mask: None };
 //! let face = vec![1.0f32; mesh.positions.len()];
 //! let inputs = TextureInputs { mesh: &mesh, views: &[view], face: &face, eyes: None, mouth: None, model_albedo: None };
 //! let opts = TextureOptions { method: TextureMethod::UnwrapOnly, unwrap_size: 64, output_size: 128, ..Default::default() };

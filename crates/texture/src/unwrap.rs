@@ -11,7 +11,10 @@
 //! * the image border: a feather of `border_px` pixels;
 //! * the region weight the caller gives per texel (the model's face region, feathered:
 //!   the landmark-derived mask of Fig. 3 — outside it the fitted surface is only the
-//!   model's prior and would smear hair, ears and background into the map).
+//!   model's prior and would smear hair, ears and background into the map);
+//! * the view's photo mask, where the caller gives one ([`ViewInput::mask`]): zero
+//!   where any of the four pixels the texel samples is not skin (a fringe of hair
+//!   over the forehead is on the fitted surface but is not the skin's albedo).
 
 use rayon::prelude::*;
 
@@ -35,6 +38,9 @@ pub struct ViewInput<'a> {
     pub camera_from_head: Pose,
     /// 27 SH coefficients in the camera frame, channel-major (`hifihead_core::sh`).
     pub sh: [f64; 27],
+    /// Pixels of `colour` that show the face's skin (or lie inside its landmark hull:
+    /// brows, eyes, lips): non-zero; `None`: every pixel. Same size as `colour`.
+    pub mask: Option<&'a Image<u8>>,
 }
 
 /// Options of [`unwrap_view`].
@@ -95,6 +101,16 @@ pub fn unwrap_view(
             view.colour.channels(),
             cam.width,
             cam.height
+        )));
+    }
+    if let Some(m) = view.mask.filter(|m| m.dims() != view.colour.dims()) {
+        return Err(TextureError::Input(format!(
+            "view {}: mask is {}×{}, its colour {}×{}",
+            view.name,
+            m.width(),
+            m.height(),
+            view.colour.width(),
+            view.colour.height()
         )));
     }
     if view.sh.iter().any(|v| !v.is_finite()) {
@@ -158,6 +174,13 @@ pub fn unwrap_view(
                 }
                 if !visible {
                     continue;
+                }
+                if let Some(m) = view.mask {
+                    let (x1, y1) = ((x0 + 1).min(m.width() - 1), (y0 + 1).min(m.height() - 1));
+                    let (x0, y0) = (x0.min(m.width() - 1), y0.min(m.height() - 1));
+                    if [(x0, y0), (x1, y0), (x0, y1), (x1, y1)].iter().any(|&(px, py)| m.get(px, py, 0) == 0) {
+                        continue;
+                    }
                 }
                 // Shading at the normal (camera frame).
                 let b = lambert_basis(n);

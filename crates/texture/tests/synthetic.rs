@@ -66,7 +66,14 @@ fn shots(mesh: &TriMesh, tex: &Image<f32>) -> Vec<Shot> {
 fn inputs_for<'a>(shots: &'a [Shot]) -> Vec<ViewInput<'a>> {
     shots
         .iter()
-        .map(|s| ViewInput { name: s.name, colour: &s.colour, camera: s.camera, camera_from_head: s.pose, sh: light() })
+        .map(|s| ViewInput {
+            name: s.name,
+            colour: &s.colour,
+            camera: s.camera,
+            camera_from_head: s.pose,
+            sh: light(),
+            mask: None,
+        })
         .collect()
 }
 
@@ -179,6 +186,7 @@ fn bad_inputs_are_typed_errors() {
         camera: Camera::new(100.0, 100.0, 15.5, 15.5, 64, 64), // colour is 32², camera 64²
         camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]),
         sh: sh::ambient(1.0),
+        mask: None,
     };
     let views = [view];
     let inputs = TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: None };
@@ -253,4 +261,66 @@ fn full_method_keeps_a_mole_the_model_lacks_and_drops_the_photo_noise() {
     let (r_full, r_photo) = ((e_full / n as f64).sqrt(), (e_photo / n as f64).sqrt());
     assert!(r_photo > 0.01, "the photos are noisy: {r_photo}");
     assert!(r_full < 0.7 * r_photo, "full rms {r_full} vs unwrap rms {r_photo}");
+}
+
+/// A photo mask (what the pipeline derives from skin colour and the landmark hull)
+/// keeps its zero pixels out of the unwrap: with the top half of every photo masked
+/// (as a fringe of hair would be), the texels seen only there lose their confidence,
+/// and the texels seen in the unmasked half keep their delit colour.
+#[test]
+fn masked_photo_pixels_do_not_reach_the_unwrap() {
+    let mesh = shapes::head_like(60, 80);
+    let tex = albedo();
+    let shots = shots(&mesh, &tex);
+    let masks: Vec<Image<u8>> = shots
+        .iter()
+        .map(|s| {
+            let (w, h) = s.colour.dims();
+            let mut m = Image::new(w, h, 1, 1u8);
+            for y in 0..h / 2 {
+                for x in 0..w {
+                    m.set(x, y, 0, 0);
+                }
+            }
+            m
+        })
+        .collect();
+    let face = vec![1.0f32; mesh.positions.len()];
+    let opts = TextureOptions {
+        method: TextureMethod::UnwrapOnly,
+        unwrap_size: SIZE,
+        output_size: SIZE,
+        ..Default::default()
+    };
+    let plain_views = inputs_for(&shots);
+    let masked_views: Vec<ViewInput> =
+        plain_views.iter().zip(&masks).map(|(v, m)| ViewInput { mask: Some(m), ..*v }).collect();
+    let run = |views: &[ViewInput]| {
+        let inputs = TextureInputs { mesh: &mesh, views, face: &face, eyes: None, mouth: None, model_albedo: None };
+        build_maps(&inputs, &opts).unwrap()
+    };
+    let (plain, masked) = (run(&plain_views), run(&masked_views));
+    let (cp, cm) = (plain.confidence.unwrap(), masked.confidence.unwrap());
+    let seen = |c: &Image<f32>| c.data().iter().filter(|&&v| v > 0.0).count();
+    assert!(seen(&cm) < seen(&cp) * 8 / 10, "masked {} vs plain {} texels seen", seen(&cm), seen(&cp));
+    assert!(cm.data().iter().zip(cp.data()).all(|(m, p)| *m <= *p + 1e-6), "a mask only removes weight");
+    let um = masked.unwrap.unwrap();
+    let mut same = 0usize;
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            if cm.get(x, y, 0) > 0.3 {
+                for c in 0..3 {
+                    assert!((um.get(x, y, c) - tex.get(x, y, c)).abs() < 0.02, "{x} {y}");
+                }
+                same += 1;
+            }
+        }
+    }
+    assert!(same > 500, "only {same} trusted texels left");
+    // A mask of the wrong size is a typed error naming the view.
+    let small = Image::new(8, 8, 1, 1u8);
+    let bad = [ViewInput { mask: Some(&small), ..plain_views[0] }];
+    let inputs = TextureInputs { mesh: &mesh, views: &bad, face: &face, eyes: None, mouth: None, model_albedo: None };
+    let e = build_maps(&inputs, &opts).unwrap_err();
+    assert!(e.to_string().contains("front: mask is 8×8"), "{e}");
 }
