@@ -25,11 +25,17 @@ pub const QUICK_SAMPLES: usize = 300;
 pub const QUICK_ITERATIONS: usize = 4;
 /// Pair-distance threshold per iteration (metres).
 const FULL_SCHEDULE: [f64; 12] = [0.04, 0.03, 0.02, 0.015, 0.012, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01];
+/// The schedule of [`FaceIcp::refine_near`]: from a pose within a few millimetres and
+/// degrees (the same frame's fit on a slightly different face), the end of
+/// [`FULL_SCHEDULE`].
+const NEAR_SCHEDULE: [f64; 8] = [0.015, 0.012, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01];
 const CELL_M: f64 = 0.01;
 
 /// The mean face, indexed for nearest-vertex queries.
 #[derive(Debug)]
 pub struct FaceIcp {
+    /// The model vertex of each point.
+    vertices: Vec<u32>,
     points: Vec<Vector3<f64>>,
     normals: Vec<Vector3<f64>>,
     grid: CellGrid,
@@ -132,7 +138,6 @@ impl FaceIcp {
     /// front of the ears between the chin and 3 cm above the brows), with normals.
     pub fn new(model: &MorphableModel, frontal_landmarks: &[[f64; 3]]) -> Option<Self> {
         let mean: Vec<[f32; 3]> = model.mean.to_vec();
-        let mesh = model.to_trimesh(&mean);
         let (mut x_max, mut y_lo, mut y_hi, mut z_lo) = (0f64, f64::MAX, f64::MIN, f64::MAX);
         for p in frontal_landmarks {
             x_max = x_max.max(p[0].abs());
@@ -148,24 +153,102 @@ impl FaceIcp {
             Some(v) if v.len() > 200 => v.into_iter().filter(|&i| mean.get(i as usize).is_some_and(in_box)).collect(),
             _ => (0..mean.len() as u32).filter(|&i| in_box(&mean[i as usize])).collect(),
         };
-        if chosen.len() < 100 || mesh.normals.len() != mean.len() {
+        if chosen.len() < 100 {
             return None;
         }
+        Self::on_shape(model, &mean, &chosen)
+    }
+
+    /// The same face points on another shape of the model (`shape`: one position per
+    /// model vertex, e.g. a fitted identity, [`super::identity`]), with its normals.
+    /// The nearest-point table is derived from this one's instead of searched anew
+    /// (the search costs ≈ 50 ms; this ≈ 5): each voxel takes the nearer of its stored
+    /// point and the point this face finds at the voxel centre moved back by that
+    /// point's displacement — exact for a displacement that is locally a translation,
+    /// and the displacements of an identity are smooth and a few millimetres.
+    pub fn with_shape(&self, model: &MorphableModel, shape: &[[f32; 3]]) -> Option<Self> {
+        use rayon::prelude::*;
+        if shape.len() != model.vertex_count() {
+            return None;
+        }
+        let mesh = model.to_trimesh(shape);
+        let mut points = Vec::with_capacity(self.points.len());
+        let mut normals = Vec::with_capacity(self.points.len());
+        for (k, &v) in self.vertices.iter().enumerate() {
+            let p = shape.get(v as usize)?;
+            let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if !p.iter().all(|x| x.is_finite()) {
+                return None;
+            }
+            let n = mesh.normals.get(v as usize).map(|n| Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64));
+            let n = match n {
+                Some(n) if n.norm() > 0.5 => n.normalize(),
+                _ => self.normals[k],
+            };
+            points.push(p);
+            normals.push(n);
+        }
+        let disp: Vec<Vector3<f64>> = points.iter().zip(&self.points).map(|(a, b)| a - b).collect();
+        let t = &self.near;
+        let plane = t.dims[0] * t.dims[1];
+        let nearest: Vec<u32> = (0..t.dims[2])
+            .into_par_iter()
+            .flat_map_iter(|z| {
+                let (points, disp) = (&points, &disp);
+                (0..plane).map(move |k| {
+                    let j0 = t.nearest[z * plane + k];
+                    if j0 == u32::MAX {
+                        return j0;
+                    }
+                    let (x, y) = (k % t.dims[0], k / t.dims[0]);
+                    let c = t.origin + Vector3::new(x as f64, y as f64, z as f64) * VOXEL_M;
+                    let j1 = self.nearest(&(c - disp[j0 as usize])).map_or(j0, |(j, _)| j as u32);
+                    let d = |j: u32| (points[j as usize] - c).norm_squared();
+                    if d(j1) < d(j0) {
+                        j1
+                    } else {
+                        j0
+                    }
+                })
+            })
+            .collect();
+        Some(FaceIcp {
+            vertices: self.vertices.clone(),
+            grid: CellGrid::new(&points),
+            points,
+            normals,
+            near: NearTable { origin: t.origin, dims: t.dims, nearest },
+        })
+    }
+
+    fn on_shape(model: &MorphableModel, shape: &[[f32; 3]], chosen: &[u32]) -> Option<Self> {
+        if shape.len() != model.vertex_count() {
+            return None;
+        }
+        let mesh = model.to_trimesh(shape);
+        if mesh.normals.len() != shape.len() {
+            return None;
+        }
+        let mut vertices = Vec::with_capacity(chosen.len());
         let mut points = Vec::with_capacity(chosen.len());
         let mut normals = Vec::with_capacity(chosen.len());
-        for &i in &chosen {
-            let p = mean[i as usize];
-            let n = mesh.normals[i as usize];
+        for &i in chosen {
+            let (Some(p), Some(n)) = (shape.get(i as usize), mesh.normals.get(i as usize)) else { continue };
             let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
             let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            if n.norm().is_nan() || n.norm() <= 0.5 {
+            if !p.iter().all(|v| v.is_finite()) || n.norm().is_nan() || n.norm() <= 0.5 {
                 continue;
             }
+            vertices.push(i);
             points.push(p);
             normals.push(n.normalize());
         }
+        if points.len() < 100 {
+            return None;
+        }
         let grid = CellGrid::new(&points);
         let mut icp = FaceIcp {
+            vertices,
             points,
             normals,
             grid,
@@ -173,6 +256,21 @@ impl FaceIcp {
         };
         icp.near = icp.near_table();
         Some(icp)
+    }
+
+    /// The model vertex of each point.
+    pub fn vertices(&self) -> &[u32] {
+        &self.vertices
+    }
+
+    /// The face points (head frame, metres).
+    pub fn points(&self) -> &[Vector3<f64>] {
+        &self.points
+    }
+
+    /// The unit normal at each point.
+    pub fn normals(&self) -> &[Vector3<f64>] {
+        &self.normals
     }
 
     fn near_table(&self) -> NearTable {
@@ -201,7 +299,7 @@ impl FaceIcp {
     }
 
     /// Nearest point by [`NearTable`] (module documentation).
-    fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f64)> {
+    pub fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f64)> {
         let t = &self.near;
         let f = (p - t.origin) / VOXEL_M;
         let (fx, fy, fz) = (f[0].floor(), f[1].floor(), f[2].floor());
@@ -271,23 +369,32 @@ impl FaceIcp {
         max_samples: usize,
         schedule: &[f64],
     ) -> Option<IcpFit> {
-        let (w, h) = depth.dims();
-        let [x0, y0, x1, y1] = [rect[0].min(w), rect[1].min(h), rect[2].min(w), rect[3].min(h)];
-        if x1 <= x0 + 4 || y1 <= y0 + 4 {
-            return None;
-        }
-        let area = ((x1 - x0) * (y1 - y0)) as f64;
-        let step = ((area / max_samples.max(1) as f64).sqrt().ceil() as usize).max(1);
-        let mut samples: Vec<Vector3<f64>> = Vec::new();
-        for y in (y0..y1).step_by(step) {
-            for x in (x0..x1).step_by(step) {
-                let z = depth.get(x, y, 0);
-                if z.is_finite() && z > 0.1 && z < 1.5 {
-                    let p = camera.unproject(x as f64, y as f64, z as f64);
-                    samples.push(Vector3::new(p[0], p[1], p[2]));
-                }
-            }
-        }
+        let samples = depth_samples(depth, camera, rect, max_samples);
+        self.refine_samples(&samples, init, schedule, 5)
+    }
+
+    /// [`refine`](Self::refine) on samples already taken ([`depth_samples`] at
+    /// [`MAX_SAMPLES`]), with the full schedule.
+    pub fn refine_on(&self, samples: &[Vector3<f64>], init: &Pose) -> Option<IcpFit> {
+        self.refine_samples(samples, init, &FULL_SCHEDULE, 5)
+    }
+
+    /// [`refine_on`](Self::refine_on) from a pose already near (`init` a fit of the
+    /// same samples on a face a few millimetres different): the shorter
+    /// `NEAR_SCHEDULE` (1.5 cm → 1 cm), converged after 3 iterations or more.
+    pub fn refine_near(&self, samples: &[Vector3<f64>], init: &Pose) -> Option<IcpFit> {
+        self.refine_samples(samples, init, &NEAR_SCHEDULE, 2)
+    }
+
+    /// ICP of `samples` from `init` through `schedule`'s pair thresholds, stopping at
+    /// convergence from iteration `min_iterations` on.
+    fn refine_samples(
+        &self,
+        samples: &[Vector3<f64>],
+        init: &Pose,
+        schedule: &[f64],
+        min_iterations: usize,
+    ) -> Option<IcpFit> {
         if samples.len() < 30 {
             return None;
         }
@@ -300,7 +407,7 @@ impl FaceIcp {
             let mut a = Matrix6::<f64>::zeros();
             let mut b = Vector6::<f64>::zeros();
             let (mut n, mut sse) = (0usize, 0.0);
-            for s in &samples {
+            for s in samples {
                 let p = r * s + t;
                 let Some((i, d)) = self.nearest(&p) else { continue };
                 if d > thr {
@@ -328,7 +435,7 @@ impl FaceIcp {
             t = dr * t + Vector3::new(delta[3], delta[4], delta[5]);
             // Converged at the final threshold: a step under 0.005° and 5 µm changes
             // nothing the selection reads.
-            if it >= 5
+            if it >= min_iterations
                 && thr == schedule[schedule.len() - 1]
                 && Vector3::new(delta[0], delta[1], delta[2]).norm() < 0.005f64.to_radians()
                 && Vector3::new(delta[3], delta[4], delta[5]).norm() < 5e-6
@@ -345,6 +452,29 @@ impl FaceIcp {
             .all(|v| v.is_finite())
             .then_some(IcpFit { camera_from_head, rms_m: last.0, pairs: last.1 })
     }
+}
+
+/// The depth samples of an ICP fit: a regular grid of at most `max_samples` pixels over
+/// `rect` (`[x0, y0, x1, y1]`), those with depth in 0.1–1.5 m, in camera coordinates.
+pub fn depth_samples(depth: &DepthMap, camera: &Camera, rect: [usize; 4], max_samples: usize) -> Vec<Vector3<f64>> {
+    let (w, h) = depth.dims();
+    let [x0, y0, x1, y1] = [rect[0].min(w), rect[1].min(h), rect[2].min(w), rect[3].min(h)];
+    if x1 <= x0 + 4 || y1 <= y0 + 4 {
+        return Vec::new();
+    }
+    let area = ((x1 - x0) * (y1 - y0)) as f64;
+    let step = ((area / max_samples.max(1) as f64).sqrt().ceil() as usize).max(1);
+    let mut samples: Vec<Vector3<f64>> = Vec::new();
+    for y in (y0..y1).step_by(step) {
+        for x in (x0..x1).step_by(step) {
+            let z = depth.get(x, y, 0);
+            if z.is_finite() && z > 0.1 && z < 1.5 {
+                let p = camera.unproject(x as f64, y as f64, z as f64);
+                samples.push(Vector3::new(p[0], p[1], p[2]));
+            }
+        }
+    }
+    samples
 }
 
 /// The face centre on the depth: the median depth of the middle half of `rect`, on the

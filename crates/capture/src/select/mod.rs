@@ -35,8 +35,20 @@
 //!    keeping the lowest-RMS fit among those pairing ≥ 70 % of the most samples; the
 //!    mean face is binned in a dense grid of 1-cm cells). On the synthetic
 //!    captures dlib's landmarks collapse towards frontal at 40° yaw and PnP alone is
-//!    off by ≈ 10° yaw on average; with the depth refinement 0.7–4.4° yaw and 1–8°
-//!    pitch (seeds 1–8, 250 frames; the mean face tilts against some subjects).
+//!    off by ≈ 10° yaw on average; with the depth refinement on the mean face 0.7–4.4°
+//!    yaw and 1–8° pitch (seeds 1–8, 250 frames): the mean face tilts against the
+//!    subject's, a constant offset per subject (on the subject's true face the same
+//!    refinement is off by < 0.15°). So, after the coarse pass, **the subject's face**
+//!    ([`identity`]): the first [`identity::IdentityOptions::components`] (40)
+//!    components of the model's population basis fitted jointly with the poses of up to
+//!    12 coarse frames pooled over the four groups (3 per group, spread over the
+//!    capture, mouth not open; the side and upward views constrain the shape the front
+//!    view sees edge-on), then every coarse frame's pose refitted on that face from its
+//!    mean-face pose (`FaceIcp::refine_near`), and the rest of the selection refines on
+//!    it. Measured (`select_eval`, seeds 1–8, 250 frames, mean face → subject's face):
+//!    pitch 5.10 → 1.01, 8.28 → 4.17, 3.05 → 1.79, 3.37 → 1.16, 3.22 → 3.92,
+//!    1.05 → 2.68, 4.67 → 0.34, 2.23 → 1.36° (mean 3.90 → 2.05°); yaw mean 1.77 →
+//!    0.92°. The fit and refits cost ≈ 30–45 ms of the selection.
 //! 3. **Screening** ([`ScreeningThresholds`]; defaults):
 //!    * `extreme_pose`: |yaw| > 65°, pitch > 45° up or > 30° down, |roll| > 35°, the
 //!      head nearer than 0.15 m or farther than 1.5 m, or a PnP RMS reprojection error
@@ -113,6 +125,7 @@
 
 pub mod blur;
 pub mod icp;
+pub mod identity;
 pub mod rigid;
 pub mod sheet;
 
@@ -359,6 +372,9 @@ pub struct SelectOptions {
     /// Refine each frame's PnP pose by ICP of its depth against the model's mean face
     /// ([`icp`]); the PnP pose is kept in [`FrameRecord::pnp_pose`].
     pub refine_pose_on_depth: bool,
+    /// The subject's face for that refinement ([`identity`]; `components: 0`: the mean
+    /// face throughout).
+    pub identity: identity::IdentityOptions,
     /// Frames decoded in parallel per batch.
     pub batch: usize,
     /// Keep a thumbnail of every frame at most this wide (for [`sheet::contact_sheet`]).
@@ -389,6 +405,7 @@ impl Default for SelectOptions {
                 ..TrackerOptions::default()
             },
             refine_pose_on_depth: true,
+            identity: identity::IdentityOptions::default(),
             batch: 8,
             thumbnail_width: None,
             coarse_step: 3,
@@ -619,6 +636,9 @@ pub struct SelectTimings {
     pub refine: f64,
     /// Screening and grouping.
     pub screening: f64,
+    /// The identity fit on pooled frontal frames ([`identity`]) and the coarse frames'
+    /// poses refitted on the subject's face.
+    pub identity: f64,
     /// Depth decoding, clipping and filtering of the frames tried.
     pub depth: f64,
     /// The candidates' own depth-refined poses (frames refined around a sample carry
@@ -938,6 +958,8 @@ pub fn select_frames(
         warnings.push("the model has no usable face region: head poses are PnP only".into());
     }
     let mut depth_failures = 0usize;
+    // The coarse frames' ICP depth samples, for the identity fit and the refits after it.
+    let mut coarse_samples: Vec<Vec<nalgebra::Vector3<f64>>> = vec![Vec::new(); n];
 
     // Stage 1a: the coarse pass — every `coarse_step`-th frame at 1/`coarse_denom`.
     let step = opts.coarse_step.max(1);
@@ -1008,7 +1030,8 @@ pub fn select_frames(
             timings.landmarks += track_state.seconds;
             pending = tracked?;
             next = dec;
-            for (i, a, failed) in results {
+            for (i, mut a, failed) in results {
+                coarse_samples[i] = std::mem::take(&mut a.samples);
                 records[i].set_analysis(a, pass);
                 depth_failures += usize::from(failed);
             }
@@ -1049,6 +1072,28 @@ pub fn select_frames(
             ),
         });
     }
+
+    // The subject's face for the depth refinement, fitted on pooled frontal frames; the
+    // coarse frames' poses refitted on it.
+    let t = Instant::now();
+    let icp = match icp {
+        Some(mean_icp) if opts.identity.components > 0 => {
+            match subject_face(&mut records, &coarse_samples, &mean_icp, model, opts) {
+                Ok(subject) => Some(subject),
+                Err(failed) => {
+                    if failed {
+                        warnings.push(
+                            "the subject's face could not be fitted on depth: head poses use the mean face".into(),
+                        );
+                    }
+                    Some(mean_icp)
+                }
+            }
+        }
+        other => other,
+    };
+    drop(coarse_samples);
+    timings.identity = t.elapsed().as_secs_f64();
 
     // Screening of the coarse pass, and the frames to refine near each group's centre.
     let t = Instant::now();
@@ -1387,6 +1432,8 @@ struct Analysis {
     thumbnail: Option<(Image<u8>, f64)>,
     /// The pose is this frame's sample's (stage 1b).
     pose_seed: Option<usize>,
+    /// The depth samples of the ICP fit (camera frame; empty without one).
+    samples: Vec<nalgebra::Vector3<f64>>,
 }
 
 /// What [`analyse`] reads of one frame.
@@ -1426,14 +1473,15 @@ fn pose_on_depth(
     hint: Option<Pose>,
     pnp: &ModelPnp,
     icp: &icp::FaceIcp,
-) -> (Option<HeadPose>, f64) {
+) -> (Option<HeadPose>, f64, Vec<nalgebra::Vector3<f64>>) {
     let (w, h) = (camera.width, camera.height);
     if let Some(b) = blur::landmark_box(lm, 0..68, 0.1, w, h) {
+        let samples = icp::depth_samples(depth, camera, b, icp::MAX_SAMPLES);
         let mut fits: Vec<icp::IcpFit> = Vec::new();
         // A nearby frame's depth-refined pose is the best start (a few degrees off).
         let mut done = false;
         if let Some(hint) = hint {
-            if let Some(fit) = icp.refine(depth, camera, b, &hint) {
+            if let Some(fit) = icp.refine_on(&samples, &hint) {
                 done = fit.rms_m < ICP_GOOD_RMS_M;
                 fits.push(fit);
             }
@@ -1455,7 +1503,7 @@ fn pose_on_depth(
             Pose::from_rt(&r, [t[0], t[1], t[2]])
         };
         if !done {
-            if let Some(fit) = icp.refine(depth, camera, b, &start(0.0)) {
+            if let Some(fit) = icp.refine_on(&samples, &start(0.0)) {
                 // A fit this close is right (wrong rotations leave ≈ 4 mm): stop.
                 done = fit.rms_m < ICP_GOOD_RMS_M;
                 fits.push(fit);
@@ -1467,7 +1515,7 @@ fn pose_on_depth(
                 .filter_map(|&dyaw| icp.refine_quick(depth, camera, b, &start(dyaw)))
                 .collect();
             if let Some(q) = best_fit(quick) {
-                if let Some(fit) = icp.refine(depth, camera, b, &q.camera_from_head) {
+                if let Some(fit) = icp.refine_on(&samples, &q.camera_from_head) {
                     fits.push(fit);
                 }
             }
@@ -1481,10 +1529,18 @@ fn pose_on_depth(
                 roll_deg,
                 rms_px: pnp_pose.rms_px,
             };
-            return (Some(pose), fit.rms_m);
+            return (Some(pose), fit.rms_m, samples);
         }
+        return (Some(*pnp_pose), f64::NAN, samples);
     }
-    (Some(*pnp_pose), f64::NAN)
+    (Some(*pnp_pose), f64::NAN, Vec::new())
+}
+
+/// `pose` with its rotation and translation replaced by `camera_from_head` (angles
+/// recomputed).
+fn with_camera_from_head(pose: &HeadPose, camera_from_head: Pose) -> HeadPose {
+    let [yaw_deg, pitch_deg, roll_deg] = camera_from_head.head_yaw_pitch_roll_deg();
+    HeadPose { camera_from_head, yaw_deg, pitch_deg, roll_deg, rms_px: pose.rms_px }
 }
 
 fn analyse(
@@ -1501,9 +1557,9 @@ fn analyse(
         lm_img.iter().map(|p| [crate::reduced_to_full(p[0], d), crate::reduced_to_full(p[1], d)]).collect();
     let (w, h) = (camera.width, camera.height);
     let pnp_pose = pnp.estimate(&lm, camera).ok();
-    let (pose, icp_rms_m) = match (pnp_pose, icp, input.depth) {
+    let (pose, icp_rms_m, samples) = match (pnp_pose, icp, input.depth) {
         (Some(p), Some(icp), Some(depth)) => pose_on_depth(depth, camera, &lm, &p, input.hint, pnp, icp),
-        _ => (pnp_pose, f64::NAN),
+        _ => (pnp_pose, f64::NAN, Vec::new()),
     };
     let (mut eye_ratio, mut mouth_ratio) = (f64::NAN, f64::NAN);
     if let Ok(o) = openness(&lm, &OpennessThresholds::default()) {
@@ -1527,6 +1583,7 @@ fn analyse(
         blur,
         thumbnail: opts.thumbnail_width.map(|tw| thumbnail(img, d, (w, h), tw)),
         pose_seed: None,
+        samples,
     }
 }
 
@@ -1607,7 +1664,7 @@ fn own_pose(
         return true;
     };
     let hint = rec.pose.map(|p| p.camera_from_head);
-    let (pose, rms) = pose_on_depth(depth, camera, lm, &pp, hint, pnp, icp);
+    let (pose, rms, _) = pose_on_depth(depth, camera, lm, &pp, hint, pnp, icp);
     rec.pose = pose;
     rec.icp_rms_m = rms;
     rec.pose_seed = None;
@@ -1618,6 +1675,65 @@ fn own_pose(
     rec.group = group;
     rec.status = if group.is_some() { FrameStatus::FarFromCentre } else { FrameStatus::BetweenGroups };
     false
+}
+
+/// The subject's face (module documentation, step 2; [`identity`]): the identity fitted
+/// on up to `opts.identity.frames` coarse frames, a quarter of them from each pose
+/// group (by their mean-face depth-refined pose), spread over the capture and with the
+/// mouth not open (MAR at most the group's median + `mouth_open_above_median`: an open
+/// mouth is not in the identity); then every coarse frame's pose refitted on that face
+/// from its mean-face pose. `Err(false)` when fewer than 2 frames qualify (a capture
+/// too short to say more than the mean face), `Err(true)` when the fit fails.
+fn subject_face(
+    records: &mut [FrameRecord],
+    samples: &[Vec<nalgebra::Vector3<f64>>],
+    mean_icp: &icp::FaceIcp,
+    model: &MorphableModel,
+    opts: &SelectOptions,
+) -> Result<icp::FaceIcp, bool> {
+    let gt = &opts.groups;
+    let groups = Group::ALL;
+    let mut pooled: Vec<usize> = Vec::new();
+    for g in groups {
+        let in_group: Vec<usize> = records
+            .iter()
+            .filter(|r| r.icp_rms_m.is_finite() && !samples[r.frame].is_empty())
+            .filter(|r| r.pose.is_some_and(|p| gt.group_of(p.yaw_deg, p.pitch_deg) == Some(g)))
+            .map(|r| r.frame)
+            .collect();
+        let mar = median(in_group.iter().map(|&i| records[i].mouth_ratio).filter(|m| m.is_finite()).collect());
+        let closed: Vec<usize> = in_group
+            .into_iter()
+            .filter(|&i| mar.is_nan() || records[i].mouth_ratio <= mar + opts.screening.mouth_open_above_median)
+            .collect();
+        if closed.len() < 2 {
+            continue;
+        }
+        let m = (opts.identity.frames / groups.len()).max(2).min(closed.len());
+        pooled.extend((0..m).map(|k| closed[k * (closed.len() - 1) / (m - 1).max(1)]));
+    }
+    if pooled.len() < 2 {
+        return Err(false);
+    }
+    let frames: Vec<(&[nalgebra::Vector3<f64>], Pose)> =
+        pooled.iter().filter_map(|&i| records[i].pose.map(|p| (samples[i].as_slice(), p.camera_from_head))).collect();
+    let fit = identity::fit_identity(mean_icp, model, &frames, &opts.identity).ok_or(true)?;
+    let shape = identity::identity_shape(model, opts.identity.population_basis, &fit.coeffs);
+    let subject = mean_icp.with_shape(model, &shape).ok_or(true)?;
+    tracing::debug!(
+        "selection: identity {:?} on frames {pooled:?}, rms {:.2} → {:.2} mm",
+        fit.coeffs,
+        fit.rms_start_m * 1000.0,
+        fit.rms_m * 1000.0
+    );
+    records.par_iter_mut().for_each(|r| {
+        let (Some(p), true) = (r.pose, r.icp_rms_m.is_finite()) else { return };
+        if let Some(f) = subject.refine_near(&samples[r.frame], &p.camera_from_head) {
+            r.pose = Some(with_camera_from_head(&p, f.camera_from_head));
+            r.icp_rms_m = f.rms_m;
+        }
+    });
+    Ok(subject)
 }
 
 /// The frames of stage 1b (module documentation, step 4): per group, the
