@@ -4,6 +4,10 @@
 //!
 //! `cargo run --release -p hifihead-capture --example select_eval -- SEED [FRAMES] [SHEET.png]`
 //! (the capture is synthesised into `target/select_eval/SEED-FRAMES/` once).
+//! `SELECT_IDK=K` fits K identity components (0: the mean face throughout, the path
+//! before the identity fit), `SELECT_IDF=F` pools F frames; `SELECT_TRUE_FACE=1` also
+//! refines every analysed frame's pose on the subject's true face (`gt/mesh.obj`) and
+//! prints the signed errors (what the refinement gives with the right face).
 #![allow(clippy::unwrap_used)]
 
 #[path = "../tests/support/mod.rs"]
@@ -55,6 +59,12 @@ fn main() {
     }
     if let Some(k) = std::env::var("SELECT_KEEP").ok().and_then(|s| s.parse().ok()) {
         opts.keep_per_group = k;
+    }
+    if let Some(k) = std::env::var("SELECT_IDK").ok().and_then(|s| s.parse().ok()) {
+        opts.identity.components = k;
+    }
+    if let Some(k) = std::env::var("SELECT_IDF").ok().and_then(|s| s.parse().ok()) {
+        opts.identity.frames = k;
     }
     let sel = select_frames(&cap, &cap.intrinsics, &a.faces(), &a.model, &opts).unwrap();
 
@@ -124,6 +134,78 @@ fn main() {
         ["model + sliding jaw", "model, inner 17-67", "MEAN_FACE_68", "used (PnP + depth ICP)"].iter().enumerate()
     {
         println!("  PnP {name:<20} mean |yaw err| {:.2}°  mean |pitch err| {:.2}°", errs[k][0] / c, errs[k][1] / c);
+    }
+    // Signed error of the used pose by the truth's group (a bias shows as a signed mean).
+    {
+        let gates = SelectOptions::default().groups;
+        let mut by: std::collections::BTreeMap<String, (f64, f64, f64, f64, usize)> = Default::default();
+        for r in &sel.frames {
+            let (Some(p), Some(t)) = (r.pose, truth.get(r.frame)) else { continue };
+            let g = gates.group_of(t.yaw_deg, t.pitch_deg).map_or("none", |g| g.name()).to_string();
+            let e = by.entry(g).or_default();
+            e.0 += p.yaw_deg - t.yaw_deg;
+            e.1 += p.pitch_deg - t.pitch_deg;
+            e.2 += (p.yaw_deg - t.yaw_deg).abs();
+            e.3 += (p.pitch_deg - t.pitch_deg).abs();
+            e.4 += 1;
+        }
+        for (g, e) in by {
+            let c = e.4.max(1) as f64;
+            println!(
+                "  used pose by true group {g:<5} ({:>3} frames): yaw {:+.2}° (|{:.2}|) pitch {:+.2}° (|{:.2}|)",
+                e.4,
+                e.0 / c,
+                e.2 / c,
+                e.1 / c,
+                e.3 / c
+            );
+        }
+    }
+    // Diagnostic: the depth refinement against the subject's true face (gt/mesh.obj),
+    // from the selection's pose, on every analysed frame.
+    if std::env::var("SELECT_TRUE_FACE").is_ok() {
+        use hifihead_capture::select::{blur, icp};
+        let gt = hifihead_export::obj::read_obj(dir.join("gt/mesh.obj")).unwrap();
+        let mean_icp = icp::FaceIcp::new(&a.model, &pnp.frontal).unwrap();
+        let truth_icp = mean_icp.with_shape(&a.model, &gt.mesh.positions).unwrap();
+        // The rigid rotation between the mean face and the subject's, over the face points.
+        let (pm, ps): (Vec<[f64; 3]>, Vec<[f64; 3]>) = mean_icp
+            .points()
+            .iter()
+            .zip(truth_icp.points())
+            .map(|(m, s)| ([m[0], m[1], m[2]], [s[0], s[1], s[2]]))
+            .unzip();
+        if let Some(k) = hifihead_capture::select::kabsch(&pm, &ps) {
+            println!(
+                "  subject face vs mean face (Kabsch): yaw/pitch/roll {:.2?}",
+                hifihead_core::Pose::default().compose(&k).head_yaw_pitch_roll_deg()
+            );
+        }
+        let (mut e0, mut e1, mut c) = ([0.0f64; 2], [0.0f64; 2], 0usize);
+        for r in sel.frames.iter().filter(|r| r.icp_rms_m.is_finite()) {
+            let (Some(lm), Some(p)) = (&r.landmarks, r.pose) else { continue };
+            let d = cap.load_depth(r.frame).unwrap();
+            let Some(b) = blur::landmark_box(lm, 0..68, 0.1, cap.intrinsics.width, cap.intrinsics.height) else {
+                continue;
+            };
+            let smp = icp::depth_samples(&d, &cap.intrinsics, b, icp::MAX_SAMPLES);
+            let Some(f) = truth_icp.refine_on(&smp, &p.camera_from_head) else { continue };
+            let [y, pi, _] = f.camera_from_head.head_yaw_pitch_roll_deg();
+            let t = &truth[r.frame];
+            e0[0] += p.yaw_deg - t.yaw_deg;
+            e0[1] += p.pitch_deg - t.pitch_deg;
+            e1[0] += y - t.yaw_deg;
+            e1[1] += pi - t.pitch_deg;
+            c += 1;
+        }
+        let c = c.max(1) as f64;
+        println!(
+            "  on the true face: signed yaw {:+.2}° pitch {:+.2}° (used: {:+.2}° / {:+.2}°)",
+            e1[0] / c,
+            e1[1] / c,
+            e0[0] / c,
+            e0[1] / c
+        );
     }
     // Picks against the truth.
     for v in &sel.views {

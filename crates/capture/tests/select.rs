@@ -106,11 +106,12 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     let mut report = Vec::new();
     // Seed 1 only, to keep the test short (other seeds, on small captures:
     // `picks_on_several_seeds_are_clean_and_in_their_groups`). With the coarse pass
-    // (`select_eval`, 250 frames) seeds 1–8 all give four views now that the tracker
-    // follows the shape (seeds 2 and 7 lost one while it re-detected on every turn); on
-    // seed 5 the left and right picks are the 11th and 2nd sharpest (the sharper ones
-    // fail the landmark rigidity test: dlib's landmarks are off on turned synthetic
-    // faces), which the blur-rank check below would refuse.
+    // (`select_eval`, 250 frames) seeds 1–8 give four views but for seed 5, which gives
+    // three: with the subject's face fitted its right group keeps the frames truly
+    // nearest −35° (true yaw −34° to −37°, where the mean face's pitch bias had kept
+    // frames at −30°), and all of them fail the landmark rigidity test (dlib's
+    // landmarks are off on turned synthetic faces); its left pick is the 9th sharpest
+    // of 13, which the blur-rank check below would refuse.
     #[allow(clippy::single_element_loop)]
     for seed in [1u64] {
         let dir = tmp.path().join(format!("s{seed}"));
@@ -128,12 +129,13 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     let (my, mp) = report.iter().fold((0.0, 0.0), |s, r| (s.0 + r.1, s.1 + r.2));
     let k = report.len() as f64;
     // Goal ≤ 3° (issue 9), over the frames with a pose (coarse samples and refined
-    // frames). Measured (250 frames, `select_eval`): seed 1 yaw 1.97° pitch 5.10°, seed 2
-    // 0.70° / 8.28°, seed 3 1.32° / 3.05°, seed 4 4.42° / 3.36°, seed 5 1.05° / 3.23°,
-    // seed 6 1.29° / 1.04°, seed 7 1.24° / 4.67°, seed 8 2.12° / 2.23°; the pitch goal is
-    // not met on every seed (a bias of the mean face against the subject): the bound
-    // guards against regressions.
-    assert!(my / k <= 3.0 && mp / k <= 6.0, "PnP error yaw {:.2}° pitch {:.2}° (goal ≤ 3°)", my / k, mp / k);
+    // frames). Measured here: yaw 0.63°, pitch 0.46° (on the mean face, before the
+    // identity fit: pitch ≈ 5°). Measured (250 frames, `select_eval`, with the subject's
+    // face fitted): seed 1 yaw 0.48° pitch 1.01°, seed 2 0.53° / 4.17°, seed 3 0.44° /
+    // 1.79°, seed 4 2.81° / 1.16°, seed 5 0.70° / 3.92°, seed 6 0.81° / 2.68°, seed 7
+    // 0.99° / 0.34°, seed 8 0.60° / 1.36° (means 0.92° / 2.05°; on the mean face 1.77° /
+    // 3.90°).
+    assert!(my / k <= 3.0 && mp / k <= 3.0, "PnP error yaw {:.2}° pitch {:.2}° (goal ≤ 3°)", my / k, mp / k);
 }
 
 /// Frames of the small captures of [`picks_on_several_seeds_are_clean_and_in_their_groups`].
@@ -143,11 +145,11 @@ const SMALL_FRAMES: usize = 90;
 /// sample per pixel) to keep the test short: seeds 2 and 7 (they lost a view while the
 /// tracker re-detected on every head turn) and 5 (an opening mouth whose landmarks stay
 /// closed on one frame). Every seed gives the four views; no pick is a frame the truth
-/// flags (blink, mouth open, blurred); each pick's true pose lies in its group; the mean
-/// PnP + depth error over every frame with a pose is reported, yaw held to the goal
-/// (≤ 3°), pitch to 6° (the goal, 3°, is not met: the depth refinement fits the mean
-/// face, not the subject, which tilts some subjects by 4–8°; 250-frame captures of seeds
-/// 1–8: yaw 0.7–4.4°, pitch 1.0–8.3°, means 1.8° / 3.9°).
+/// flags (blink, mouth open, blurred); each pick's true pose lies in its group and its
+/// blur score is in the top 10 % of its group's kept frames (measured: every pick is
+/// the sharpest of its pool); the mean PnP + depth error over every frame with a pose
+/// is held to the goal, ≤ 3° (measured: yaw 1.32°, pitch 2.46°; on the mean face,
+/// before the identity fit, 1.41° / 5.18°).
 #[test]
 fn picks_on_several_seeds_are_clean_and_in_their_groups() {
     let Some(a) = support::assets() else { return };
@@ -173,6 +175,13 @@ fn picks_on_several_seeds_are_clean_and_in_their_groups() {
                 v.group,
                 v.frame
             );
+            // Blur score in the top 10 % of the group's kept frames (the pool the pick
+            // comes from).
+            let group: Vec<f64> = sel.kept(v.group).map(|r| r.blur).collect();
+            let above = group.iter().filter(|&&b| b > v.blur).count();
+            let top = (group.len() as f64 * 0.1).ceil().max(1.0) as usize;
+            eprintln!("seed {seed}: {} pick {} is the sharpest but {above} of {}", v.group, v.frame, group.len());
+            assert!(above < top, "seed {seed}: {} pick {} has {above} sharper of {}", v.group, v.frame, group.len());
         }
         // What the screening let through (reported): flagged frames among the pools the
         // picks come from.
@@ -202,7 +211,7 @@ fn picks_on_several_seeds_are_clean_and_in_their_groups() {
     eprintln!("seeds 2, 5, 7: PnP mean |yaw err| {my:.2}°, |pitch err| {mp:.2}° (goal ≤ 3°)");
     assert!(n > 0);
     assert!(my <= 3.0, "PnP yaw error {my:.2}° (goal ≤ 3°)");
-    assert!(mp <= 6.0, "PnP pitch error {mp:.2}° (goal ≤ 3°, held to 6°)");
+    assert!(mp <= 3.0, "PnP pitch error {mp:.2}° (goal ≤ 3°)");
 }
 
 #[test]
