@@ -131,10 +131,10 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     // Goal ≤ 3° (issue 9), over the frames with a pose (coarse samples and refined
     // frames). Measured here: yaw 0.63°, pitch 0.46° (on the mean face, before the
     // identity fit: pitch ≈ 5°). Measured (250 frames, `select_eval`, with the subject's
-    // face fitted): seed 1 yaw 0.48° pitch 1.01°, seed 2 0.53° / 4.17°, seed 3 0.44° /
-    // 1.79°, seed 4 2.81° / 1.16°, seed 5 0.70° / 3.92°, seed 6 0.81° / 2.68°, seed 7
-    // 0.99° / 0.34°, seed 8 0.60° / 1.36° (means 0.92° / 2.05°; on the mean face 1.77° /
-    // 3.90°).
+    // face fitted): seed 1 yaw 0.46° pitch 0.96°, seed 2 0.54° / 2.97°, seed 3 0.45° /
+    // 1.66°, seed 4 2.80° / 1.06°, seed 5 0.74° / 4.10°, seed 6 0.77° / 2.48°, seed 7
+    // 1.01° / 0.42°, seed 8 0.60° / 1.20° (means 0.92° / 1.86°; on the mean face 1.77° /
+    // 3.87°).
     assert!(my / k <= 3.0 && mp / k <= 3.0, "PnP error yaw {:.2}° pitch {:.2}° (goal ≤ 3°)", my / k, mp / k);
 }
 

@@ -36,7 +36,7 @@
 //! about a centimetre: counting every sample would let the residual of out-of-model
 //! detail drive the coefficients far out of the population); the prior is the model's
 //! own, coefficients ~ N(0, 1). The fit is fragile where the face says little about the
-//! tilt: on seeds 5 and 6 it adds 0.9° and 1.5° of pitch error (module `select`
+//! tilt: on seeds 5 and 6 it adds 0.9° and 1.4° of pitch error (module `select`
 //! documentation for all seeds).
 //!
 //! Each Gauss–Newton iteration pairs every sample (in the head frame of its pose) with
@@ -96,9 +96,12 @@ pub struct IdentityFit {
     pub rms_start_m: f64,
 }
 
-/// Most depth samples per frame in the fit (a regular subset of the frame's ICP samples;
-/// each frame's weight does not depend on the count, [`EFFECTIVE_SAMPLES`]).
-pub const FIT_SAMPLES: usize = 300;
+/// Most depth samples per frame in the fit (a regular subset of the frame's ICP samples,
+/// at most [`super::icp::MAX_SAMPLES`]; each frame's weight does not depend on the
+/// count, [`EFFECTIVE_SAMPLES`]): all of them. A third (300) saves ≈ 20 ms but moves
+/// the estimate: seed 2's pitch error 2.97° with all, 4.17° with a third — the tilt is
+/// weakly determined, and every sample counts.
+pub const FIT_SAMPLES: usize = super::icp::MAX_SAMPLES;
 
 /// Most components [`fit_identity`] fits.
 pub const K_MAX: usize = 60;

@@ -46,9 +46,11 @@
 //!    view sees edge-on), then every coarse frame's pose refitted on that face from its
 //!    mean-face pose (`FaceIcp::refine_near`), and the rest of the selection refines on
 //!    it. Measured (`select_eval`, seeds 1–8, 250 frames, mean face → subject's face):
-//!    pitch 5.10 → 1.01, 8.28 → 4.17, 3.05 → 1.79, 3.37 → 1.16, 3.22 → 3.92,
-//!    1.05 → 2.68, 4.67 → 0.34, 2.23 → 1.36° (mean 3.90 → 2.05°); yaw mean 1.77 →
-//!    0.92°. The fit and refits cost ≈ 30–45 ms of the selection.
+//!    pitch 5.10 → 0.96, 8.28 → 2.97, 3.05 → 1.66, 3.37 → 1.06, 3.22 → 4.10,
+//!    1.05 → 2.48, 4.67 → 0.42, 2.23 → 1.20° (mean 3.87 → 1.86°); yaw mean 1.77 →
+//!    0.92°. The fit and refits cost 50–100 ms on a loaded machine, and the refinement
+//!    of stage 1b gains part of it back (its depth fits start nearer: fewer turned
+//!    starts), `cargo bench -p hifihead-capture --bench select`.
 //! 3. **Screening** ([`ScreeningThresholds`]; defaults):
 //!    * `extreme_pose`: |yaw| > 65°, pitch > 45° up or > 30° down, |roll| > 35°, the
 //!      head nearer than 0.15 m or farther than 1.5 m, or a PnP RMS reprojection error
