@@ -129,7 +129,7 @@ fn synthetic_captures_give_four_clean_rigid_views() {
     let (my, mp) = report.iter().fold((0.0, 0.0), |s, r| (s.0 + r.1, s.1 + r.2));
     let k = report.len() as f64;
     // Goal ≤ 3° (issue 9), over the frames with a pose (coarse samples and refined
-    // frames). Measured here: yaw 0.63°, pitch 0.46° (on the mean face, before the
+    // frames). Measured here: yaw 0.61°, pitch 0.95° (on the mean face, before the
     // identity fit: pitch ≈ 5°). Measured (250 frames, `select_eval`, with the subject's
     // face fitted): seed 1 yaw 0.46° pitch 0.96°, seed 2 0.54° / 2.97°, seed 3 0.45° /
     // 1.66°, seed 4 2.80° / 1.06°, seed 5 0.74° / 4.10°, seed 6 0.77° / 2.48°, seed 7
@@ -148,7 +148,7 @@ const SMALL_FRAMES: usize = 90;
 /// flags (blink, mouth open, blurred); each pick's true pose lies in its group and its
 /// blur score is in the top 10 % of its group's kept frames (measured: every pick is
 /// the sharpest of its pool); the mean PnP + depth error over every frame with a pose
-/// is held to the goal, ≤ 3° (measured: yaw 1.32°, pitch 2.46°; on the mean face,
+/// is held to the goal, ≤ 3° (measured: yaw 1.29°, pitch 2.21°; on the mean face,
 /// before the identity fit, 1.41° / 5.18°).
 #[test]
 fn picks_on_several_seeds_are_clean_and_in_their_groups() {
