@@ -298,7 +298,9 @@ impl FaceIcp {
         NearTable { origin, dims, nearest }
     }
 
-    /// Nearest point by [`NearTable`] (module documentation).
+    /// The nearest face point of `p` (head frame) and its distance, from the voxel table
+    /// of nearest points (`NearTable`: the nearest of the points stored at the 8 voxel
+    /// centres around `p`); `None` outside the table (1.5 cm beyond the face's bounds).
     pub fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f64)> {
         let t = &self.near;
         let f = (p - t.origin) / VOXEL_M;
