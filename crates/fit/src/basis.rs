@@ -16,42 +16,7 @@
 
 use rayon::prelude::*;
 
-/// `x` rounded to the nearest bfloat16 (ties to even), as its bits.
-pub fn bf16_from_f32(x: f32) -> u16 {
-    let b = x.to_bits();
-    if x.is_nan() {
-        return ((b >> 16) | 0x40) as u16;
-    }
-    let round = ((b >> 16) & 1) + 0x7fff;
-    (b.wrapping_add(round) >> 16) as u16
-}
-
-/// The f32 value of bfloat16 bits.
-#[inline]
-pub fn f32_from_bf16(h: u16) -> f32 {
-    f32::from_bits((h as u32) << 16)
-}
-
-/// `Σ a_i b_i` over the shorter length, `a` in bfloat16: eight accumulators, so the
-/// compiler vectorises it (as `hifihead_core::dot::dot_f32`).
-#[inline]
-pub fn dot_bf16(a: &[u16], b: &[f32]) -> f32 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
-            acc[l] += f32_from_bf16(x[l]) * y[l];
-        }
-    }
-    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
-    for (x, y) in ra.iter().zip(rb) {
-        s += f32_from_bf16(*x) * y;
-    }
-    s
-}
+pub use hifihead_core::dot::{bf16_from_f32, dot_bf16, f32_from_bf16};
 
 /// Three rows (x, y, z or r, g, b) of `k` bfloat16 numbers per vertex, for the
 /// vertices `vertices` only, each row already multiplied by σ.

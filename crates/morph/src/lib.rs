@@ -30,6 +30,7 @@ pub mod import;
 pub mod mat5;
 pub mod model;
 pub mod pca;
+pub mod rpb;
 
 pub use error::{Mat5Error, MorphError, Result};
 pub use file::LoadOptions;
@@ -38,3 +39,4 @@ pub use model::{
     LandmarkProvenance, ModelSource, MorphableModel, RegionMasks, SampleOptions, ShapeBasis, SurfacePoint, Topology,
     UvLabelMap, VertexMask, ARKIT_BLENDSHAPES, LANDMARK_COUNT,
 };
+pub use rpb::{Part, RegionalBases};
