@@ -9,6 +9,7 @@
 
 pub mod bfm;
 pub mod hifi3d;
+pub mod hifi3d_rpb;
 
 use std::path::Path;
 
