@@ -38,6 +38,7 @@ fn main() {
         eyes: eyes.as_deref(),
         mouth: mouth.as_deref(),
         model_albedo: model_albedo.as_ref(),
+        regional: None,
     };
     let topts =
         hifihead_texture::TextureOptions { method: hifihead_texture::TextureMethod::FitOnly, ..Default::default() };

@@ -40,7 +40,7 @@
 //! let view = ViewInput { name: "front", colour: &colour, camera,
 //!     camera_from_head: Pose::from_translation([0.0, 0.0, 0.5]), sh: sh::ambient(1.0), mask: None };
 //! let face = vec![1.0f32; mesh.positions.len()];
-//! let inputs = TextureInputs { mesh: &mesh, views: &[view], face: &face, eyes: None, mouth: None, model_albedo: None };
+//! let inputs = TextureInputs { mesh: &mesh, views: &[view], face: &face, eyes: None, mouth: None, model_albedo: None, regional: None };
 //! let opts = TextureOptions { method: TextureMethod::UnwrapOnly, unwrap_size: 64, output_size: 128, ..Default::default() };
 //! let maps = build_maps(&inputs, &opts).unwrap();
 //! assert_eq!(maps.albedo.dims(), (128, 128));
@@ -52,17 +52,20 @@
 pub mod blend;
 pub mod detail;
 pub mod pyramid;
+pub mod regional;
 pub mod unwrap;
 
 use std::time::Instant;
 
 use hifihead_core::{Image, TriMesh};
+use hifihead_morph::rpb::{Part, RegionalBases};
 use hifihead_render::uv::{rasterize_uv, Coverage, UvOptions};
 use rayon::prelude::*;
 use serde::Serialize;
 
 pub use blend::{blend_views, Blended};
 pub use detail::DetailOptions;
+pub use regional::{fit_regional, RegionalFit, RegionalFitOptions, RegionalFitReport};
 pub use unwrap::{unwrap_view, UnwrapOptions, ViewInput, ViewUnwrap};
 
 /// An error of the texture stage, by cause.
@@ -74,6 +77,9 @@ pub enum TextureError {
     /// The method needs the model's albedo and the model has none.
     #[error("texture: --texture {0} needs the model's albedo basis, and the model has none")]
     NoModelAlbedo(&'static str),
+    /// The method needs regional pyramid bases and the model has none beside it.
+    #[error("texture: --texture {0} needs the model's regional pyramid bases (`hifihead model build-reflectance`), and there are none")]
+    NoRegionalBases(&'static str),
     /// Rasterising the UV layout or a view failed.
     #[error("texture: {0}")]
     Render(#[from] hifihead_render::RenderError),
@@ -91,16 +97,20 @@ pub enum TextureMethod {
     UnwrapOnly,
     /// The model albedo at the fitted coefficients.
     FitOnly,
+    /// The regional fit alone (§6.2): the regional pyramid bases fitted to `I_init`
+    /// where they hold texels, the model albedo elsewhere; their normal map.
+    Regional,
 }
 
 impl TextureMethod {
-    pub const NAMES: [&'static str; 3] = ["full", "unwrap-only", "fit-only"];
+    pub const NAMES: [&'static str; 4] = ["full", "unwrap-only", "fit-only", "regional"];
 
     pub fn parse(s: &str) -> std::result::Result<Self, String> {
         match s.trim() {
             "full" => Ok(TextureMethod::Full),
             "unwrap-only" => Ok(TextureMethod::UnwrapOnly),
             "fit-only" => Ok(TextureMethod::FitOnly),
+            "regional" => Ok(TextureMethod::Regional),
             other => Err(format!("--texture: unknown method {other:?}: use one of {}", Self::NAMES.join(", "))),
         }
     }
@@ -110,6 +120,7 @@ impl TextureMethod {
             TextureMethod::Full => "full",
             TextureMethod::UnwrapOnly => "unwrap-only",
             TextureMethod::FitOnly => "fit-only",
+            TextureMethod::Regional => "regional",
         }
     }
 
@@ -138,6 +149,9 @@ pub struct TextureInputs<'a> {
     pub mouth: Option<&'a [f32]>,
     /// The model albedo at the fitted coefficients (linear, any square size).
     pub model_albedo: Option<&'a Image<f32>>,
+    /// The regional pyramid bases of the model's UV layout (§6.1), if it has them:
+    /// `full` and `regional` fit them to `I_init` (§6.2).
+    pub regional: Option<&'a RegionalBases>,
 }
 
 /// Options of [`build_maps`].
@@ -158,6 +172,8 @@ pub struct TextureOptions {
     pub shrink_sigmas: f32,
     pub unwrap: UnwrapOptions,
     pub detail: DetailOptions,
+    /// The regional fit's weights (`full`, `regional`).
+    pub regional: RegionalFitOptions,
 }
 
 impl Default for TextureOptions {
@@ -172,6 +188,7 @@ impl Default for TextureOptions {
             shrink_sigmas: 3.0,
             unwrap: UnwrapOptions::default(),
             detail: DetailOptions::default(),
+            regional: RegionalFitOptions::default(),
         }
     }
 }
@@ -193,6 +210,8 @@ pub struct TextureTimings {
     pub unwrap_ms: f64,
     pub blend_ms: f64,
     pub compose_ms: f64,
+    /// The regional fit and its high-resolution maps.
+    pub regional_ms: f64,
     pub detail_ms: f64,
     pub total_ms: f64,
 }
@@ -210,6 +229,8 @@ pub struct TextureReport {
     pub observed_fraction: Option<f64>,
     /// What the normal map holds.
     pub normal_map: &'static str,
+    /// The regional fit (§6.2), when it ran.
+    pub regional: Option<RegionalFitReport>,
     pub timings: TextureTimings,
     pub warnings: Vec<String>,
 }
@@ -265,8 +286,19 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         warnings.push("the model has no albedo: unobserved texels are filled from the photos (unwrap-only)".into());
         method = TextureMethod::UnwrapOnly;
     }
+    if method == TextureMethod::Regional && inputs.regional.is_none() {
+        return Err(TextureError::NoRegionalBases("regional"));
+    }
+    if method == TextureMethod::Full && inputs.regional.is_none() {
+        warnings.push(
+            "no regional pyramid bases beside the model: the model albedo is the background (no regional fit)".into(),
+        );
+    }
     if method.unwraps() && inputs.views.is_empty() {
         return Err(TextureError::Input("no view to unwrap".into()));
+    }
+    if let Some(rb) = inputs.regional {
+        rb.validate().map_err(|e| TextureError::Input(format!("regional pyramid bases: {e}")))?;
     }
 
     // The UV layout at the unwrap size (also the masks of the detail layer).
@@ -280,6 +312,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     let mut views_report = Vec::new();
     let (mut mean_conf, mut observed) = (None, None);
     let mut albedo_n: Option<Image<f32>> = None;
+    let mut regional_maps: Option<RegionalMaps> = None;
     if let (true, Some(uv)) = (method.unwraps(), uv.as_ref()) {
         let t = Instant::now();
         let feathered = unwrap::smooth_vertex_weights(inputs.face, &mesh.triangles, opts.region_feather_rings);
@@ -342,14 +375,35 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         let w: Image<f32> =
             Image::from_vec(n, n, 1, w_obs.data().iter().zip(blurred.data()).map(|(&a, &bb)| a.min(bb)).collect())
                 .map_err(|e| TextureError::Input(e.to_string()))?;
+        // The regional fit (§6.2) on I_init: the background of `full` where the
+        // bases hold texels, and the whole of `regional` there.
+        if let (TextureMethod::Full | TextureMethod::Regional, Some(rb)) = (method, inputs.regional) {
+            let tr = Instant::now();
+            regional_maps = Some(RegionalMaps::fit(rb, &b.texture, &b.confidence, &opts.regional)?);
+            timings.regional_ms = ms(tr);
+        }
+        let background = |m: Option<&Image<f32>>| match m {
+            Some(m) => pyramid::resize(m, n, n),
+            None => pyramid::pull_push(&b.texture, &w),
+        };
         let composed = match (method, inputs.model_albedo) {
             (TextureMethod::Full, Some(model)) => {
-                let m = pyramid::resize(model, n, n);
+                let mut m = pyramid::resize(model, n, n);
+                if let Some(r) = &regional_maps {
+                    r.blend_albedo_into(&mut m);
+                }
                 compose_full(&b.texture, &m, &w, opts.shrink_sigmas, rect)
+            }
+            (TextureMethod::Regional, m) => {
+                let mut bg = background(m);
+                if let Some(r) = &regional_maps {
+                    r.blend_albedo_into(&mut bg);
+                }
+                bg
             }
             _ => pyramid::pull_push(&b.texture, &w),
         };
-        timings.compose_ms = ms(t);
+        timings.compose_ms = ms(t) - timings.regional_ms;
         albedo_n = Some(composed);
         unwrap_img = Some(b.texture);
         confidence = Some(b.confidence);
@@ -360,11 +414,16 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         (None, Some(m)) => pyramid::resize(m, s, s),
         (None, None) => return Err(TextureError::NoModelAlbedo("fit-only")),
     };
+    if let Some(r) = &regional_maps {
+        // Detail of the high-resolution bases above the unwrap's resolution (none
+        // when they are stored at or below it).
+        r.add_fine_albedo(&mut albedo, n);
+    }
     timings.compose_ms += ms(t);
 
     // Detail layer.
     let t = Instant::now();
-    let (normal, normal_desc) = match (method, uv.as_ref()) {
+    let (mut normal, mut normal_desc) = match (method, uv.as_ref()) {
         (TextureMethod::Full, Some(uv)) => {
             let nv = mesh.positions.len();
             let skin_v: Vec<f32> = (0..nv)
@@ -385,6 +444,16 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         }
         _ => (detail::flat_normal_map(s), "flat (no detail layer for this method)"),
     };
+    if let Some(r) = &regional_maps {
+        let fitted = r.normal_map(s);
+        (normal, normal_desc) = match method {
+            TextureMethod::Full => (
+                combine_normals(&fitted, &normal),
+                "regional pyramid bases' normal at the fitted coefficients, with procedural pores and fine wrinkles (seeded noise; not learned) on top",
+            ),
+            _ => (fitted, "regional pyramid bases' normal at the fitted coefficients"),
+        };
+    }
     timings.detail_ms = ms(t);
     timings.total_ms = ms(t_all);
     let report = TextureReport {
@@ -395,10 +464,109 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         mean_confidence: mean_conf,
         observed_fraction: observed,
         normal_map: normal_desc,
+        regional: regional_maps.map(|r| r.fit.report),
         timings,
         warnings,
     };
     Ok(TextureMaps { albedo, normal, unwrap: unwrap_img, confidence, report })
+}
+
+/// The regional fit and its high-resolution albedo, with the feathered coverage of
+/// the bases' regions (1 well inside, ramping to 0 at the border of what they hold).
+struct RegionalMaps {
+    fit: RegionalFit,
+    bases_albedo: Image<f32>,
+    alpha: Image<f32>,
+    normal: Image<f32>,
+}
+
+impl RegionalMaps {
+    fn fit(
+        bases: &RegionalBases,
+        target: &Image<f32>,
+        confidence: &Image<f32>,
+        opts: &RegionalFitOptions,
+    ) -> Result<Self> {
+        let fit = fit_regional(bases, target, confidence, opts)?;
+        let (bases_albedo, cov) = regional::render_part(bases, Part::AlbedoHi, &fit.coefficients);
+        let (normal, _) = regional::render_part(bases, Part::NormalHi, &fit.coefficients);
+        // Feather inwards over 1/128 of the side (8 texels at 1024²): the seam to the
+        // model albedo outside the face does not show.
+        let r = (cov.width() / 128).max(1);
+        let blurred = pyramid::box_blur(&pyramid::box_blur(&cov, r), r);
+        let alpha = Image::from_vec(
+            cov.width(),
+            cov.height(),
+            1,
+            cov.data().iter().zip(blurred.data()).map(|(&c, &b)| smoothstep(c.min(b))).collect(),
+        )
+        .map_err(|e| TextureError::Input(e.to_string()))?;
+        Ok(RegionalMaps { fit, bases_albedo, alpha, normal })
+    }
+
+    /// `albedo ← α · bases + (1 − α) · albedo`, at `albedo`'s size.
+    fn blend_albedo_into(&self, albedo: &mut Image<f32>) {
+        let (w, h) = albedo.dims();
+        let a = pyramid::resize(&self.alpha, w, h);
+        let b = pyramid::resize(&self.bases_albedo, w, h);
+        albedo.data_mut().par_chunks_mut(3).zip(b.data().par_chunks(3)).zip(a.data().par_iter()).for_each(
+            |((px, bp), &al)| {
+                for c in 0..3 {
+                    px[c] += al * (bp[c] - px[c]);
+                }
+            },
+        );
+    }
+
+    /// Adds `α · (bases − bases at n²)` to `albedo` (its size): the band of the
+    /// high-resolution bases finer than the unwrap's `n²`.
+    fn add_fine_albedo(&self, albedo: &mut Image<f32>, n: usize) {
+        let (s, _) = albedo.dims();
+        let hs = self.bases_albedo.width();
+        if hs <= n {
+            return;
+        }
+        let fine = pyramid::resize(&self.bases_albedo, s, s);
+        let coarse = pyramid::resize(&pyramid::resize(&self.bases_albedo, n, n), s, s);
+        let a = pyramid::resize(&self.alpha, s, s);
+        albedo.data_mut().par_chunks_mut(3).enumerate().for_each(|(k, px)| {
+            for c in 0..3 {
+                let d = fine.data()[3 * k + c] - coarse.data()[3 * k + c];
+                px[c] = (px[c] + a.data()[k] * d).clamp(0.0, 1.0);
+            }
+        });
+    }
+
+    /// The fitted normal map at `s²`, stored `(n + 1)/2`, flat outside the regions.
+    fn normal_map(&self, s: usize) -> Image<f32> {
+        let n = pyramid::resize(&self.normal, s, s);
+        let a = pyramid::resize(&self.alpha, s, s);
+        let mut out = n;
+        out.data_mut().par_chunks_mut(3).zip(a.data().par_iter()).for_each(|(px, &al)| {
+            let v = [al * px[0], al * px[1], al * px[2] + (1.0 - al)];
+            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-6);
+            for c in 0..3 {
+                px[c] = 0.5 * (v[c] / l + 1.0);
+            }
+        });
+        out
+    }
+}
+
+/// Two tangent-space normal maps (stored `(n + 1)/2`) combined by adding their slopes
+/// (`(a.xy/a.z + b.xy/b.z, 1)` normalised): the detail of `b` on the shape of `a`.
+fn combine_normals(a: &Image<f32>, b: &Image<f32>) -> Image<f32> {
+    let mut out = a.clone();
+    out.data_mut().par_chunks_mut(3).zip(b.data().par_chunks(3)).for_each(|(pa, pb)| {
+        let da = [2.0 * pa[0] - 1.0, 2.0 * pa[1] - 1.0, (2.0 * pa[2] - 1.0).max(0.05)];
+        let db = [2.0 * pb[0] - 1.0, 2.0 * pb[1] - 1.0, (2.0 * pb[2] - 1.0).max(0.05)];
+        let v = [da[0] / da[2] + db[0] / db[2], da[1] / da[2] + db[1] / db[2], 1.0];
+        let l = (v[0] * v[0] + v[1] * v[1] + 1.0).sqrt();
+        for c in 0..3 {
+            pa[c] = 0.5 * (v[c] / l + 1.0);
+        }
+    });
+    out
 }
 
 /// The `full` albedo at the unwrap size: `model′ + w · shrink(photo − model′)`.

@@ -84,7 +84,15 @@ fn unwrap_recovers_the_albedo_and_leaves_unseen_texels_at_zero_confidence() {
     let shots = shots(&mesh, &tex);
     let views = inputs_for(&shots);
     let face = vec![1.0f32; mesh.positions.len()];
-    let inputs = TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: None };
+    let inputs = TextureInputs {
+        mesh: &mesh,
+        views: &views,
+        face: &face,
+        eyes: None,
+        mouth: None,
+        model_albedo: None,
+        regional: None,
+    };
     let opts = TextureOptions {
         method: TextureMethod::UnwrapOnly,
         unwrap_size: SIZE,
@@ -150,6 +158,7 @@ fn full_method_tone_matches_the_model_albedo_where_unseen() {
         eyes: None,
         mouth: None,
         model_albedo: Some(&model_tinted),
+        regional: None,
     };
     let opts =
         TextureOptions { method: TextureMethod::Full, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
@@ -189,7 +198,15 @@ fn bad_inputs_are_typed_errors() {
         mask: None,
     };
     let views = [view];
-    let inputs = TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: None };
+    let inputs = TextureInputs {
+        mesh: &mesh,
+        views: &views,
+        face: &face,
+        eyes: None,
+        mouth: None,
+        model_albedo: None,
+        regional: None,
+    };
     let small = TextureOptions { unwrap_size: 32, output_size: 32, ..Default::default() };
     let e = build_maps(&inputs, &TextureOptions { method: TextureMethod::UnwrapOnly, ..small }).unwrap_err();
     assert!(e.to_string().contains("colour is 32×32"), "{e}");
@@ -230,8 +247,15 @@ fn full_method_keeps_a_mole_the_model_lacks_and_drops_the_photo_noise() {
     let views = inputs_for(&shots);
     let face = vec![1.0f32; mesh.positions.len()];
     let run = |method, model: Option<&Image<f32>>| {
-        let inputs =
-            TextureInputs { mesh: &mesh, views: &views, face: &face, eyes: None, mouth: None, model_albedo: model };
+        let inputs = TextureInputs {
+            mesh: &mesh,
+            views: &views,
+            face: &face,
+            eyes: None,
+            mouth: None,
+            model_albedo: model,
+            regional: None,
+        };
         let mut opts = TextureOptions { method, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
         opts.detail.albedo_strength = 0.0;
         build_maps(&inputs, &opts).unwrap()
@@ -296,7 +320,15 @@ fn masked_photo_pixels_do_not_reach_the_unwrap() {
     let masked_views: Vec<ViewInput> =
         plain_views.iter().zip(&masks).map(|(v, m)| ViewInput { mask: Some(m), ..*v }).collect();
     let run = |views: &[ViewInput]| {
-        let inputs = TextureInputs { mesh: &mesh, views, face: &face, eyes: None, mouth: None, model_albedo: None };
+        let inputs = TextureInputs {
+            mesh: &mesh,
+            views,
+            face: &face,
+            eyes: None,
+            mouth: None,
+            model_albedo: None,
+            regional: None,
+        };
         build_maps(&inputs, &opts).unwrap()
     };
     let (plain, masked) = (run(&plain_views), run(&masked_views));
@@ -320,7 +352,15 @@ fn masked_photo_pixels_do_not_reach_the_unwrap() {
     // A mask of the wrong size is a typed error naming the view.
     let small = Image::new(8, 8, 1, 1u8);
     let bad = [ViewInput { mask: Some(&small), ..plain_views[0] }];
-    let inputs = TextureInputs { mesh: &mesh, views: &bad, face: &face, eyes: None, mouth: None, model_albedo: None };
+    let inputs = TextureInputs {
+        mesh: &mesh,
+        views: &bad,
+        face: &face,
+        eyes: None,
+        mouth: None,
+        model_albedo: None,
+        regional: None,
+    };
     let e = build_maps(&inputs, &opts).unwrap_err();
     assert!(e.to_string().contains("front: mask is 8×8"), "{e}");
 }
