@@ -167,9 +167,14 @@ pub fn build_default_cached(
 /// produce: `default-*.safetensors` other than the current default model (this
 /// includes the legacy `default-v<N>[-seed…].safetensors`), or
 /// `build-default-seed<S>[-quick]-<key16>.safetensors` whose key is not the current
-/// one for that seed.
+/// one for that seed; `<model>.rpb.safetensors` (its regional bases) when `<model>`
+/// is stale.
 pub fn is_stale_model_name(name: &str) -> bool {
     let Some(stem) = name.strip_suffix(".safetensors") else { return false };
+    // The regional bases beside a model (`<model>.rpb.safetensors`) go with it.
+    if let Some(model) = stem.strip_suffix(".rpb") {
+        return is_stale_model_name(&format!("{model}.safetensors"));
+    }
     if stem.starts_with("default-") {
         return name != file_name(0, false);
     }
@@ -253,6 +258,11 @@ mod tests {
         assert!(quick.starts_with("build-default-seed7-quick-"), "{quick}");
         assert!(!is_stale_model_name(&quick));
         assert!(!is_stale_model_name(&file_name(3, false)));
+        // Regional bases beside a model share its fate.
+        let rpb = hifihead_morph::rpb::beside_model(std::path::Path::new(&current));
+        assert!(!is_stale_model_name(&rpb.display().to_string()));
+        assert!(is_stale_model_name("default-0123456789abcdef.rpb.safetensors"));
+        assert!(!is_stale_model_name("mine.rpb.safetensors"));
         for legacy in [
             "default-v1.safetensors",
             "default-v4.safetensors",

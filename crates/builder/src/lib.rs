@@ -16,6 +16,8 @@
 //!   68-landmark embedding found by rendering, detecting and voting).
 //! * [`default_model`]: [`build_default_model`] and [`BUILDER_VERSION`];
 //!   [`meshes`]: [`build_from_meshes`]; [`capacity`]: `model eval-capacity`.
+//! * [`reflectance`]: the default regional pyramid bases (§6.1) from a seeded
+//!   procedural population with pores and wrinkles, beside the model file.
 //! * [`cache`]: the model cache keyed by what built it ([`default_model_key`],
 //!   [`ensure_default_model`], [`remove_stale_models`]).
 //!
@@ -43,6 +45,7 @@ pub mod makehuman;
 pub mod meshes;
 pub mod options;
 pub mod population;
+pub mod reflectance;
 pub mod register;
 pub mod subdivide;
 pub mod template;
@@ -55,4 +58,5 @@ pub use default_model::{build_default_model, BUILDER_VERSION};
 pub use error::{BuildError, Result};
 pub use meshes::{build_from_meshes, build_from_meshes_with};
 pub use options::BuildOptions;
+pub use reflectance::{build_default_reflectance, ensure_default_reflectance, REFLECTANCE_VERSION};
 pub use template::HeadTemplate;

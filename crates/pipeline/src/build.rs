@@ -8,9 +8,11 @@
 //!    differentiable renderer, refinement past the model on the depth.
 //! 4. **texture** — `hifihead_texture::build_maps` (paper §6, [`TextureMethod`]): the
 //!    selected photographs unwrapped onto the fitted head, delit by the fitted SH light,
-//!    blended into `I_init` + confidence, and the 2048² albedo (photo where observed,
-//!    tone-matched model albedo elsewhere) and tangent-space normal map (procedural
-//!    detail); `--texture unwrap-only|fit-only` are the baselines.
+//!    blended into `I_init` + confidence, the regional pyramid bases beside the model
+//!    fitted to it (§6.2), and the 2048² albedo (photo where observed, the regional
+//!    fit tone-matched elsewhere, the model albedo outside the face) and tangent-space
+//!    normal map (the regional fit's, with procedural detail);
+//!    `--texture unwrap-only|fit-only|regional` are the baselines.
 //! 5. **export** — `avatar.obj` + `albedo.png` + `normal.png`, `avatar.glb`, `preview.png`,
 //!    `landmarks3d.json` (68 points in the mesh's frame, for `hifihead eval`),
 //!    `params.json` (coefficients, per-view pose and light), `report.json` (DESIGN §7)
@@ -173,6 +175,9 @@ pub fn build_into(
         .check_first_frame()
         .map_err(|source| PipelineError::CaptureInput { path: inputs.capture.to_path_buf(), source })?;
     let model = MorphableModel::load(inputs.model_path)?;
+    // The model's regional pyramid bases (§6.1), beside it when it has them.
+    let rpb_path = hifihead_morph::rpb::beside_model(inputs.model_path);
+    let regional = if rpb_path.is_file() { Some(hifihead_morph::RegionalBases::load(&rpb_path)?) } else { None };
     let nets = FaceNetworks::open(inputs.store, inputs.fit.losses.id)?;
     let t_load = secs(t);
 
@@ -217,7 +222,7 @@ pub fn build_into(
     };
     stage(3, &message, progress);
     let mesh = model.to_trimesh(&fit.vertices);
-    let mut maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
+    let mut maps = build_texture(&model, regional.as_ref(), &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
     warnings.extend(maps.report.warnings.iter().cloned());
     let t_texture = secs(t);
 
@@ -330,7 +335,7 @@ pub fn build_into(
         "outputs": ["avatar.obj", "avatar.mtl", "avatar.glb", "albedo.png", "normal.png", "preview.png", "landmarks3d.json", "params.json", "report.html"],
         "rig": rig_report,
         "not_implemented": [
-            "texture: face-first UV layout, regional pyramid bases and regional fit (paper §6.1-6.2), trained detail networks (§6.3; the normal detail is procedural)"
+            "texture: face-first UV layout, trained detail networks (§6.3; the normal detail on top of the regional fit is procedural)"
         ],
         "warnings": warnings,
     });
@@ -425,6 +430,7 @@ fn write_rig_debug(dir: &Path, rig: &hifihead_rig::Rig) -> Result<()> {
 /// views and the fit's per-view pose and light.
 fn build_texture(
     model: &MorphableModel,
+    regional: Option<&hifihead_morph::RegionalBases>,
     mesh: &hifihead_core::TriMesh,
     views: &[hifihead_capture::select::SelectedView],
     camera: &hifihead_core::Camera,
@@ -476,6 +482,7 @@ fn build_texture(
         eyes: eyes.as_deref(),
         mouth: mouth.as_deref(),
         model_albedo: model_albedo.as_ref(),
+        regional,
     };
     let mut maps = hifihead_texture::build_maps(&inputs, &TextureOptions { method, ..Default::default() })?;
     if model.regions.get(hifihead_morph::model::region::FACE).is_none() {

@@ -66,9 +66,10 @@ pub struct Args {
     /// buzz, short, medium, bob, long, tied.
     #[arg(long, default_value = "auto")]
     pub hair: String,
-    /// How the albedo is made: full (delit photos + tone-matched model albedo + detail),
-    /// unwrap-only (delit photos, holes filled) or fit-only (the model albedo).
-    #[arg(long, default_value = "full", value_name = "full|unwrap-only|fit-only")]
+    /// How the albedo is made: full (delit photos + the regional fit of the model's
+    /// pyramid bases, tone-matched, + detail), unwrap-only (delit photos, holes filled),
+    /// fit-only (the model albedo) or regional (the regional fit alone, §6.2).
+    #[arg(long, default_value = "full", value_name = "full|unwrap-only|fit-only|regional")]
     pub texture: String,
 }
 

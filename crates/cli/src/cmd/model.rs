@@ -18,8 +18,11 @@ pub enum ModelCommand {
     BuildDefault(BuildDefaultArgs),
     /// Build an augmented model from a folder of registered meshes.
     Build(BuildArgs),
-    /// Import the HiFi3D++ MAT files of the paper.
+    /// Import the HiFi3D++ MAT files of the paper (and its regional pyramid bases, `--rpb`).
     ImportHifi3d(ImportHifi3dArgs),
+    /// Build the regional pyramid bases (paper §6.1) of a model: from a folder of map
+    /// triplets (`--dataset`), or the default procedural ones (without it).
+    BuildReflectance(BuildReflectanceArgs),
     /// Import the Basel Face Model 2009.
     ImportBfm(ImportBfmArgs),
     /// Fitting error of held-out faces against the number of bases (paper Fig. 6),
@@ -140,9 +143,41 @@ pub struct ImportHifi3dArgs {
     /// REALY-style barycentric keypoints ([[triangle, b1, b2], ...]) to use as landmarks.
     #[arg(long, value_name = "FILE")]
     pub keypoints_bary: Option<PathBuf>,
+    /// The `AI-NExT-AlbedoNormal-RPB` folder (`*_uv512.mat`, `*_uv.mat`,
+    /// `*_normal.mat`): its regional pyramid bases are written beside OUT
+    /// (`OUT` with `.rpb.safetensors`).
+    #[arg(long, value_name = "DIR")]
+    pub rpb: Option<PathBuf>,
     /// Output model file.
     #[arg(short, long)]
     pub out: PathBuf,
+    /// Overwrite an existing output file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BuildReflectanceArgs {
+    /// Folder of map triplets in the model's UV layout: `NAME.albedo512.png` (sRGB),
+    /// `NAME.albedo2048.png` (sRGB) and `NAME.normal2048.png` (tangent space, stored
+    /// (n + 1)/2, not sRGB), for every sample NAME. Without it: the default
+    /// procedural (synthetic) population.
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// The model whose UV layout and 8 texture regions the bases follow (default: the
+    /// built-in model).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Output file (default: beside the model, `<model>.rpb.safetensors`, where
+    /// `hifihead build` looks for it).
+    #[arg(short, long)]
+    pub out: Option<PathBuf>,
+    /// Components per region (at most samples − 1).
+    #[arg(long, default_value_t = 10)]
+    pub components: usize,
+    /// Feathering of the regions into one another, in texels of the 512² label map.
+    #[arg(long, default_value_t = 4)]
+    pub feather: usize,
     /// Overwrite an existing output file.
     #[arg(long)]
     pub force: bool,
@@ -183,6 +218,7 @@ pub fn run(cmd: &ModelCommand, ctx: &Ctx) -> CmdResult {
         ModelCommand::BuildDefault(a) => build_default(a, ctx),
         ModelCommand::Build(a) => build(a, ctx),
         ModelCommand::ImportHifi3d(a) => import_hifi3d(a, ctx),
+        ModelCommand::BuildReflectance(a) => build_reflectance(a, ctx),
         ModelCommand::ImportBfm(a) => import_bfm(a, ctx),
         ModelCommand::EvalCapacity(a) => eval_capacity(a, ctx),
         ModelCommand::Register(a) => register(a, ctx),
@@ -219,6 +255,17 @@ fn info(a: &InfoArgs, ctx: &Ctx) -> CmdResult {
     let (uv_json, uv_text) = uv_layout(&model);
     json["uv_layout"] = uv_json;
     text.push_str(&uv_text);
+    // The regional pyramid bases beside the model (§6.1), if any.
+    let rpb_path = hifihead_morph::rpb::beside_model(&path);
+    if rpb_path.is_file() {
+        let rb = hifihead_morph::RegionalBases::load(&rpb_path).map_err(CliError::usage)?;
+        text.push_str(&format!("\n  {}\n    file: {}", rb.info_text(), rpb_path.display()));
+        json["regional_bases"] = rb.info_json();
+        json["regional_bases"]["path"] = rpb_path.display().to_string().into();
+    } else {
+        text.push_str("\n  regional pyramid bases: none (`hifihead model build-reflectance`)");
+        json["regional_bases"] = serde_json::Value::Null;
+    }
     // Built models carry the cache key of what built them (hifihead_builder::cache).
     let key = model.metadata.get("cache_key").and_then(|k| k.as_str());
     json["cache_key"] = key.into();
@@ -340,9 +387,113 @@ fn import_hifi3d(a: &ImportHifi3dArgs, _ctx: &Ctx) -> CmdResult {
         keypoints_bary: a.keypoints_bary.clone(),
         ..Default::default()
     };
+    let rpb_out = a.rpb.as_ref().map(|_| hifihead_morph::rpb::beside_model(&a.out));
+    if let Some(p) = &rpb_out {
+        check_output(p, a.force)?;
+    }
     let model =
         hifi3d::import(&a.shape, a.albedo.as_deref(), &opts).context("model import-hifi3d").map_err(CliError::usage)?;
-    saved(&model, &a.out, "model import-hifi3d")
+    // Read the bases before writing anything, so a bad folder leaves no half import.
+    let rpb = match &a.rpb {
+        Some(dir) => Some(
+            hifihead_morph::import::hifi3d_rpb::import_rpb(dir)
+                .context("model import-hifi3d --rpb")
+                .map_err(CliError::usage)?,
+        ),
+        None => None,
+    };
+    let mut outcome = saved(&model, &a.out, "model import-hifi3d")?;
+    if let (Some(rb), Some(p)) = (rpb, rpb_out) {
+        rb.save(&p).context("model import-hifi3d: saving the regional bases").map_err(CliError::failure)?;
+        outcome.json["regional_bases"] = rb.info_json();
+        outcome.json["regional_bases"]["path"] = p.display().to_string().into();
+        outcome.text.push_str(&format!("\n  {}\n  written to {}", rb.info_text(), p.display()));
+    }
+    Ok(outcome)
+}
+
+fn build_reflectance(a: &BuildReflectanceArgs, ctx: &Ctx) -> CmdResult {
+    use hifihead_morph::rpb;
+    let (path, model) = load(a.model.as_ref(), ctx)?;
+    let out = a.out.clone().unwrap_or_else(|| rpb::beside_model(&path));
+    check_output(&out, a.force)?;
+    let labels = model.regions.uv.as_ref().ok_or_else(|| {
+        CliError::usage(anyhow::anyhow!("model build-reflectance: {} has no UV texture regions", path.display()))
+    })?;
+    let t0 = std::time::Instant::now();
+    let bases = match &a.dataset {
+        Some(dir) => {
+            if labels.size != 512 {
+                return Err(CliError::usage(anyhow::anyhow!(
+                    "model build-reflectance: the dataset's maps are 512² and 2048², but {}'s UV regions are {}²",
+                    path.display(),
+                    labels.size
+                )));
+            }
+            let names = rpb::dataset_names(dir).context("model build-reflectance").map_err(CliError::usage)?;
+            if names.len() < 2 {
+                return Err(CliError::usage(anyhow::anyhow!(
+                    "model build-reflectance: {} holds {} sample(s); a PCA needs at least 2",
+                    dir.display(),
+                    names.len()
+                )));
+            }
+            let supports = rpb::supports_from_labels(labels, 2048, a.feather, None)
+                .context("model build-reflectance")
+                .map_err(CliError::failure)?;
+            let opts = rpb::RpbBuildOptions {
+                max_components: a.components,
+                description: format!("regional pyramid bases from {} samples in {}", names.len(), dir.display()),
+                ..Default::default()
+            };
+            let total = names.len();
+            rpb::build_regional(
+                &supports,
+                total,
+                |i| rpb::read_dataset_triplet(dir, &names[i], 512, 2048, opts.encoding),
+                &opts,
+                |i| {
+                    if (i + 1) % 10 == 0 || i + 1 == total {
+                        eprintln!("model build-reflectance: read {}/{total} samples", i + 1);
+                    }
+                },
+            )
+            .map_err(|e| match e {
+                hifihead_morph::MorphError::Import { .. } | hifihead_morph::MorphError::Io { .. } => {
+                    CliError::usage(anyhow::Error::new(e).context("model build-reflectance"))
+                }
+                e => CliError::failure(anyhow::Error::new(e).context("model build-reflectance")),
+            })?
+        }
+        None => {
+            let store = hifihead_assets::AssetStore::open(ctx.home.clone()).map_err(CliError::usage)?;
+            let anny = store.anny_data().context("model build-reflectance: assets").map_err(CliError::failure)?;
+            let tpl = hifihead_builder::HeadTemplate::load(&anny)
+                .context("model build-reflectance: MakeHuman template")
+                .map_err(CliError::failure)?;
+            let mut opts = hifihead_builder::reflectance::ReflectanceOptions::for_model(&model);
+            opts.components = a.components;
+            opts.feather_px = a.feather;
+            hifihead_builder::build_default_reflectance(&tpl, &model, &opts, |done, total| {
+                if done % 10 == 0 || done == total {
+                    eprintln!("model build-reflectance: sample {done}/{total}");
+                }
+            })
+            .context("model build-reflectance")
+            .map_err(CliError::failure)?
+        }
+    };
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("model build-reflectance: creating {}", dir.display()))
+            .map_err(CliError::failure)?;
+    }
+    bases.save(&out).context("model build-reflectance: saving").map_err(CliError::failure)?;
+    let mut json = bases.info_json();
+    json["out"] = out.display().to_string().into();
+    json["model"] = path.display().to_string().into();
+    json["seconds"] = t0.elapsed().as_secs_f64().into();
+    Ok(Outcome::new(json, format!("{}\n  written to {}", bases.info_text(), out.display())))
 }
 
 fn import_bfm(a: &ImportBfmArgs, _ctx: &Ctx) -> CmdResult {

@@ -1,5 +1,6 @@
 //! `hifihead setup`: fetch and verify the pinned assets (DESIGN §4), then build the
-//! default model (DESIGN §5, `hifihead_builder::ensure_default_model`), and remove
+//! default model (DESIGN §5, `hifihead_builder::ensure_default_model`) and its
+//! regional pyramid bases (`hifihead_builder::ensure_default_reflectance`), and remove
 //! cached default models that the current builder would not produce (older keys,
 //! the legacy `default-v<N>` files), saying which.
 //! Idempotent: a second run does no network, builds nothing and takes milliseconds.
@@ -49,6 +50,21 @@ pub fn ensure_all(ctx: &Ctx, force_model: bool, stage: &str) -> Result<Installed
     let model_path = hifihead_builder::ensure_default_model(&store)
         .with_context(|| format!("{stage}: default model"))
         .map_err(CliError::failure)?;
+    // The default model's regional pyramid bases (§6.1), beside it; rebuilt when the
+    // model or their construction changes.
+    let rpb_path = hifihead_morph::rpb::beside_model(&model_path);
+    let mut told = false;
+    hifihead_builder::ensure_default_reflectance(&store, &model_path, |done, total| {
+        if !told {
+            eprintln!("hifihead setup: building the default regional pyramid bases (once) into {}", rpb_path.display());
+            told = true;
+        }
+        if done % 10 == 0 || done == total {
+            eprintln!("hifihead setup: regional bases: sample {done}/{total}");
+        }
+    })
+    .with_context(|| format!("{stage}: default regional pyramid bases"))
+    .map_err(CliError::failure)?;
     let model_seconds = t_model.elapsed().as_secs_f64();
     let removed = hifihead_builder::remove_stale_models(&store)
         .with_context(|| format!("{stage}: removing stale default models"))
