@@ -49,10 +49,7 @@ fn main() {
     let mean = m.mean.to_vec();
     let k = m.shape_components();
     // Mean (with albedo), ±2σ along the first 3 components, 4 random at 2σ scale... frontal and 60° yaw.
-    let tex = m.albedo.as_ref().map(|a| {
-        let s = a.size as usize;
-        Image::from_vec(s, s, 3, a.image(&[])).unwrap()
-    });
+    let tex = m.albedo.as_ref().map(|a| a.linear_image(&[]));
     let mut views = Vec::new();
     let mut shapes: Vec<Vec<[f32; 3]>> = vec![mean.clone()];
     for c in 0..3.min(k) {
@@ -95,6 +92,42 @@ fn main() {
     }
     if let Some(t) = &tex {
         hifihead_core::io::write_srgb(out.join("albedo_mean.png"), t).unwrap();
+    }
+    // Albedo: the mean, ±2σ along components 0–2 and six random 1σ draws, on the mean
+    // head (frontal), and the same maps flat (issue 11 point 2).
+    if let Some(a) = &m.albedo {
+        let ka = a.basis.components();
+        let mut coeffs: Vec<Vec<f32>> = vec![vec![]];
+        for c in 0..3.min(ka) {
+            for v in [-2.0f32, 2.0] {
+                let mut co = vec![0.0; ka];
+                co[c] = v;
+                coeffs.push(co);
+            }
+        }
+        for seed in 0..5u64 {
+            let mut state = 0x9e37_79b9_7f4a_7c15u64 ^ seed;
+            coeffs.push(
+                (0..ka)
+                    .map(|_| {
+                        // Box–Muller from a splitmix stream.
+                        let mut next = || {
+                            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+                            let mut z = state;
+                            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+                        };
+                        let (u1, u2) = (next().max(1e-12), next());
+                        ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+                    })
+                    .collect(),
+            );
+        }
+        let maps: Vec<Image<f32>> = coeffs.iter().map(|c| a.linear_image(c)).collect();
+        let faces: Vec<Image<f32>> = maps.iter().map(|t| render(&m, &mean, Some(t), 20.0, &mean)).collect();
+        hifihead_core::io::write_srgb(out.join("albedo_samples.png"), &contact_sheet(&faces, 6, [0.1; 3])).unwrap();
+        hifihead_core::io::write_srgb(out.join("albedo_maps.png"), &contact_sheet(&maps, 6, [0.1; 3])).unwrap();
     }
     // Random identities at 1σ, and ±2σ along components 0–3, in larger sheets.
     let rnd: Vec<Image<f32>> =

@@ -3,7 +3,8 @@
 //!
 //! Skin colour uses a two-chromophore model: linear reflectance
 //! `R_c = base_c · exp(−(m · ε_mel,c + h · ε_hb,c))` with melanin `m` and
-//! haemoglobin `h` drawn per subject (m ~ U(0.05, 2.2), h ~ U(0.1, 0.4)) and
+//! haemoglobin `h` drawn per subject (m by a Fitzpatrick type I–VI drawn uniformly,
+//! [`FITZPATRICK_MELANIN`]; h ~ U(0.1, 0.4)) and
 //! modulated in space: lips (`mpfb_lips.jpg`) and cheeks/nose redden (more `h`),
 //! eyelids (`mpfb_eyelids.jpg`) darken slightly, eyebrows blend towards a drawn
 //! hair colour, plus smooth random
@@ -13,9 +14,10 @@
 //! [`BROW_CORE`]). The targets move the whole brow ridge and the upper lids with a
 //! wide falloff, so their support down to 30 % (the first version) painted a dark
 //! band across the forehead and eyes, below where a person's brows are and where
-//! dlib then put the brow landmarks. The maps live in the
-//! re-packed UV square; the hm08 masks are looked up through each texel's
-//! position in the original atlas.
+//! dlib then put the brow landmarks. Options per subject: freckles, moles and a beard
+//! shadow (see `albedo_sample`). The maps live in the model's face-first UV layout
+//! ([`crate::uv_layout`]); the hm08 masks are looked up through each texel's position
+//! in the original atlas.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,7 +33,7 @@ use crate::{BuildError, BuildOptions, Result};
 pub const TEXTURE_REGIONS: [&str; 8] =
     ["forehead", "eye_right", "eye_left", "nose", "cheek_right", "cheek_left", "mouth", "chin"];
 
-fn sample_gray(img: &hifihead_core::Image<u8>, u: f64, v_obj: f64) -> f32 {
+pub(crate) fn sample_gray(img: &hifihead_core::Image<u8>, u: f64, v_obj: f64) -> f32 {
     let (w, h) = img.dims();
     let x = (u * w as f64 - 0.5) as f32;
     let y = ((1.0 - v_obj) * h as f64 - 0.5) as f32;
@@ -205,18 +207,63 @@ fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
 /// from 0.9 — thin arched brows on the brow ridge (looked at on synthetic frames).
 const BROW_CORE: (f64, f64) = (0.7, 0.2);
 
+/// Melanin per Fitzpatrick type I–VI (relative units of the two-chromophore model).
+pub const FITZPATRICK_MELANIN: [f32; 6] = [0.08, 0.3, 0.65, 1.1, 1.9, 2.9];
+
+/// Small pigmented spots (freckles, moles) of one sample, bucketed by 6-mm cells.
+struct Spots {
+    spots: Vec<([f32; 3], f32, f32)>,
+    cells: std::collections::HashMap<[i32; 3], Vec<u32>>,
+}
+
+const SPOT_CELL: f32 = 0.006;
+
+impl Spots {
+    fn new(spots: Vec<([f32; 3], f32, f32)>) -> Spots {
+        let mut cells: std::collections::HashMap<[i32; 3], Vec<u32>> = Default::default();
+        for (k, s) in spots.iter().enumerate() {
+            cells.entry(s.0.map(|v| (v / SPOT_CELL).floor() as i32)).or_default().push(k as u32);
+        }
+        Spots { spots, cells }
+    }
+    /// Extra melanin (relative) at `p`: the sum of the spots' Gaussians.
+    fn at(&self, p: [f32; 3]) -> f32 {
+        if self.spots.is_empty() {
+            return 0.0;
+        }
+        let c = p.map(|v| (v / SPOT_CELL).floor() as i32);
+        let mut sum = 0.0;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let Some(list) = self.cells.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else { continue };
+                    for &k in list {
+                        let (q, r, a) = self.spots[k as usize];
+                        let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
+                        sum += a * (-d2 / (2.0 * r * r)).exp();
+                    }
+                }
+            }
+        }
+        sum
+    }
+}
+
 /// One procedural albedo sample (linear RGB per texel); `melanin` replaces the drawn
 /// melanin (the draw is still made, so the other draws do not move).
-fn albedo_sample(
-    texels: &[Texel],
-    lips: &[f32],
-    lids: &[f32],
-    seed: u64,
-    index: u64,
-    melanin: Option<f32>,
-) -> Vec<f64> {
+///
+/// Per subject: a Fitzpatrick type I–VI (uniform) sets the melanin
+/// ([`FITZPATRICK_MELANIN`] × U(0.85, 1.15)); haemoglobin, hair (brow) colour and
+/// density, blotches and lip redness as before; and as options, freckles (60–300 on
+/// the cheeks and nose; probability 0.6 on types I–II, 0.3 on III, 0.1 above), moles
+/// (0–12 anywhere on the face) and a beard shadow (30 %: a grey-blue darkening below
+/// the nose and over the jaw, [`ProceduralAlbedo`]'s beard area). With `spots` false
+/// the freckles and moles are drawn but not painted.
+fn albedo_sample(g: &ProceduralAlbedo, seed: u64, index: u64, melanin: Option<f32>, spots: bool) -> Vec<f64> {
+    let texels = &g.texels;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xA1BE);
-    let m: f32 = rng.gen_range(0.05..2.2);
+    let fitz = rng.gen_range(0..6usize);
+    let m = FITZPATRICK_MELANIN[fitz] * rng.gen_range(0.85..1.15f32);
     let m = melanin.unwrap_or(m);
     let h: f32 = rng.gen_range(0.1..0.4);
     let hair = [rng.gen_range(0.01..0.25f32), 0.0, 0.0];
@@ -225,28 +272,62 @@ fn albedo_sample(
     let mel_field = gauss_field(&mut rng, 8, 0.25, (0.01, 0.04));
     let hb_field = gauss_field(&mut rng, 8, 0.35, (0.01, 0.04));
     let lip_red: f32 = rng.gen_range(0.8..1.8);
+    let beard: f32 = if rng.gen_bool(0.3) { rng.gen_range(0.3..0.7) } else { 0.0 };
+    let p_freckles = [0.6, 0.6, 0.3, 0.1, 0.1, 0.1][fitz];
+    let n_freckles = if rng.gen_bool(p_freckles) { rng.gen_range(60..=300) } else { 0 };
+    let n_moles = rng.gen_range(0..=12usize);
+    let paint_spots = spots;
+    let mut spots = Vec::new();
+    if paint_spots && !g.face_texels.is_empty() {
+        let mut tries = 0;
+        while spots.len() < n_freckles && tries < 50 * n_freckles {
+            tries += 1;
+            let t = &texels[g.face_texels[rng.gen_range(0..g.face_texels.len())] as usize];
+            let zone = (cheek_weight(t.pos) + t.vals[1]).min(1.0);
+            if rng.gen::<f32>() < zone {
+                spots.push((t.pos, rng.gen_range(0.0007..0.0015f32), rng.gen_range(0.3..0.9f32)));
+            }
+        }
+        for _ in 0..n_moles {
+            let t = &texels[g.face_texels[rng.gen_range(0..g.face_texels.len())] as usize];
+            spots.push((t.pos, rng.gen_range(0.001..0.0025f32), rng.gen_range(1.5..3.0f32)));
+        }
+    }
+    let spots = Spots::new(spots);
     // Extinction per channel (R, G, B), relative units.
     let e_mel = [0.5f32, 0.85, 1.4];
     let e_hb = [0.15f32, 0.9, 0.55];
     let base = [0.92f32, 0.85, 0.78];
+    let stubble = [0.55f32, 0.55, 0.6];
     let mut out = Vec::with_capacity(3 * texels.len());
     for (i, t) in texels.iter().enumerate() {
-        let [_, nose, _, _, brows] = t.vals;
-        let cheek = {
-            let dx = t.pos[0].abs() - 0.035;
-            let r2 = dx * dx + (t.pos[1] + 0.005).powi(2);
-            (-r2 / (2.0 * 0.02f32.powi(2))).exp()
-        };
-        let hh = h * (1.0 + lip_red * lips[i] + 0.5 * cheek + 0.3 * nose + eval_field(&hb_field, t.pos)).max(0.05);
-        let mm = m * (1.0 + 0.25 * lids[i] + eval_field(&mel_field, t.pos)).max(0.02);
+        let [face, nose, _, _, brows] = t.vals;
+        let cheek = cheek_weight(t.pos);
+        let hh = h * (1.0 + lip_red * g.lips[i] + 0.5 * cheek + 0.3 * nose + eval_field(&hb_field, t.pos)).max(0.05);
+        let spot = if face > 0.3 { spots.at(t.pos) } else { 0.0 };
+        let mm = m * (1.0 + 0.25 * g.lids[i] + eval_field(&mel_field, t.pos) + spot).max(0.02);
         let brow = (brows * brow_density).clamp(0.0, 1.0);
+        let b = beard * g.beard[i];
         for c in 0..3 {
             let skin = base[c] * (-(mm * e_mel[c] + hh * e_hb[c])).exp();
+            let skin = skin * (1.0 - b * (1.0 - stubble[c]));
             let v = skin * (1.0 - brow) + hair[c] * brow;
             out.push(v.clamp(0.0, 1.0) as f64);
         }
     }
     out
+}
+
+/// The cheek weight at a head-frame point: a Gaussian 2 cm wide at ±3.5 cm.
+fn cheek_weight(p: [f32; 3]) -> f32 {
+    let dx = p[0].abs() - 0.035;
+    let r2 = dx * dx + (p[1] + 0.005).powi(2);
+    (-r2 / (2.0 * 0.02f32.powi(2))).exp()
+}
+
+fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
 }
 
 /// The procedural skin generator over the model's UV layout (the population the
@@ -257,6 +338,11 @@ pub struct ProceduralAlbedo {
     texels: Vec<Texel>,
     lips: Vec<f32>,
     lids: Vec<f32>,
+    /// Where a beard shadow may grow (0–1): the face below the nose and over the jaw,
+    /// not on the lips.
+    beard: Vec<f32>,
+    /// Texels of the face region (where spots are placed).
+    face_texels: Vec<u32>,
 }
 
 impl ProceduralAlbedo {
@@ -284,14 +370,29 @@ impl ProceduralAlbedo {
         let lids_img = read_mask(tpl, "eyelids")?;
         let lips: Vec<f32> = texels.iter().map(|t| sample_gray(&lips_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
         let lids: Vec<f32> = texels.iter().map(|t| sample_gray(&lids_img, t.atlas_uv[0], t.atlas_uv[1])).collect();
-        Ok(ProceduralAlbedo { size, texels, lips, lids })
+        // The beard area: from 4 mm below the nose's lowest point, down over the chin
+        // and jaw to the face region's edge, within ±7 cm of the midline, off the lips.
+        let nose_base = (0..n).filter(|&i| nose[i] > 0.5).map(|i| mean[i][1]).fold(f32::INFINITY, f32::min);
+        let nose_base = if nose_base.is_finite() { nose_base } else { -0.03 };
+        let beard: Vec<f32> = texels
+            .iter()
+            .zip(&lips)
+            .map(|(t, &l)| {
+                let below = smoothstep(nose_base - 0.002, nose_base - 0.012, t.pos[1]);
+                let side = 1.0 - smoothstep(0.06, 0.075, t.pos[0].abs());
+                (below * side * smoothstep(0.2, 0.6, t.vals[0]) * (1.0 - l).clamp(0.0, 1.0)).clamp(0.0, 1.0)
+            })
+            .collect();
+        let face_texels = (0..texels.len() as u32).filter(|&i| texels[i as usize].vals[0] > 0.5).collect();
+        Ok(ProceduralAlbedo { size, texels, lips, lids, beard, face_texels })
     }
 
     /// Sample `index` of population `seed` as a linear-RGB `size`² image (texels the
-    /// UVs do not cover are 0); `melanin` (the generator draws U(0.05, 2.2)) replaces
-    /// the drawn one when given.
+    /// UVs do not cover are 0), freckles and moles included when drawn (unlike the
+    /// basis' population); `melanin` (the generator draws it by Fitzpatrick type,
+    /// [`FITZPATRICK_MELANIN`]) replaces the drawn one when given.
     pub fn sample(&self, seed: u64, index: u64, melanin: Option<f32>) -> hifihead_core::Image<f32> {
-        let vals = albedo_sample(&self.texels, &self.lips, &self.lids, seed, index, melanin);
+        let vals = albedo_sample(self, seed, index, melanin, true);
         let mut img = hifihead_core::Image::new(self.size, self.size, 3, 0.0f32);
         for (t, c) in self.texels.iter().zip(vals.chunks_exact(3)) {
             let (x, y) = (t.index as usize % self.size, t.index as usize / self.size);
@@ -315,11 +416,24 @@ pub fn build_albedo(
     let get = |name: &str| regions.get(name).map(|m| m.weights.clone()).unwrap_or_else(|| vec![0.0; n]);
     let (mouth, eyes) = (get(region::MOUTH), get(region::EYES));
     let generator = ProceduralAlbedo::new(tpl, mean, regions, size)?;
-    let ProceduralAlbedo { texels, lips, lids, .. } = &generator;
+    let texels = &generator.texels;
     use rayon::prelude::*;
+    // The PCA runs on sRGB-encoded values: melanin darkens multiplicatively, so in
+    // linear RGB the population is skewed towards black and the mean − 2σ along the
+    // first component leaves the gamut (a saturated dark red); encoded, it is roughly
+    // even in lightness and ±2σ stay skin-like (looked at: `examples/look.rs`,
+    // `albedo_samples.png`). The fit decodes (`ColourEncoding::Srgb`).
+    // Freckles and moles are left out of the basis' population: 64 samples' spots
+    // become components of their own, and random draws then show light and dark
+    // spots wherever any sample had one (looked at); the photo, not the basis,
+    // carries a subject's spots (`texture`'s `full` keeps them).
     let samples: Vec<Vec<f64>> = (0..opts.albedo_samples as u64)
         .into_par_iter()
-        .map(|i| albedo_sample(texels, lips, lids, opts.seed, i, None))
+        .map(|i| {
+            let mut v = albedo_sample(&generator, opts.seed, i, None, false);
+            v.iter_mut().for_each(|x| *x = hifihead_core::colour::srgb_from_linear(*x as f32) as f64);
+            v
+        })
         .collect();
     let d = 3 * texels.len();
     let ns = samples.len();
@@ -337,10 +451,10 @@ pub fn build_albedo(
         texels: Some(texels.iter().map(|t| t.index).collect()),
         mean: mean_alb.iter().map(|&v| v as f32).collect::<Vec<f32>>().into(),
         basis,
-        encoding: ColourEncoding::Linear,
+        encoding: ColourEncoding::Srgb,
         synthetic: true,
         description: format!(
-            "SYNTHETIC procedural albedo: {} seeded two-chromophore (melanin/haemoglobin) skin samples with lips, eyelids, eyebrows and blotches; PCA; not measured from real people",
+            "SYNTHETIC procedural albedo: {} seeded two-chromophore (melanin/haemoglobin) skin samples over Fitzpatrick types I–VI with lips, eyelids, eyebrows, blotches and optional beard shadow; PCA of sRGB-encoded values; not measured from real people",
             opts.albedo_samples
         ),
     };

@@ -34,7 +34,7 @@ use crate::{BuildError, BuildOptions, Result};
 /// ([`crate::cache::default_model_key`]) and of the model metadata. Bump it whenever
 /// the builder's output changes; `tests/default_model.rs` holds the sha256 of the
 /// quick build's bytes for this version and fails until both are bumped together.
-pub const BUILDER_VERSION: u32 = 6;
+pub const BUILDER_VERSION: u32 = 7;
 
 /// Threads of the build's own pool: fixed, so that the parallel reductions split
 /// the same way on every machine and the file is byte-identical for a seed

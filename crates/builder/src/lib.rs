@@ -46,6 +46,7 @@ pub mod population;
 pub mod register;
 pub mod subdivide;
 pub mod template;
+pub mod uv_layout;
 
 pub use cache::{
     build_default_cached, cached_model_path, current_default_key, default_model_key, default_model_path,

@@ -8,11 +8,10 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use crate::augment::{soften_mask, ReplacementMasks};
-use crate::makehuman::{
-    extract_head, pack_islands, read_base_obj, read_label_map, read_mirror, AnnyPaths, BaseMesh, CoarseHead,
-};
+use crate::makehuman::{extract_head, read_base_obj, read_label_map, read_mirror, AnnyPaths, BaseMesh, CoarseHead};
 use crate::population::SourceGenerator;
 use crate::subdivide::{catmull_clark, Subdivision};
+use crate::uv_layout::{face_first_layout, LayoutOptions};
 use hifihead_morph::{Result, Topology};
 
 /// Width, in coarse edge-rings, of the soft border of the nose/mouth/eye replacement masks.
@@ -38,7 +37,7 @@ pub struct HeadTemplate {
     pub base: BaseMesh,
     pub head: CoarseHead,
     pub subdivision: Subdivision,
-    /// Fine UVs, packed into the square, glTF orientation (v = 0 at the top).
+    /// Fine UVs in the face-first layout ([`crate::uv_layout`]), glTF orientation (v = 0 at the top).
     pub uvs: Vec<[f32; 2]>,
     /// The same UV corners in the hm08 atlas (OBJ orientation), for texture look-ups.
     pub atlas_uvs: Vec<[f64; 2]>,
@@ -49,6 +48,8 @@ pub struct HeadTemplate {
     pub origin_dm: [f64; 3],
     /// Whether fine triangles had to be flipped to face outwards.
     pub flipped: bool,
+    /// The face mask (completion mask A) per fine vertex: the face chart of the layout.
+    pub face: Vec<bool>,
 }
 
 impl HeadTemplate {
@@ -103,17 +104,20 @@ impl HeadTemplate {
                 q.swap(1, 3);
             }
         }
-        let polys: Vec<Vec<u32>> = subdivision.quad_uvs.iter().map(|q| q.to_vec()).collect();
-        let packing = pack_islands(&subdivision.uvs, &polys, 0.01, 0.01);
-        let atlas_uvs = subdivision.uvs.clone();
-        let uvs = atlas_uvs
-            .iter()
-            .enumerate()
-            .map(|(i, &uv)| {
-                let p = packing.map(i, uv);
-                [p[0] as f32, (1.0 - p[1]) as f32]
-            })
-            .collect();
+        // The face-first UV layout (issue 11 point 0), from the atlas' flattening.
+        let face = face_vertices(&paths, &subdivision, fine.len())?;
+        let layout = face_first_layout(
+            &subdivision.quads,
+            &subdivision.quad_uvs,
+            &subdivision.uvs,
+            &fine,
+            &face,
+            &LayoutOptions::default(),
+        );
+        subdivision.quad_uvs = layout.quad_uvs;
+        subdivision.uvs = layout.atlas_uvs.clone();
+        let atlas_uvs = layout.atlas_uvs;
+        let uvs = layout.uvs.iter().map(|p| [p[0] as f32, (1.0 - p[1]) as f32]).collect();
         // Generator vertices: head then helpers.
         let mut verts = head.vertices.clone();
         let mut helpers = Vec::new();
@@ -132,7 +136,19 @@ impl HeadTemplate {
             helpers.push((name.to_string(), start..verts.len(), quads));
         }
         let generator = SourceGenerator::load(&paths, &base.positions, &verts, head.vertices.len(), origin_dm)?;
-        Ok(HeadTemplate { paths, base, head, subdivision, uvs, atlas_uvs, generator, helpers, origin_dm, flipped })
+        Ok(HeadTemplate {
+            paths,
+            base,
+            head,
+            subdivision,
+            uvs,
+            atlas_uvs,
+            generator,
+            helpers,
+            origin_dm,
+            flipped,
+            face,
+        })
     }
 
     /// Fine triangles and UV triangles (outward-facing).
@@ -201,4 +217,19 @@ impl HeadTemplate {
         };
         ReplacementMasks { nose: mk("nose"), mouth: mk("mouth"), eyes: mk("eyes") }
     }
+}
+
+/// The face mask (completion mask A, `mpfb_face.jpg` > 0.5) at each fine vertex,
+/// looked up at one of its atlas corners.
+fn face_vertices(paths: &AnnyPaths, sub: &Subdivision, n: usize) -> Result<Vec<bool>> {
+    let p = paths.texture_mask("face");
+    let img = hifihead_core::io::read_gray8(&p)
+        .map_err(|e| hifihead_morph::MorphError::Corrupt { path: p.clone(), reason: e.to_string() })?;
+    let mut uv = vec![[0.0f64; 2]; n];
+    for (q, t) in sub.quads.iter().zip(&sub.quad_uvs) {
+        for i in 0..4 {
+            uv[q[i] as usize] = sub.uvs[t[i] as usize];
+        }
+    }
+    Ok(uv.iter().map(|p| crate::albedo::sample_gray(&img, p[0], p[1]) > 0.5).collect())
 }

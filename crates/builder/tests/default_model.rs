@@ -14,6 +14,7 @@ use sha2::Digest;
 const QUICK_BUILD_SHA256: &[(u32, &str)] = &[
     (5, "8d0e04082e46e6baa715b51382b452c07833c05648965dfc4f6be2c1a9186671"),
     (6, "f7084fb024a999ff5a12409c88b16d74184a73115b01e7d4c01f553cbbadaef4"),
+    (7, "ed9c159903cd6b9b27ff901c75d6e33908c28ffb383413aa9cc3f637d1c4f159"),
 ];
 
 fn sha256_hex(bytes: &[u8]) -> String {

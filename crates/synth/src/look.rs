@@ -10,8 +10,7 @@
 //!   procedural skin generator (`hifihead_builder::albedo::ProceduralAlbedo`: two
 //!   chromophores, lips, lids, eyebrows, blotches) drawn from population seed
 //!   2³² + seed — outside the population the model's albedo basis was built from —
-//!   with melanin set by the Fitzpatrick type (type VI beyond that population's
-//!   range); without the generator (no MakeHuman data, or a toy model) the crate's own
+//!   with melanin set by the Fitzpatrick type; without the generator (no MakeHuman data, or a toy model) the crate's own
 //!   [`skin_tone`] / [`skin_colour`] per texel, with painted brows. Then detail the
 //!   basis cannot represent: moles, freckles, redness blotches
 //!   ([`crate::subject::add_out_of_span_albedo_with`]), a lash line along the lid
@@ -103,10 +102,10 @@ impl LookOptions {
         }
     }
 
-    /// Melanin of the default model's albedo generator for this type (that
-    /// population draws U(0.05, 2.2); type VI goes past it).
+    /// Melanin of the default model's albedo generator for this type (the band that
+    /// population draws the type from, `hifihead_builder::albedo::FITZPATRICK_MELANIN`).
     pub fn melanin(&self, rng: &mut ChaCha8Rng) -> f32 {
-        let m = [0.08f32, 0.3, 0.65, 1.1, 1.9, 2.9][(self.fitzpatrick.clamp(1, 6) - 1) as usize];
+        let m = hifihead_builder::albedo::FITZPATRICK_MELANIN[(self.fitzpatrick.clamp(1, 6) - 1) as usize];
         m * rng.gen_range(0.85..1.15)
     }
 }

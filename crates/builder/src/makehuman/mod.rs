@@ -11,13 +11,11 @@ mod head;
 mod obj;
 mod segmentation;
 mod target;
-mod uvpack;
 
 pub use head::{extract_head, CoarseHead, HEAD_LABELS};
 pub use obj::{parse_base_obj, read_base_obj, BaseMesh, ObjFace};
 pub use segmentation::{parse_label_yaml, read_label_map, LabelMap};
 pub use target::{parse_mirror, parse_target, read_mirror, read_target, read_target_json, Target, TargetCategory};
-pub use uvpack::{pack_islands, IslandPlacement, UvPacking};
 
 use std::path::{Path, PathBuf};
 
