@@ -2,8 +2,8 @@
 //! (DESIGN §5) with the same construction code as `model build --meshes`.
 //!
 //! Steps: head extraction from hm08 ([`crate::makehuman::extract_head`]), one
-//! Catmull–Clark subdivision as a sparse operator `S` ([`crate::subdivide`]), UV
-//! islands re-packed into the square, a seeded population of source identities
+//! Catmull–Clark subdivision as a sparse operator `S` ([`crate::subdivide`]), the
+//! face-first UV layout ([`crate::uv_layout`]), a seeded population of source identities
 //! ([`crate::population`]), the §5.3 augmentation ([`crate::augment`]) and
 //! Algorithm 1 ([`hifihead_morph::pca::algorithm1`]) on the coarse head, the basis mapped
 //! through `S`; then the plain (non-augmented) basis, region masks, the 52 ARKit
