@@ -49,6 +49,7 @@ pub mod reflectance;
 pub mod register;
 pub mod subdivide;
 pub mod template;
+pub mod uv_layout;
 
 pub use cache::{
     build_default_cached, cached_model_path, current_default_key, default_model_key, default_model_path,
