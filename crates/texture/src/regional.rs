@@ -14,7 +14,10 @@
 //! (confidence-weighted area means) in the bases' colour encoding, `c_t` =
 //! smoothstep(confidence / `confidence_full`) (0 where no view saw the texel: there the
 //! fit is the bases' prediction from what was seen), and `(t, t′)` the pairs of
-//! horizontally and vertically adjacent texels both held. The total variation is
+//! horizontally and vertically adjacent texels both held whose regions differ (a
+//! border between regions, or the feathered band where two regions share texels;
+//! inside one region the term would be 10⁴ times weaker than the data and cost half
+//! the solve, so it is left out there). The total variation is
 //! squared (a quadratic, so `E` is minimised by one linear solve: the normal
 //! equations, `K × K` for `K` coefficients over all regions, by Cholesky), where the
 //! paper's is presumably the absolute one; its job is the same — no step where two
@@ -200,7 +203,10 @@ pub fn fit_regional(
                     }
                     if tv > 0.0 {
                         for nb in [(x + 1 < l).then(|| t + 1), (y + 1 < l).then(|| t + l)].into_iter().flatten() {
-                            if entries[nb].is_empty() {
+                            // Only pairs where the regions differ: inside one region the
+                            // term is 10⁴ times weaker than the data and would cost half
+                            // the solve (module docs).
+                            if entries[nb].is_empty() || same_regions(&entries[t], &entries[nb]) {
                                 continue;
                             }
                             let mb = row_of(nb, c, &mut rb);
@@ -271,6 +277,11 @@ pub fn fit_regional(
         fit_ms: crate::ms(t0),
     };
     Ok(RegionalFit { coefficients, report })
+}
+
+/// Whether two texels are held by the same single region.
+fn same_regions(a: &Entries, b: &Entries) -> bool {
+    a.len() == 1 && b.len() == 1 && a[0].0 == b[0].0
 }
 
 /// `target` and `confidence` reduced to `l × l`: area means of `c · I` over area means
