@@ -559,7 +559,7 @@ pub fn supports_from_labels(
     if s == 0 || labels.labels.len() != s * s {
         return Err(MorphError::Invalid("UV label map: size and labels disagree".into()));
     }
-    if hs < s || hs % s != 0 {
+    if hs < s || !hs.is_multiple_of(s) {
         return Err(MorphError::Invalid(format!("high-resolution side {hs} is not a multiple of the label map's {s}")));
     }
     if hi_valid.is_some_and(|v| v.len() != hs * hs) {

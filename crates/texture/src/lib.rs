@@ -10,25 +10,30 @@
 //!    shading, image border and the model's (feathered) face region.
 //! 2. **Blending** ([`blend`]): multi-band Laplacian-pyramid blending of the views into
 //!    `I_init` and a confidence map (the sum of the weights; 0 where unseen).
-//! 3. **Final maps** ([`build_maps`]), by [`TextureMethod`]:
+//! 3. **Regional fit** ([`regional`], §6.2), when the model has regional pyramid
+//!    bases ([`TextureInputs::regional`]): their 512² albedo part fitted to `I_init`,
+//!    the coefficients applied to their high-resolution albedo and normal parts.
+//! 4. **Final maps** ([`build_maps`]), by [`TextureMethod`]:
 //!    * `full` — the model albedo at the fitted coefficients tone-matched to the
 //!      observed skin (a low-frequency colour ratio, extrapolated across the seam),
 //!      plus, where the photos saw the face (by the feathered confidence), what they
 //!      show beyond the model: the photo − model residual with its noise shrunk away
 //!      band by band (moles, brows, lips stay); plus the procedural detail layer
-//!      ([`detail`]);
+//!      ([`detail`]); the regional fit replaces the model albedo as the background
+//!      only with [`TextureOptions::regional_background`] (off: it measured lower);
 //!    * `unwrap-only` — `I_init` with its holes filled by pull-push (no model);
-//!    * `fit-only` — the model albedo at the fitted coefficients (the baseline).
+//!    * `fit-only` — the model albedo at the fitted coefficients (the baseline);
+//!    * `regional` — the regional fit alone where its regions hold texels, the model
+//!      albedo elsewhere.
 //!
 //!    Both maps are resized to [`TextureOptions::output_size`] (2048²).
-//! 4. **Normal map**: tangent space in the MikkTSpace convention (+X along +u, +Y to
-//!    the top of the image; `hifihead_export::tangent` writes the matching tangents),
-//!    from the procedural height field of pores and fine wrinkles (`full`), flat for
-//!    the two baselines.
+//! 5. **Normal map**: tangent space in the MikkTSpace convention (+X along +u, +Y to
+//!    the top of the image; `hifihead_export::tangent` writes the matching tangents):
+//!    the regional fit's (`full`, `regional`) with the procedural height field of
+//!    pores and fine wrinkles on top (`full`); flat for `unwrap-only` and `fit-only`.
 //!
-//! Not built yet (issue 11): the face-first UV re-parameterisation, the skin-tone
-//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2) and the
-//! trained detail networks (§6.3); the detail layer here is procedural.
+//! Not built yet (issue 11): the trained detail networks (§6.3); the detail layer
+//! here is procedural.
 //!
 //! ```
 //! use hifihead_core::{sh, Camera, Image, Pose};
@@ -174,6 +179,11 @@ pub struct TextureOptions {
     pub detail: DetailOptions,
     /// The regional fit's weights (`full`, `regional`).
     pub regional: RegionalFitOptions,
+    /// Whether `full` takes the regional fit as the background of its albedo (instead
+    /// of the model albedo at the fitted coefficients). Off: measured 0.1–0.5 dB lower
+    /// albedo PSNR on synthetic captures (DESIGN §7b); `full` still takes the fit's
+    /// normal map and, when the bases are stored finer than the unwrap, their fine band.
+    pub regional_background: bool,
 }
 
 impl Default for TextureOptions {
@@ -189,6 +199,7 @@ impl Default for TextureOptions {
             unwrap: UnwrapOptions::default(),
             detail: DetailOptions::default(),
             regional: RegionalFitOptions::default(),
+            regional_background: false,
         }
     }
 }
@@ -291,7 +302,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     }
     if method == TextureMethod::Full && inputs.regional.is_none() {
         warnings.push(
-            "no regional pyramid bases beside the model: the model albedo is the background (no regional fit)".into(),
+            "no regional pyramid bases beside the model: no regional fit (the normal map is the procedural layer alone)".into(),
         );
     }
     if method.unwraps() && inputs.views.is_empty() {
@@ -375,8 +386,8 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         let w: Image<f32> =
             Image::from_vec(n, n, 1, w_obs.data().iter().zip(blurred.data()).map(|(&a, &bb)| a.min(bb)).collect())
                 .map_err(|e| TextureError::Input(e.to_string()))?;
-        // The regional fit (§6.2) on I_init: the background of `full` where the
-        // bases hold texels, and the whole of `regional` there.
+        // The regional fit (§6.2) on I_init: the normal map of `full` (and its
+        // background with `regional_background`), the whole of `regional`.
         if let (TextureMethod::Full | TextureMethod::Regional, Some(rb)) = (method, inputs.regional) {
             let tr = Instant::now();
             regional_maps = Some(RegionalMaps::fit(rb, &b.texture, &b.confidence, &opts.regional)?);
@@ -389,7 +400,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         let composed = match (method, inputs.model_albedo) {
             (TextureMethod::Full, Some(model)) => {
                 let mut m = pyramid::resize(model, n, n);
-                if let Some(r) = &regional_maps {
+                if let (Some(r), true) = (&regional_maps, opts.regional_background) {
                     r.blend_albedo_into(&mut m);
                 }
                 compose_full(&b.texture, &m, &w, opts.shrink_sigmas, rect)

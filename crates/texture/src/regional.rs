@@ -291,7 +291,7 @@ fn reduce_weighted(target: &Image<f32>, confidence: &Image<f32>, l: usize) -> (I
     if n == l {
         return (target.clone(), confidence.clone());
     }
-    if n % l != 0 {
+    if !n.is_multiple_of(l) {
         return (pyramid::resize(target, l, l), pyramid::resize(confidence, l, l));
     }
     let f = n / l;

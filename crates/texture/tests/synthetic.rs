@@ -364,3 +364,104 @@ fn masked_photo_pixels_do_not_reach_the_unwrap() {
     let e = build_maps(&inputs, &opts).unwrap_err();
     assert!(e.to_string().contains("front: mask is 8×8"), "{e}");
 }
+
+/// Regional bases over the whole UV square (left and right halves) whose population
+/// is the rendered albedo scaled by a per-half factor, with a normal tilted by it.
+fn regional_bases(tex: &Image<f32>) -> hifihead_morph::RegionalBases {
+    use hifihead_morph::rpb::{build_regional, supports_from_labels, RpbBuildOptions};
+    let labels = hifihead_morph::UvLabelMap {
+        size: SIZE as u32,
+        labels: (0..SIZE * SIZE).map(|i| if i % SIZE < SIZE / 2 { 0 } else { 1 }).collect(),
+        names: vec!["left".into(), "right".into()],
+    };
+    let sup = supports_from_labels(&labels, 2 * SIZE as u32, 2, None).unwrap();
+    let hi = tex.resize_bilinear(2 * SIZE, 2 * SIZE);
+    let draws = [[0.7f32, 1.2], [1.1, 0.8], [0.9, 1.0], [1.25, 1.15], [0.8, 0.75]];
+    let scaled = |img: &Image<f32>, d: [f32; 2]| {
+        let s = img.width();
+        let mut o = img.clone();
+        for y in 0..s {
+            for x in 0..s {
+                let f = if x < s / 2 { d[0] } else { d[1] };
+                o.pixel_mut(x, y).iter_mut().for_each(|v| *v = (*v * f).min(1.0));
+            }
+        }
+        o
+    };
+    let normal = |d: [f32; 2]| {
+        let s = 2 * SIZE;
+        let mut o = Image::new(s, s, 3, 0.0f32);
+        for y in 0..s {
+            for x in 0..s {
+                let t = 0.3 * (if x < s / 2 { d[0] } else { d[1] } - 1.0);
+                let l = (1.0 + t * t).sqrt();
+                o.pixel_mut(x, y).copy_from_slice(&[t / l, 0.0, 1.0 / l]);
+            }
+        }
+        o
+    };
+    build_regional(
+        &sup,
+        draws.len(),
+        |i| Ok([scaled(tex, draws[i]), scaled(&hi, draws[i]), normal(draws[i])]),
+        &RpbBuildOptions { max_components: 3, ..Default::default() },
+        |_| {},
+    )
+    .unwrap()
+}
+
+#[test]
+fn regional_fit_follows_the_photos_and_gives_the_normal_map() {
+    let mesh = shapes::head_like(60, 80);
+    let tex = albedo();
+    let shots = shots(&mesh, &tex);
+    let views = inputs_for(&shots);
+    let face = vec![1.0f32; mesh.positions.len()];
+    let bases = regional_bases(&tex);
+    // The model albedo is 25 % too dark: the regional fit, from the photos, is not.
+    let model = tex.map(|v| v * 0.75);
+    let inputs = TextureInputs {
+        mesh: &mesh,
+        views: &views,
+        face: &face,
+        eyes: None,
+        mouth: None,
+        model_albedo: Some(&model),
+        regional: Some(&bases),
+    };
+    let opts = TextureOptions { unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
+    let maps = build_maps(&inputs, &TextureOptions { method: TextureMethod::Regional, ..opts }).unwrap();
+    let rep = maps.report.regional.as_ref().expect("the regional fit ran");
+    assert!(rep.rms_fit < rep.rms_mean, "{rep:?}");
+    // Where the photos saw the head, the regional albedo is the rendered one (the
+    // population's factor 1), not the dark model.
+    let conf = maps.confidence.as_ref().unwrap();
+    let (mut err, mut err_model, mut n) = (0.0f64, 0.0f64, 0usize);
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            if conf.get(x, y, 0) > 0.5 && (x as i64 - SIZE as i64 / 2).abs() > 8 {
+                for c in 0..3 {
+                    err += (maps.albedo.get(x, y, c) - tex.get(x, y, c)).abs() as f64;
+                    err_model += (model.get(x, y, c) - tex.get(x, y, c)).abs() as f64;
+                }
+                n += 3;
+            }
+        }
+    }
+    assert!(n > 1000, "{n}");
+    let (err, err_model) = (err / n as f64, err_model / n as f64);
+    assert!(err < 0.4 * err_model, "regional {err:.4} vs model {err_model:.4}");
+    // The normal map is the fitted one: factor 1 → untilted (z ≈ 1), unit length.
+    let px = maps.normal.pixel(SIZE / 4, SIZE / 2);
+    let v: Vec<f32> = px.iter().map(|c| 2.0 * c - 1.0).collect();
+    assert!(v[2] > 0.98 && ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() - 1.0).abs() < 0.02, "{v:?}");
+    // `full` runs it too (its normal map), and `regional` without bases is a typed error.
+    let full = build_maps(&inputs, &TextureOptions { method: TextureMethod::Full, ..opts }).unwrap();
+    assert!(full.report.regional.is_some() && full.report.normal_map.contains("regional"));
+    let e = build_maps(
+        &TextureInputs { regional: None, ..inputs },
+        &TextureOptions { method: TextureMethod::Regional, ..opts },
+    )
+    .unwrap_err();
+    assert!(matches!(e, hifihead_texture::TextureError::NoRegionalBases(_)), "{e}");
+}
