@@ -311,10 +311,10 @@ pub fn build_default_reflectance(
     Ok(rb)
 }
 
-/// Whether `rb` was built by this code for the model of `cache_key`.
-fn is_current(rb: &RegionalBases, cache_key: &serde_json::Value) -> bool {
-    rb.metadata.get("reflectance_version").and_then(|v| v.as_u64()) == Some(REFLECTANCE_VERSION as u64)
-        && rb.metadata.get("model_cache_key") == Some(cache_key)
+/// Whether bases with `metadata` were built by this code for the model of `cache_key`.
+fn is_current(metadata: &serde_json::Value, cache_key: &serde_json::Value) -> bool {
+    metadata.get("reflectance_version").and_then(|v| v.as_u64()) == Some(REFLECTANCE_VERSION as u64)
+        && metadata.get("model_cache_key") == Some(cache_key)
 }
 
 /// The default regional bases of the model at `model_path`, built beside it unless a
@@ -327,16 +327,14 @@ pub fn ensure_default_reflectance(
     progress: impl FnMut(usize, usize),
 ) -> Result<Option<PathBuf>> {
     let path = rpb::beside_model(model_path);
-    let model = MorphableModel::load(model_path)?;
+    // Memory-mapped without the checksum pass: only the key is read unless a build follows.
+    let model = MorphableModel::load_with(model_path, hifihead_morph::LoadOptions { verify_checksums: false })?;
     let Some(key) = model.metadata.get("cache_key").cloned() else {
         return Ok(path.is_file().then_some(path));
     };
-    if path.is_file() {
-        if let Ok(rb) = RegionalBases::load(&path) {
-            if is_current(&rb, &key) {
-                return Ok(Some(path));
-            }
-        }
+    // The header alone (a cached setup stays fast); `build` checks the tensors on load.
+    if path.is_file() && RegionalBases::read_metadata(&path).is_ok_and(|m| is_current(&m, &key)) {
+        return Ok(Some(path));
     }
     let anny =
         store.anny_data().map_err(|source| BuildError::Assets { what: "regional bases", source: Box::new(source) })?;

@@ -414,6 +414,33 @@ impl RegionalBases {
         })
     }
 
+    /// The free `metadata` of a file written by [`RegionalBases::save`], from its
+    /// header alone (a few kB read, no tensor decoded or checked): for cache checks.
+    pub fn read_metadata(path: &Path) -> Result<serde_json::Value> {
+        use std::io::Read;
+        let corrupt = |m: String| MorphError::corrupt(path, m);
+        let mut f = std::fs::File::open(path).map_err(|e| MorphError::io(path, e))?;
+        let mut len = [0u8; 8];
+        f.read_exact(&mut len).map_err(|e| MorphError::io(path, e))?;
+        let n = u64::from_le_bytes(len);
+        if n > 100_000_000 {
+            return Err(corrupt(format!("header of {n} bytes")));
+        }
+        let mut head = vec![0u8; n as usize];
+        f.read_exact(&mut head).map_err(|e| MorphError::io(path, e))?;
+        let doc: serde_json::Value =
+            serde_json::from_slice(&head).map_err(|e| corrupt(format!("safetensors header: {e}")))?;
+        let value = doc["__metadata__"][META_KEY]
+            .as_str()
+            .ok_or_else(|| corrupt(format!("no '{META_KEY}' metadata: not a regional-bases file")))?;
+        let (crc_hex, json) = value.split_once(' ').ok_or_else(|| corrupt("metadata without a checksum".into()))?;
+        if u32::from_str_radix(crc_hex, 16).ok() != Some(crc32fast::hash(json.as_bytes())) {
+            return Err(corrupt("header checksum mismatch".into()));
+        }
+        let header: RpbHeader = serde_json::from_str(json).map_err(|e| corrupt(format!("header JSON: {e}")))?;
+        Ok(header.metadata)
+    }
+
     /// Reads a file written by [`RegionalBases::save`]; every problem names the file.
     pub fn load(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| MorphError::io(path, e))?;
@@ -1077,6 +1104,7 @@ mod tests {
         rb.save(&path).unwrap();
         let back = RegionalBases::load(&path).unwrap();
         assert_eq!(back, rb);
+        assert_eq!(RegionalBases::read_metadata(&path).unwrap(), rb.metadata);
         // A flipped byte in the data is caught, naming the file.
         let mut bytes = std::fs::read(&path).unwrap();
         let n = bytes.len();
