@@ -230,3 +230,46 @@ fn import_commands() {
     assert!(got.iter().zip(&want).all(|(a, b)| (0..3).all(|i| (a[i] - b[i]).abs() < 1e-6)));
     assert_eq!(code(&hifihead(&["model", "import-bfm", s(&bfm), "--units", "furlong", "-o", "/tmp/x.hhm"], &home)), 2);
 }
+
+/// `model build-reflectance --dataset` on the toy model (16² UV regions): a label map
+/// that is not the dataset's 512² is exit 2; bad datasets are exit 2 naming the file;
+/// `model info` says when a model has no regional bases.
+#[test]
+fn build_reflectance_refuses_bad_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let home = dir.path().join("home");
+    let toy = dir.path().join("toy.safetensors");
+    MorphableModel::toy().save(&toy).unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let out = dir.path().join("out.rpb.safetensors");
+    let run = |args: &[&str]| hifihead(args, &home);
+    let o = run(&["model", "build-reflectance", "--dataset", s(&data), "--model", s(&toy), "-o", s(&out)]);
+    assert_eq!(code(&o), 2, "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("UV regions are 16²"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // A 512² label map: now the empty folder is the problem.
+    let mut m = MorphableModel::toy();
+    if let Some(uv) = m.regions.uv.as_mut() {
+        uv.size = 512;
+        uv.labels = (0..512 * 512).map(|t| ((t % 512) / 64) as u8).collect();
+    }
+    let big = dir.path().join("big.safetensors");
+    m.save(&big).unwrap();
+    let o = run(&["model", "build-reflectance", "--dataset", s(&data), "--model", s(&big), "-o", s(&out)]);
+    assert_eq!(code(&o), 2);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no dataset maps") && err.contains("data"), "{err}");
+    std::fs::write(data.join("a.albedo512.png"), b"x").unwrap();
+    let o = run(&["model", "build-reflectance", "--dataset", s(&data), "--model", s(&big), "-o", s(&out)]);
+    assert_eq!(code(&o), 2);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("a.albedo2048.png") && err.contains("missing"), "{err}");
+    assert!(!out.exists());
+    let o = run(&["model", "info", s(&toy)]);
+    assert_eq!(code(&o), 0);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("regional pyramid bases: none"));
+}
