@@ -57,6 +57,7 @@ fn quick_build_is_valid_and_deterministic() {
     let h = ys.iter().copied().fold(f32::NEG_INFINITY, f32::max) - ys.iter().copied().fold(f32::INFINITY, f32::min);
     assert!((0.2..0.45).contains(&h), "head height {h}");
     eprintln!("{}", serde_json::to_string_pretty(&m.metadata).unwrap());
+    uv_layout_is_face_first(&m);
     // Capacity curves: finite, non-increasing.
     let r = hifihead_builder::capacity::eval_capacity(&m, &a, 6).unwrap();
     let aug: Vec<f64> = r.augmented_mm.iter().flatten().copied().collect();
@@ -104,5 +105,50 @@ fn quick_build_is_valid_and_deterministic() {
     if let Ok(dir) = std::env::var("MORPH_DUMP") {
         std::fs::create_dir_all(&dir).unwrap();
         m.save(&std::path::Path::new(&dir).join("quick.safetensors")).unwrap();
+    }
+}
+
+/// Issue 11 point 0: the face region holds ≥ 50 % of the UV square at ≥ 7 texels/mm
+/// at 2048², nothing is folded, and no texel of a 1024² map is covered by two
+/// triangles (charts do not overlap).
+fn uv_layout_is_face_first(m: &hifihead_morph::MorphableModel) {
+    let topo = &m.topology;
+    let face = m.regions.get(hifihead_morph::model::region::FACE).unwrap();
+    let keep: Vec<bool> = topo.triangles.iter().map(|t| t.iter().all(|&v| face.weights[v as usize] > 0.5)).collect();
+    let s = hifihead_geometry::uv_layout::measure(&m.mean, &topo.triangles, &topo.uvs, &topo.uv_triangles, &keep);
+    eprintln!("face UV: {s:?}, {:.2} texels/mm at 2048²", s.texels_per_mm(2048));
+    assert!(s.area_fraction >= 0.5 && s.texels_per_mm(2048) >= 7.0, "{s:?}");
+    assert!(s.angle_mean < 1.5 && s.density_p10 > 0.7 && s.density_p90 < 1.3, "{s:?}");
+    let all = vec![true; topo.triangles.len()];
+    let h = hifihead_geometry::uv_layout::measure(&m.mean, &topo.triangles, &topo.uvs, &topo.uv_triangles, &all);
+    assert_eq!(h.flipped, 0, "{h:?}");
+    let n = 1024usize;
+    let mut owner = vec![u32::MAX; n * n];
+    for (ti, t) in topo.uv_triangles.iter().enumerate() {
+        let p: Vec<[f64; 2]> = t
+            .iter()
+            .map(|&i| [topo.uvs[i as usize][0] as f64 * n as f64, topo.uvs[i as usize][1] as f64 * n as f64])
+            .collect();
+        let den = (p[1][1] - p[2][1]) * (p[0][0] - p[2][0]) + (p[2][0] - p[1][0]) * (p[0][1] - p[2][1]);
+        if den.abs() < 1e-12 {
+            continue;
+        }
+        let x0 = p.iter().map(|q| q[0]).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+        let x1 = (p.iter().map(|q| q[0]).fold(f64::NEG_INFINITY, f64::max).ceil() as usize).min(n - 1);
+        let y0 = p.iter().map(|q| q[1]).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
+        let y1 = (p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max).ceil() as usize).min(n - 1);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let l0 = ((p[1][1] - p[2][1]) * (px - p[2][0]) + (p[2][0] - p[1][0]) * (py - p[2][1])) / den;
+                let l1 = ((p[2][1] - p[0][1]) * (px - p[2][0]) + (p[0][0] - p[2][0]) * (py - p[2][1])) / den;
+                // Strictly inside (texel centres on a shared edge belong to both).
+                if l0 > 1e-6 && l1 > 1e-6 && l0 + l1 < 1.0 - 1e-6 {
+                    let o = &mut owner[y * n + x];
+                    assert!(*o == u32::MAX, "UV triangles {} and {ti} overlap at texel ({x}, {y})", *o);
+                    *o = ti as u32;
+                }
+            }
+        }
     }
 }
