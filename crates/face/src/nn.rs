@@ -121,6 +121,57 @@ pub fn matmul<T: Real>(
     }
 }
 
+/// `c (m×n) = a · b (+ c when accumulate)` on strided views: element `(i, j)` of `a`
+/// is `a[i·a_rs + j·a_cs]`, of `b` `b[i·b_rs + j·b_cs]`; `c` is row-major `m×n`. The
+/// weight gradient reads `dy` and the im2col matrix transposed through it.
+#[allow(unsafe_code)]
+pub fn matmul_strided<T: Real>(
+    (m, n, k): (usize, usize, usize),
+    (a, a_rs, a_cs): (&[T], usize, usize),
+    (b, b_rs, b_cs): (&[T], usize, usize),
+    c: &mut [T],
+    accumulate: bool,
+    threads: Threads,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(c.len() >= m * n, "matmul_strided: output size");
+    if k == 0 {
+        if !accumulate {
+            c[..m * n].fill(T::zero());
+        }
+        return;
+    }
+    let last = |rs: usize, cs: usize, r: usize, cc: usize| (r - 1) * rs + (cc - 1) * cs;
+    assert!(a.len() > last(a_rs, a_cs, m, k) && b.len() > last(b_rs, b_cs, k, n), "matmul_strided: views");
+    // SAFETY: the asserts above bound the largest index of every view (strides are
+    // non-negative, so the last element is the farthest one).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            T::one(),
+            T::one(),
+            false,
+            false,
+            false,
+            threads.parallelism(),
+        );
+    }
+}
+
 /// Output size of a window op along one axis (dlib/cuDNN: `1 + (n + 2p − k) / s`).
 pub fn out_size(n: usize, k: usize, stride: usize, pad: usize) -> Option<usize> {
     let padded = n + 2 * pad;
@@ -347,6 +398,37 @@ impl<T: Real> Conv<T> {
         }
     }
 
+    /// The weight gradient of [`Conv::forward`] (before its activation): for the
+    /// input `x` and the output gradient `dy` (`cout × ho × wo`), returns
+    /// `(dW, db)` with `dW = dy · colᵀ` (`cout × k`, the filter layout; one GEMM per
+    /// tile of output rows, accumulated) and `db[co] = Σ dy[co]`. `None` when the sizes
+    /// do not fit. The input gradient is [`Conv::backward`] (`descriptor::ops`).
+    pub fn filter_gradient(&self, x: &Tensor<T>, dy: &Tensor<T>, threads: Threads) -> Option<(Vec<T>, Vec<T>)> {
+        let k = self.k();
+        if x.c != self.cin || dy.c != self.cout {
+            return None;
+        }
+        let (ho, wo) = self.win.out_dims(x.h, x.w)?;
+        if (dy.h, dy.w) != (ho, wo) {
+            return None;
+        }
+        let mut dw = vec![T::zero(); self.cout * k];
+        let plane = ho * wo;
+        let rows = (TILE_PIXELS / wo.max(1)).clamp(1, ho.max(1));
+        let mut col = Vec::new();
+        for r0 in (0..ho).step_by(rows) {
+            let r1 = (r0 + rows).min(ho);
+            let n = (r1 - r0) * wo;
+            col.resize(k * n, T::zero());
+            im2col(x, &self.win, r0, r1, wo, &mut col);
+            // dW (cout × k) += dy[:, tile] (cout × n, row stride `plane`) · colᵀ (n × k).
+            matmul_strided((self.cout, k, n), (&dy.data[r0 * wo..], plane, 1), (&col, 1, n), &mut dw, r0 > 0, threads);
+        }
+        let db =
+            dy.data.chunks(plane.max(1)).take(self.cout).map(|ch| ch.iter().fold(T::zero(), |a, &v| a + v)).collect();
+        Some((dw, db))
+    }
+
     /// Stride 1, few output channels: `out[y][x] += w · in[y + i − py][x + j − px]` as
     /// saxpys over whole rows (output rows in parallel with [`Threads::Rayon`]).
     fn forward_direct(&self, x: &Tensor<T>, act: Activation, ho: usize, wo: usize, threads: Threads) -> Tensor<T> {
@@ -543,6 +625,65 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn filter_gradient_matches_finite_differences() {
+        // L(W, b) = Σ r ⊙ (W ⋆ x + b) for a fixed r: ∂L/∂W = filter_gradient(x, r).0 and
+        // ∂L/∂b = Σ r per channel. L is linear in W, so the central difference
+        // (L(W + εe) − L(W − εe)) / 2ε equals the derivative up to rounding (f64).
+        // 70 × 90 outputs span two tiles of TILE_PIXELS, so the accumulation across tiles
+        // is checked too.
+        let (h, w) = (70, 90);
+        let x = Tensor { c: 2, h, w, data: (0..2 * h * w).map(|i| ((i * 37) % 11) as f64 * 0.1 - 0.5).collect() };
+        for (k, s, p) in [(3usize, 1usize, 1usize), (4, 2, 1), (1, 1, 0), (3, 2, 0)] {
+            let mut c = Conv {
+                cout: 3,
+                cin: 2,
+                win: Window { kh: k, kw: k, sy: s, sx: s, py: p, px: p },
+                filters: (0..3 * 2 * k * k).map(|i| ((i * 13) % 7) as f64 * 0.1 - 0.3).collect(),
+                bias: vec![0.1, -0.2, 0.3],
+            };
+            let (ho, wo) = c.win.out_dims(h, w).unwrap();
+            let r = Tensor {
+                c: 3,
+                h: ho,
+                w: wo,
+                data: (0..3 * ho * wo).map(|i| ((i * 29) % 13) as f64 * 0.1 - 0.6).collect(),
+            };
+            let loss = |c: &Conv<f64>| -> f64 {
+                let y = c.forward(&x, Activation::Identity, &mut Vec::new(), Threads::One).unwrap();
+                y.data.iter().zip(&r.data).map(|(a, b)| a * b).sum()
+            };
+            for threads in [Threads::One, Threads::Rayon(0)] {
+                let (dw, db) = c.filter_gradient(&x, &r, threads).unwrap();
+                let eps = 1e-3;
+                for i in (0..c.filters.len()).step_by(5) {
+                    let w0 = c.filters[i];
+                    c.filters[i] = w0 + eps;
+                    let lp = loss(&c);
+                    c.filters[i] = w0 - eps;
+                    let lm = loss(&c);
+                    c.filters[i] = w0;
+                    let fd = (lp - lm) / (2.0 * eps);
+                    assert!((fd - dw[i]).abs() < 1e-6 * (1.0 + fd.abs()), "k{k} s{s} p{p} w{i}: {} vs fd {fd}", dw[i]);
+                }
+                for co in 0..3 {
+                    let want: f64 = r.data[co * ho * wo..(co + 1) * ho * wo].iter().sum();
+                    assert!((db[co] - want).abs() < 1e-9);
+                }
+            }
+        }
+        // Mismatched sizes are None.
+        let c = Conv::<f64> {
+            cout: 1,
+            cin: 2,
+            win: Window { kh: 3, kw: 3, sy: 1, sx: 1, py: 1, px: 1 },
+            filters: vec![0.0; 18],
+            bias: vec![0.0],
+        };
+        assert!(c.filter_gradient(&Tensor::zeros(2, 8, 8), &Tensor::zeros(1, 7, 8), Threads::One).is_none());
+        assert!(c.filter_gradient(&Tensor::zeros(3, 8, 8), &Tensor::zeros(1, 8, 8), Threads::One).is_none());
     }
 
     #[test]
