@@ -50,7 +50,9 @@
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod blend;
+pub mod brows;
 pub mod detail;
+pub mod detail_net;
 pub mod pyramid;
 pub mod unwrap;
 

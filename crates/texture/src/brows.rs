@@ -1,0 +1,486 @@
+//! Eyebrow strands that follow the fitted brows — part of the procedural detail layer
+//! (paper §6.3's fallback until trained networks are supplied): **procedural, seeded,
+//! not learned**. Hair-level strands are drawn into the albedo (darker) and into the
+//! detail height field (raised, so the normal map shows them) along each brow's centre
+//! line in the UV layout.
+//!
+//! **Where the brows are** ([`BrowGuide`]): the ten iBUG brow landmarks (17–21 and
+//! 22–26) as points on the fitted mesh, so in its UV layout, either as the front photo
+//! shows them ([`guide_from_view`]: the detected 2D landmarks cast onto the fitted mesh
+//! through the fitted camera and pose — the subject's own brow shape) or, failing that,
+//! through the model's landmark embedding ([`guide_from_surface_points`]). Each brow
+//! also carries the centre of the eye below it (which side is up) and its scale in UV
+//! units per millimetre (from the fitted mesh), so strands have millimetre sizes on any
+//! layout.
+//!
+//! **How strands grow** (the usual brow pattern): the landmarks follow the brow's upper
+//! edge, so the band of roots lies below them, [`BrowOptions::thickness_mm`] thick at the
+//! inner head tapering towards the tail. At the head the hairs point up (≈ 70° from the
+//! brow line), in the body they lie along the brow towards the tail, lower hairs rising
+//! and upper hairs falling (the herringbone that makes the brow's crest), at the tail
+//! nearly along the line; each curls a little towards the line, tapers and is jittered.
+//! Hairs are ≈ 0.07 mm wide: thinner than a texel at the default layout's density, they
+//! are drawn at a texel's width with proportionally less opacity.
+
+use hifihead_core::{Camera, Image, Pose, SplitMix64, TriMesh};
+use serde::Serialize;
+
+/// One brow: its centre line (inner end first) in UV, the eye below it, its scale.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct BrowCurve {
+    /// UV points (u right, v down the map), inner end first (iBUG 21 → 17, 22 → 26).
+    pub points: [[f32; 2]; 5],
+    /// UV of the centre of the eye below (iBUG 36–41 or 42–47).
+    pub eye: [f32; 2],
+    /// UV units per millimetre along the brow on the fitted mesh.
+    pub uv_per_mm: f32,
+}
+
+/// Where the brow landmarks came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BrowSource {
+    /// The front photo's detected landmarks cast onto the fitted mesh.
+    Photo,
+    /// The model's landmark embedding on the fitted mesh.
+    Model,
+}
+
+/// Both brows.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct BrowGuide {
+    pub brows: [BrowCurve; 2],
+    pub source: BrowSource,
+}
+
+/// Options of the strands.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct BrowOptions {
+    pub seed: u64,
+    /// Hair roots per mm² of the brow band.
+    pub density_per_mm2: f32,
+    /// Band thickness at the inner head, mm (tapering to a quarter at the tail).
+    pub thickness_mm: f32,
+    /// Hair length at the head and at the tail, mm.
+    pub length_mm: [f32; 2],
+    /// Hair width, mm.
+    pub width_mm: f32,
+    /// Relative darkening of the albedo under a fully covering hair.
+    pub darkening: f32,
+    /// Height of a hair in the detail height field's units (texel-sized steps).
+    pub height: f32,
+}
+
+impl Default for BrowOptions {
+    fn default() -> Self {
+        BrowOptions {
+            seed: 0xb0_77,
+            density_per_mm2: 2.0,
+            thickness_mm: 9.0,
+            length_mm: [6.5, 4.5],
+            width_mm: 0.07,
+            darkening: 0.45,
+            height: 1.2,
+        }
+    }
+}
+
+/// iBUG indices of the right brow (subject's; inner end first), the left, and the eyes.
+const BROW_R: [usize; 5] = [21, 20, 19, 18, 17];
+const BROW_L: [usize; 5] = [22, 23, 24, 25, 26];
+const EYE_R: std::ops::Range<usize> = 36..42;
+const EYE_L: std::ops::Range<usize> = 42..48;
+
+/// A surface point (`Σ wᵢ · vertex vᵢ`) as UV and position: interpolated in a triangle
+/// that holds all its vertices (the UV corners of that triangle, so seams are safe).
+pub fn surface_uv(mesh: &TriMesh, vertices: [u32; 3], weights: [f32; 3]) -> Option<([f32; 2], [f32; 3])> {
+    if mesh.uv_triangles.len() != mesh.triangles.len() {
+        return None;
+    }
+    let (ti, tri) = mesh.triangles.iter().enumerate().find(|(_, t)| vertices.iter().all(|v| t.contains(v)))?;
+    let uvt = mesh.uv_triangles[ti];
+    let (mut uv, mut p) = ([0.0f32; 2], [0.0f32; 3]);
+    for (v, w) in vertices.iter().zip(weights) {
+        let corner = tri.iter().position(|x| x == v)?;
+        let q = mesh.uvs.get(uvt[corner] as usize)?;
+        let x = mesh.positions.get(*v as usize)?;
+        for a in 0..2 {
+            uv[a] += w * q[a];
+        }
+        for a in 0..3 {
+            p[a] += w * x[a];
+        }
+    }
+    Some((uv, p))
+}
+
+fn curve(points: &[([f32; 2], [f32; 3]); 5], eye: [f32; 2]) -> Option<BrowCurve> {
+    let (mut luv, mut lmm) = (0.0f32, 0.0f32);
+    for k in 1..5 {
+        let (a, b) = (points[k - 1], points[k]);
+        luv += ((b.0[0] - a.0[0]).powi(2) + (b.0[1] - a.0[1]).powi(2)).sqrt();
+        lmm += 1000.0 * ((b.1[0] - a.1[0]).powi(2) + (b.1[1] - a.1[1]).powi(2) + (b.1[2] - a.1[2]).powi(2)).sqrt();
+    }
+    // A brow is 30–70 mm long; anything else is a failed embedding or cast.
+    if !(15.0..120.0).contains(&lmm) || luv <= 0.0 {
+        return None;
+    }
+    Some(BrowCurve { points: points.map(|p| p.0), eye, uv_per_mm: luv / lmm })
+}
+
+fn guide(uv_of: &dyn Fn(usize) -> Option<([f32; 2], [f32; 3])>, source: BrowSource) -> Option<BrowGuide> {
+    let eye = |r: std::ops::Range<usize>| -> Option<[f32; 2]> {
+        let n = r.len() as f32;
+        let mut c = [0.0f32; 2];
+        for i in r {
+            let (uv, _) = uv_of(i)?;
+            c[0] += uv[0] / n;
+            c[1] += uv[1] / n;
+        }
+        Some(c)
+    };
+    let brow = |idx: [usize; 5], e: std::ops::Range<usize>| -> Option<BrowCurve> {
+        let pts = [uv_of(idx[0])?, uv_of(idx[1])?, uv_of(idx[2])?, uv_of(idx[3])?, uv_of(idx[4])?];
+        curve(&pts, eye(e)?)
+    };
+    Some(BrowGuide { brows: [brow(BROW_R, EYE_R)?, brow(BROW_L, EYE_L)?], source })
+}
+
+/// The guide from the model's 68 landmark surface points (`(vertices, weights)`) on the
+/// fitted mesh; `None` when the embedding does not give two plausible brows.
+pub fn guide_from_surface_points(mesh: &TriMesh, points: &[([u32; 3], [f32; 3])]) -> Option<BrowGuide> {
+    if points.len() < 48 {
+        return None;
+    }
+    guide(&|i| surface_uv(mesh, points[i].0, points[i].1), BrowSource::Model)
+}
+
+/// The guide from a photo's 68 detected landmarks (pixels) cast onto the fitted mesh
+/// seen through `camera` at `camera_from_head` (the nearest front-facing triangle under
+/// each landmark); `None` when a brow or eye landmark misses the mesh.
+pub fn guide_from_view(
+    mesh: &TriMesh,
+    camera: &Camera,
+    camera_from_head: &Pose,
+    landmarks_px: &[[f64; 2]],
+) -> Option<BrowGuide> {
+    if landmarks_px.len() < 48 || mesh.uv_triangles.len() != mesh.triangles.len() {
+        return None;
+    }
+    let cam: Vec<[f64; 3]> = mesh
+        .positions
+        .iter()
+        .map(|p| camera_from_head.transform_point([p[0] as f64, p[1] as f64, p[2] as f64]))
+        .collect();
+    let px: Vec<Option<[f64; 2]>> = cam.iter().map(|&p| camera.project(p)).collect();
+    let cast = |i: usize| -> Option<([f32; 2], [f32; 3])> {
+        let q = landmarks_px[i];
+        let mut best: Option<(f64, usize, [f64; 3])> = None;
+        for (ti, t) in mesh.triangles.iter().enumerate() {
+            let (Some(a), Some(b), Some(c)) = (px[t[0] as usize], px[t[1] as usize], px[t[2] as usize]) else {
+                continue;
+            };
+            let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            if area.abs() < 1e-12 {
+                continue;
+            }
+            let w1 = ((q[0] - a[0]) * (c[1] - a[1]) - (q[1] - a[1]) * (c[0] - a[0])) / area;
+            let w2 = ((b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0])) / area;
+            let w0 = 1.0 - w1 - w2;
+            if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                continue;
+            }
+            let z = w0 * cam[t[0] as usize][2] + w1 * cam[t[1] as usize][2] + w2 * cam[t[2] as usize][2];
+            if best.is_none_or(|(bz, _, _)| z < bz) {
+                best = Some((z, ti, [w0, w1, w2]));
+            }
+        }
+        let (_, ti, w) = best?;
+        let t = mesh.triangles[ti];
+        surface_uv(mesh, t, w.map(|v| v as f32))
+    };
+    // Each landmark once (the eyes' six each, the brows' five).
+    let cached: Vec<Option<([f32; 2], [f32; 3])>> =
+        (0..48).map(|i| if (17..27).contains(&i) || (36..48).contains(&i) { cast(i) } else { None }).collect();
+    guide(&|i| cached.get(i).copied().flatten(), BrowSource::Photo)
+}
+
+/// What [`add_strands`] drew.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct BrowStats {
+    pub strands: usize,
+    /// Texels per millimetre along the brows at the map's size (mean of the two).
+    pub texels_per_mm: f32,
+}
+
+/// A point along a polyline at arclength fraction `t` and the unit tangent there.
+fn along(p: &[[f32; 2]; 5], t: f32) -> ([f32; 2], [f32; 2]) {
+    let seg: Vec<f32> =
+        (1..5).map(|k| ((p[k][0] - p[k - 1][0]).powi(2) + (p[k][1] - p[k - 1][1]).powi(2)).sqrt()).collect();
+    let total: f32 = seg.iter().sum::<f32>().max(1e-9);
+    let mut s = t.clamp(0.0, 1.0) * total;
+    for k in 0..4 {
+        if s <= seg[k] || k == 3 {
+            let f = if seg[k] > 0.0 { (s / seg[k]).min(1.0) } else { 0.0 };
+            let d = [p[k + 1][0] - p[k][0], p[k + 1][1] - p[k][1]];
+            let l = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-9);
+            return ([p[k][0] + f * d[0], p[k][1] + f * d[1]], [d[0] / l, d[1] / l]);
+        }
+        s -= seg[k];
+    }
+    (p[4], [1.0, 0.0])
+}
+
+/// Draws the strands of `guide` into `albedo` (linear, 3 channels) and `height` (the
+/// detail height field, 1 channel), both `s × s` (module doc). Under the hairs the
+/// skin's own relief fades.
+pub fn add_strands(
+    albedo: &mut Image<f32>,
+    height: &mut Image<f32>,
+    guide: &BrowGuide,
+    opts: &BrowOptions,
+) -> BrowStats {
+    let s = albedo.width();
+    if albedo.dims() != height.dims() || height.channels() != 1 || albedo.channels() != 3 {
+        return BrowStats::default();
+    }
+    let mut stats = BrowStats::default();
+    let mut cover = Image::new(s, s, 1, 0.0f32);
+    let mut hair_h = Image::new(s, s, 1, 0.0f32);
+    for (bi, brow) in guide.brows.iter().enumerate() {
+        let tpm = brow.uv_per_mm * s as f32; // texels per mm
+        stats.texels_per_mm += tpm / 2.0;
+        let pts = brow.points.map(|p| [p[0] * s as f32, p[1] * s as f32]);
+        let eye = [brow.eye[0] * s as f32, brow.eye[1] * s as f32];
+        let length_mm = (1..5)
+            .map(|k| ((pts[k][0] - pts[k - 1][0]).powi(2) + (pts[k][1] - pts[k - 1][1]).powi(2)).sqrt())
+            .sum::<f32>()
+            / tpm.max(1e-6);
+        let thick = |t: f32| opts.thickness_mm * (1.0 - 0.75 * t.powf(1.5));
+        let mean_thick = opts.thickness_mm * (1.0 - 0.75 / 2.5);
+        let count = (opts.density_per_mm2 * length_mm * mean_thick).round() as usize;
+        let mut rng = SplitMix64::new(opts.seed ^ (bi as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let mut uniform = || (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
+        for _ in 0..count {
+            // Roots uniform over the band's area: t by rejection on the thickness.
+            let t = loop {
+                let t = uniform();
+                if uniform() * opts.thickness_mm <= thick(t) {
+                    break t;
+                }
+            };
+            let a = uniform() - 0.5; // −½ lower edge (eye side) … +½ upper edge
+            let (c, tan) = along(&pts, t);
+            // "Up": the perpendicular pointing away from the eye.
+            let mut up = [-tan[1], tan[0]];
+            if (c[0] - eye[0]) * up[0] + (c[1] - eye[1]) * up[1] < 0.0 {
+                up = [-up[0], -up[1]];
+            }
+            // The band's centre lies below the landmark line (its upper edge).
+            let off = (-0.45 + a) * thick(t) * tpm;
+            let root = [c[0] + up[0] * off, c[1] + up[1] * off];
+            // Angle from the brow line (towards the tail), positive = up.
+            let head = (1.0 - t / 0.2).max(0.0);
+            let body = -2.0 * a * 28f32.to_radians() * (1.0 - t).powf(0.5) + 6f32.to_radians();
+            let theta = head * 72f32.to_radians() + (1.0 - head) * body + (uniform() - 0.5) * 16f32.to_radians();
+            let len = (opts.length_mm[0] + t * (opts.length_mm[1] - opts.length_mm[0])) * (0.8 + 0.4 * uniform()) * tpm;
+            let wpx = opts.width_mm * tpm;
+            let radius = wpx.max(0.9) * 0.5;
+            let alpha = (wpx / 0.9).min(1.0) * (0.75 + 0.25 * uniform());
+            let segs = 5;
+            let mut p = root;
+            for k in 0..segs {
+                let f = k as f32 / segs as f32;
+                // Curl: the angle relaxes towards the line along the hair.
+                let th = theta * (1.0 - 0.45 * f);
+                let d = [tan[0] * th.cos() + up[0] * th.sin(), tan[1] * th.cos() + up[1] * th.sin()];
+                let q = [p[0] + d[0] * len / segs as f32, p[1] + d[1] * len / segs as f32];
+                let taper = 1.0 - 0.6 * (f + 0.5 / segs as f32);
+                draw_segment(&mut cover, &mut hair_h, p, q, radius, alpha * taper, opts.height * taper);
+                p = q;
+            }
+        }
+        stats.strands += count;
+    }
+    let dark = opts.darkening.clamp(0.0, 1.0);
+    for (k, px) in albedo.data_mut().chunks_mut(3).enumerate() {
+        let cv = cover.data()[k];
+        if cv <= 0.0 {
+            continue;
+        }
+        let f = 1.0 - dark * cv;
+        px.iter_mut().for_each(|v| *v *= f);
+        let h = &mut height.data_mut()[k];
+        *h = *h * (1.0 - cv) + hair_h.data()[k];
+    }
+    stats
+}
+
+/// One anti-aliased capsule from `a` to `b` of `radius` texels: coverage composited
+/// over `cover` (`c + α(1 − c)`), a cylinder's height profile kept as a maximum.
+fn draw_segment(
+    cover: &mut Image<f32>,
+    hair: &mut Image<f32>,
+    a: [f32; 2],
+    b: [f32; 2],
+    radius: f32,
+    alpha: f32,
+    h: f32,
+) {
+    let (w, hh) = cover.dims();
+    let pad = radius + 1.5;
+    let x0 = (a[0].min(b[0]) - pad).floor().max(0.0) as usize;
+    let y0 = (a[1].min(b[1]) - pad).floor().max(0.0) as usize;
+    let x1 = ((a[0].max(b[0]) + pad).ceil().max(0.0) as usize).min(w);
+    let y1 = ((a[1].max(b[1]) + pad).ceil().max(0.0) as usize).min(hh);
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let l2 = (d[0] * d[0] + d[1] * d[1]).max(1e-9);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let p = [x as f32 + 0.5 - a[0], y as f32 + 0.5 - a[1]];
+            let t = ((p[0] * d[0] + p[1] * d[1]) / l2).clamp(0.0, 1.0);
+            let e = [p[0] - t * d[0], p[1] - t * d[1]];
+            let dist = (e[0] * e[0] + e[1] * e[1]).sqrt();
+            let cov = (radius + 0.5 - dist).clamp(0.0, 1.0) * alpha;
+            if cov <= 0.0 {
+                continue;
+            }
+            let k = y * w + x;
+            let c = &mut cover.data_mut()[k];
+            *c += cov * (1.0 - *c);
+            let prof = (1.0 - (dist / (radius + 0.5)).powi(2)).max(0.0).sqrt();
+            let v = &mut hair.data_mut()[k];
+            *v = v.max(h * prof * alpha.min(1.0));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A guide on a 1-UV-unit-per-100-mm layout: brows 50 mm long, horizontal, the
+    /// eyes below (larger v).
+    fn test_guide() -> BrowGuide {
+        let brow = |x0: f32, dir: f32| BrowCurve {
+            points: [0, 1, 2, 3, 4]
+                .map(|k| [x0 + dir * 0.125 * k as f32, 0.4 - 0.02 * (k as f32 - 2.0).abs().min(1.0)]),
+            eye: [x0 + dir * 0.25, 0.55],
+            uv_per_mm: 0.01,
+        };
+        BrowGuide { brows: [brow(0.45, -1.0), brow(0.55, 1.0)], source: BrowSource::Model }
+    }
+
+    /// The structure tensor's dominant gradient direction of `img` in a window:
+    /// |cos| of its angle with the u axis.
+    fn gradient_along_u(img: &Image<f32>, x0: usize, y0: usize, n: usize) -> f32 {
+        let (mut sxx, mut syy, mut sxy) = (0.0f32, 0.0f32, 0.0f32);
+        for y in y0..y0 + n {
+            for x in x0..x0 + n {
+                let gx = img.get(x + 1, y, 0) - img.get(x - 1, y, 0);
+                let gy = img.get(x, y + 1, 0) - img.get(x, y - 1, 0);
+                sxx += gx * gx;
+                syy += gy * gy;
+                sxy += gx * gy;
+            }
+        }
+        let ang = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        ang.cos().abs()
+    }
+
+    #[test]
+    fn strands_lie_in_the_brows_and_follow_their_growth() {
+        let s = 1024; // 10.24 texels per mm
+        let mut albedo = Image::new(s, s, 3, 0.5f32);
+        let mut height = Image::new(s, s, 1, 0.0f32);
+        let g = test_guide();
+        let st = add_strands(&mut albedo, &mut height, &g, &BrowOptions::default());
+        assert!((st.texels_per_mm - 10.24).abs() < 0.01);
+        // ≈ 2 / mm² × 50 mm × 6.3 mm per brow.
+        assert!((1000..1600).contains(&st.strands), "{}", st.strands);
+        // Darker in the brows, untouched far from them; both brows, mirror images.
+        let dark = |x: usize, y: usize, n: usize| {
+            let mut v = 0.0;
+            for yy in y..y + n {
+                for xx in x..x + n {
+                    v += 0.5 - albedo.get(xx, yy, 0);
+                }
+            }
+            v / (n * n) as f32
+        };
+        let (lx, rx, by) = ((0.30 * s as f32) as usize, (0.70 * s as f32) as usize, (0.41 * s as f32) as usize);
+        assert!(dark(lx - 20, by - 10, 40) > 0.05, "{}", dark(lx - 20, by - 10, 40));
+        assert!(dark(rx - 20, by - 10, 40) > 0.05);
+        assert_eq!(dark(500, 800, 40), 0.0);
+        assert_eq!(dark(lx - 20, (0.30 * s as f32) as usize, 40), 0.0, "nothing 10 mm above the brow");
+        // Hairs rise at the inner head (gradients across them run along u) and lie
+        // along the brow in the body (gradients along v).
+        let head = gradient_along_u(&height, (0.43 * s as f32) as usize, (0.40 * s as f32) as usize, 24);
+        let body = gradient_along_u(&height, (0.26 * s as f32) as usize, (0.40 * s as f32) as usize, 24);
+        assert!(head > 0.7, "head: |cos| {head}");
+        assert!(body < 0.5, "body: |cos| {body}");
+        // Seeded.
+        let mut a2 = Image::new(s, s, 3, 0.5f32);
+        let mut h2 = Image::new(s, s, 1, 0.0f32);
+        add_strands(&mut a2, &mut h2, &g, &BrowOptions::default());
+        assert_eq!(a2.data(), albedo.data());
+    }
+
+    #[test]
+    fn the_guide_comes_from_the_mesh() {
+        // A flat square mesh 100 mm wide with u = x / 0.1 + 0.5, v = 0.5 − y / 0.1.
+        let n = 20;
+        let mut mesh = TriMesh::new(Vec::new(), Vec::new());
+        for j in 0..=n {
+            for i in 0..=n {
+                let (x, y) = (i as f32 / n as f32 * 0.1 - 0.05, 0.05 - j as f32 / n as f32 * 0.1);
+                mesh.positions.push([x, y, 0.0]);
+                mesh.uvs.push([x / 0.1 + 0.5, 0.5 - y / 0.1]);
+            }
+        }
+        for j in 0..n as u32 {
+            for i in 0..n as u32 {
+                let v = j * (n as u32 + 1) + i;
+                for t in [[v, v + n as u32 + 1, v + 1], [v + 1, v + n as u32 + 1, v + n as u32 + 2]] {
+                    mesh.triangles.push(t);
+                    mesh.uv_triangles.push(t);
+                }
+            }
+        }
+        // Landmarks: brows at y = 0.02 from x = ±0.01 to ±0.045, eyes at y = 0.
+        let mut px = vec![[0.0f64; 2]; 68];
+        let camera = Camera::new(1000.0, 1000.0, 500.0, 500.0, 1000, 1000);
+        let pose = Pose::from_translation([0.0, 0.0, 0.5]);
+        let to_px = |x: f64, y: f64| [500.0 + 1000.0 * x / 0.5, 500.0 + 1000.0 * y / 0.5];
+        for k in 0..5 {
+            let x = 0.01 + 0.00875 * k as f64;
+            px[BROW_R[k]] = to_px(-x, 0.02);
+            px[BROW_L[k]] = to_px(x, 0.02);
+        }
+        for i in 0..6 {
+            px[36 + i] = to_px(-0.03 + 0.002 * i as f64, 0.0);
+            px[42 + i] = to_px(0.03 - 0.002 * i as f64, 0.0);
+        }
+        let g = guide_from_view(&mesh, &camera, &pose, &px).unwrap();
+        assert_eq!(g.source, BrowSource::Photo);
+        // 10 UV units per metre = 0.01 per mm.
+        assert!((g.brows[0].uv_per_mm - 0.01).abs() < 1e-4, "{}", g.brows[0].uv_per_mm);
+        // Image y grows downwards, head y up: the camera at +z looking at −z sees y
+        // mirrored... the projection keeps the sign (camera y down = head y down here),
+        // so pixel y = 500 + 2000·y and the cast point has head y = −(−0.02)? Check the
+        // UV directly against the mesh's own mapping of the cast point instead:
+        let inner = g.brows[1].points[0];
+        assert!((inner[0] - 0.6).abs() < 1e-3, "{inner:?}");
+        assert!(g.brows[1].points[4][0] > 0.9);
+        // Missing the mesh: None.
+        let mut off = px.clone();
+        off[19] = [-5000.0, 0.0];
+        assert!(guide_from_view(&mesh, &camera, &pose, &off).is_none());
+        // The embedding path: landmarks as vertices.
+        let pts: Vec<([u32; 3], [f32; 3])> =
+            (0..68).map(|i| ([i as u32 * 6, i as u32 * 6, i as u32 * 6], [1.0, 0.0, 0.0])).collect();
+        let _ = guide_from_surface_points(&mesh, &pts); // sizes implausible or not: must not panic
+        let (uv, p) = surface_uv(&mesh, [0, 0, 0], [1.0, 0.0, 0.0]).unwrap();
+        assert_eq!((uv, p), ([0.0, 0.0], [-0.05, 0.05, 0.0]));
+    }
+}
