@@ -53,6 +53,8 @@ enum Command {
     Bench(cmd::bench::Args),
     /// Animate an avatar's blendshapes from an ARKit recording (CSV).
     Animate(cmd::animate::Args),
+    /// Train the detail refinement networks (paper §6.3) on pairs of maps.
+    TrainDetail(cmd::train_detail::Args),
 }
 
 fn main() {
@@ -86,6 +88,7 @@ fn main() {
         Command::Render(a) => cmd::render::run(a, &ctx),
         Command::Bench(a) => cmd::bench::run(a, &ctx),
         Command::Animate(a) => cmd::animate::run(a, &ctx),
+        Command::TrainDetail(a) => cmd::train_detail::run(a, &ctx),
     };
     std::process::exit(util::finish(result, &ctx));
 }

@@ -15,7 +15,8 @@
 //!    `landmarks3d.json` (68 points in the mesh's frame, for `hifihead eval`),
 //!    `params.json` (coefficients, per-view pose and light), `report.json` (DESIGN §7)
 //!    and, unless turned off, `debug/` (selection contact sheet, per-view overlay
-//!    and depth residual, loss curves, `texture_unwrap.png`, `texture_confidence.png`).
+//!    and depth residual, loss curves, `texture_unwrap.png`, `texture_confidence.png`,
+//!    `texture_brows.png`: the brows close up in the albedo and the normal map).
 //!
 //! OUT follows the output rule of [`crate::output`].
 
@@ -31,7 +32,8 @@ use hifihead_face::detect::FaceDetector;
 use hifihead_face::shape::ShapePredictor;
 use hifihead_fit::{FitOptions, FitResult};
 use hifihead_morph::MorphableModel;
-use hifihead_texture::{TextureMaps, TextureMethod, TextureOptions, ViewInput};
+use hifihead_texture::detail_net::{DetailNetworks, RefineOptions};
+use hifihead_texture::{brows, DetailOptions, TextureMaps, TextureMethod, TextureOptions, ViewInput};
 use serde_json::json;
 
 use crate::avatar::{head_node, write_avatar, write_json};
@@ -58,6 +60,9 @@ pub struct BuildInputs<'a> {
     pub hair: hifihead_rig::HairChoice,
     /// How the albedo is made (`--texture`).
     pub texture: TextureMethod,
+    /// A `hifihead train-detail` checkpoint: its networks refine the `full` maps instead
+    /// of the procedural detail layer (`--detail-model`).
+    pub detail_model: Option<std::path::PathBuf>,
 }
 
 impl<'a> BuildInputs<'a> {
@@ -75,6 +80,7 @@ impl<'a> BuildInputs<'a> {
             rig: true,
             hair: hifihead_rig::HairChoice::Auto,
             texture: TextureMethod::Full,
+            detail_model: None,
         }
     }
 }
@@ -174,6 +180,13 @@ pub fn build_into(
         .map_err(|source| PipelineError::CaptureInput { path: inputs.capture.to_path_buf(), source })?;
     let model = MorphableModel::load(inputs.model_path)?;
     let nets = FaceNetworks::open(inputs.store, inputs.fit.losses.id)?;
+    let detail_nets = inputs.detail_model.as_deref().map(DetailNetworks::load).transpose()?;
+    if detail_nets.is_some() && inputs.texture != TextureMethod::Full {
+        warnings.push(format!(
+            "--detail-model: unused with --texture {} (it refines the full maps)",
+            inputs.texture.name()
+        ));
+    }
     let t_load = secs(t);
 
     // 2. select
@@ -217,7 +230,18 @@ pub fn build_into(
     };
     stage(3, &message, progress);
     let mesh = model.to_trimesh(&fit.vertices);
-    let mut maps = build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture)?;
+    let (mut maps, detail_report, guide) =
+        build_texture(&model, &mesh, &views, &capture.intrinsics, &fit, inputs.texture, detail_nets.as_ref())?;
+    if let (true, Some(g)) = (inputs.debug, guide.as_ref()) {
+        // The brows close up (albedo above, normal map below); the maps move into the
+        // rig before the other debug pictures are written.
+        if let Some(img) = brows::closeup(&maps.albedo, &maps.normal, g, 2) {
+            let dbg = dir.join("debug");
+            std::fs::create_dir_all(&dbg).map_err(|e| PipelineError::io("debug", &dbg, e))?;
+            hifihead_core::io::write_srgb(dbg.join("texture_brows.png"), &img)
+                .map_err(PipelineError::write("debug"))?;
+        }
+    }
     warnings.extend(maps.report.warnings.iter().cloned());
     let t_texture = secs(t);
 
@@ -327,10 +351,11 @@ pub fn build_into(
             "terms_final": fit.curve.last(),
         },
         "texture": maps.report,
+        "detail": detail_report,
         "outputs": ["avatar.obj", "avatar.mtl", "avatar.glb", "albedo.png", "normal.png", "preview.png", "landmarks3d.json", "params.json", "report.html"],
         "rig": rig_report,
         "not_implemented": [
-            "texture: face-first UV layout, regional pyramid bases and regional fit (paper §6.1-6.2), trained detail networks (§6.3; the normal detail is procedural)"
+            "texture: face-first UV layout, regional pyramid bases and regional fit (paper §6.1-6.2); no trained detail network ships (§6.3: the detail is procedural unless --detail-model gives a `hifihead train-detail` checkpoint)"
         ],
         "warnings": warnings,
     });
@@ -421,8 +446,42 @@ fn write_rig_debug(dir: &Path, rig: &hifihead_rig::Rig) -> Result<()> {
     hifihead_core::io::write_srgb(dbg.join("rig_seam.png"), &seam).map_err(PipelineError::write("debug"))
 }
 
+/// Where the fitted brows lie in the UV layout: the front photo's detected brow
+/// landmarks cast onto the fitted mesh, unless they stray more than 12 mm from the
+/// model's embedding (a bad detection); else the embedding.
+fn brow_guide(
+    model: &MorphableModel,
+    mesh: &hifihead_core::TriMesh,
+    views: &[hifihead_capture::select::SelectedView],
+    camera: &hifihead_core::Camera,
+    fit: &FitResult,
+) -> Option<brows::BrowGuide> {
+    let points: Vec<([u32; 3], [f32; 3])> = model.landmarks.points.iter().map(|p| (p.vertices, p.weights)).collect();
+    let from_model = brows::guide_from_surface_points(mesh, &points);
+    let from_photo = views
+        .iter()
+        .zip(&fit.views)
+        .find(|(sv, _)| sv.group == hifihead_capture::select::Group::Front)
+        .and_then(|(sv, vf)| brows::guide_from_view(mesh, camera, &vf.camera_from_head, &sv.landmarks_2d));
+    match (from_photo, from_model) {
+        (Some(p), Some(m)) => {
+            let mut worst_mm = 0.0f32;
+            for (bp, bm) in p.brows.iter().zip(&m.brows) {
+                for (a, b) in bp.points.iter().zip(&bm.points) {
+                    let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() / bm.uv_per_mm.max(1e-9);
+                    worst_mm = worst_mm.max(d);
+                }
+            }
+            Some(if worst_mm <= 12.0 { p } else { m })
+        }
+        (p, m) => p.or(m),
+    }
+}
+
 /// Step 4: the albedo and normal maps of `mesh` (the fitted head) from the selected
-/// views and the fit's per-view pose and light.
+/// views and the fit's per-view pose and light; with trained detail networks, those
+/// refine the `full` maps in place of the procedural layer. Also the `detail` section
+/// of the report.
 fn build_texture(
     model: &MorphableModel,
     mesh: &hifihead_core::TriMesh,
@@ -430,7 +489,8 @@ fn build_texture(
     camera: &hifihead_core::Camera,
     fit: &FitResult,
     method: TextureMethod,
-) -> Result<TextureMaps> {
+    detail_nets: Option<&DetailNetworks>,
+) -> Result<(TextureMaps, serde_json::Value, Option<brows::BrowGuide>)> {
     let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
     let model_albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
     // Which photo pixels are the face's skin: inside the landmark hull (brows, eyes,
@@ -477,11 +537,45 @@ fn build_texture(
         mouth: mouth.as_deref(),
         model_albedo: model_albedo.as_ref(),
     };
-    let mut maps = hifihead_texture::build_maps(&inputs, &TextureOptions { method, ..Default::default() })?;
+    let networks = detail_nets.filter(|_| method == TextureMethod::Full);
+    let guide = brow_guide(model, mesh, views, camera, fit);
+    let detail = DetailOptions { procedural: networks.is_none(), brows: guide, ..Default::default() };
+    let mut maps = hifihead_texture::build_maps(&inputs, &TextureOptions { method, detail, ..Default::default() })?;
     if model.regions.get(hifihead_morph::model::region::FACE).is_none() {
         maps.report.warnings.push("the model has no face region: every texel may take photo colour".into());
     }
-    Ok(maps)
+    let detail_report = match networks {
+        Some(nets) => {
+            let t = Instant::now();
+            // Only the tiles where the layout has texels run (a 256² coverage map is
+            // enough to find them; dilated so no island's edge is cut).
+            let used =
+                hifihead_render::uv::rasterize_uv(mesh, 256, 256, &hifihead_render::uv::UvOptions { dilate_px: 3 })?
+                    .mask();
+            let refined = nets.refine(&maps.albedo, &maps.normal, Some(&used), &RefineOptions::default())?;
+            maps.albedo = refined.albedo;
+            maps.normal = refined.normal;
+            maps.report.normal_map = "refined by the trained detail networks (--detail-model; paper §6.3)";
+            let ms = (t.elapsed().as_secs_f64() * 1e4).round() / 10.0;
+            maps.report.timings.detail_ms += ms;
+            maps.report.timings.total_ms += ms;
+            json!({
+                "layer": "networks",
+                "checkpoint": nets.path.as_ref().map(|p| p.display().to_string()),
+                "trained_steps": nets.steps,
+                "dataset": nets.dataset,
+                "tiles_run": refined.tiles_run,
+                "tiles": refined.tiles,
+                "ms": ms,
+            })
+        }
+        None if method == TextureMethod::Full => json!({
+            "layer": "procedural",
+            "brows": guide.map(|g| json!({"source": g.source, "texels_per_mm": g.brows.map(|b| b.uv_per_mm * maps.albedo.width() as f32)})),
+        }),
+        None => json!({ "layer": "none" }),
+    };
+    Ok((maps, detail_report, guide))
 }
 
 fn texture_summary(maps: &TextureMaps, seconds: f64) -> String {

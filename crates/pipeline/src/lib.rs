@@ -97,6 +97,9 @@ pub enum PipelineError {
     /// The texture stage failed (its message starts with `texture:`).
     #[error("{0}")]
     Texture(#[from] hifihead_texture::TextureError),
+    /// The trained detail networks (`--detail-model`) could not be loaded or run.
+    #[error("detail model: {0}")]
+    DetailModel(#[from] hifihead_texture::detail_net::DetailNetError),
     /// Options that cannot be used together or are out of range.
     #[error("{0}")]
     Options(String),
@@ -120,6 +123,10 @@ impl PipelineError {
             PipelineError::OutputExists { .. }
                 | PipelineError::CaptureInput { .. }
                 | PipelineError::Options(_)
+                | PipelineError::DetailModel(
+                    hifihead_texture::detail_net::DetailNetError::Checkpoint { .. }
+                        | hifihead_texture::detail_net::DetailNetError::Io { .. }
+                )
                 | PipelineError::Rig(hifihead_rig::RigError::Recording { .. } | hifihead_rig::RigError::Io { .. })
                 | PipelineError::Texture(hifihead_texture::TextureError::NoModelAlbedo(_))
         ) || matches!(self, PipelineError::Select(e) if matches!(**e, hifihead_capture::select::SelectError::Capture(_)))

@@ -316,6 +316,55 @@ pub fn add_strands(
     stats
 }
 
+/// A close-up of both brows for looking at (`debug/texture_brows.png`): the albedo
+/// (top row) and the normal map (bottom row) around each brow, enlarged `zoom` times
+/// (nearest texel). Linear values, the normal rows decoded so that an sRGB writer stores
+/// the map's own values. `None` when the guide lies outside the maps.
+pub fn closeup(albedo: &Image<f32>, normal: &Image<f32>, guide: &BrowGuide, zoom: usize) -> Option<Image<f32>> {
+    let s = albedo.width();
+    if albedo.dims() != normal.dims() || s == 0 || zoom == 0 {
+        return None;
+    }
+    let boxes: Vec<(usize, usize, usize, usize)> = guide
+        .brows
+        .iter()
+        .map(|b| {
+            let margin = 6.0 * b.uv_per_mm;
+            let (mut u0, mut v0, mut u1, mut v1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+            for p in b.points {
+                u0 = u0.min(p[0]);
+                v0 = v0.min(p[1]);
+                u1 = u1.max(p[0]);
+                v1 = v1.max(p[1]);
+            }
+            let px = |u: f32| ((u * s as f32).round().max(0.0) as usize).min(s);
+            let (x0, y0) = (px(u0 - margin), px(v0 - 1.5 * margin));
+            let (x1, y1) = (px(u1 + margin), px(v1 + 2.0 * margin));
+            (x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0))
+        })
+        .collect();
+    let (w, h) = (boxes.iter().map(|b| b.2).max()?, boxes.iter().map(|b| b.3).max()?);
+    if w == 0 || h == 0 {
+        return None;
+    }
+    let mut out = Image::new(2 * w * zoom, 2 * h * zoom, 3, 0.0f32);
+    for (col, &(x0, y0, bw, bh)) in boxes.iter().enumerate() {
+        for (row, (img, decode)) in [(albedo, false), (normal, true)].into_iter().enumerate() {
+            for y in 0..bh * zoom {
+                for x in 0..bw * zoom {
+                    let (sx, sy) = ((x0 + x / zoom).min(s - 1), (y0 + y / zoom).min(s - 1));
+                    for c in 0..3 {
+                        let v = img.get(sx, sy, c);
+                        let v = if decode { hifihead_core::colour::linear_from_srgb(v) } else { v };
+                        out.set(col * w * zoom + x, row * h * zoom + y, c, v);
+                    }
+                }
+            }
+        }
+    }
+    Some(out)
+}
+
 /// One anti-aliased capsule from `a` to `b` of `radius` texels: coverage composited
 /// over `cover` (`c + α(1 − c)`), a cylinder's height profile kept as a maximum.
 fn draw_segment(

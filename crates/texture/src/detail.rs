@@ -1,8 +1,10 @@
-//! The procedural detail layer (the fallback of paper §6.3 until trained refinement
-//! networks exist): **procedural, not learned, not measured**. A seeded height field of
-//! pores and fine wrinkles over the UV square, weighted by a skin mask (none on the
-//! eyes, weaker on the lips), converted to a tangent-space normal map and, faintly, to
-//! an albedo modulation (pores a little darker).
+//! The procedural detail layer (the default of paper §6.3 until trained refinement
+//! networks are supplied, [`crate::detail_net`]): **procedural, not learned, not
+//! measured**. A seeded height field of pores and fine wrinkles over the UV square,
+//! weighted by a skin mask (none on the eyes, weaker on the lips), converted to a
+//! tangent-space normal map and, faintly, to an albedo modulation (pores a little
+//! darker); eyebrow strands along the fitted brows join it when their place is known
+//! ([`crate::brows`], [`DetailOptions::brows`]).
 //!
 //! * pores: white noise blurred to ≈ 1.5 texels at 2048² (a 0.5 mm pore at the
 //!   face's ≈ 2.6 texels/mm of the default layout), of which only the deepest
@@ -25,6 +27,13 @@ use crate::pyramid::box_blur_xy;
 /// Options of the procedural layer.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct DetailOptions {
+    /// Run the procedural layer (`full`); off when trained detail networks
+    /// ([`crate::detail_net`]) refine the maps instead.
+    pub procedural: bool,
+    /// Where the fitted brows lie in the UV layout: eyebrow strands ([`crate::brows`])
+    /// are drawn along them when set.
+    pub brows: Option<crate::brows::BrowGuide>,
+    pub brow: crate::brows::BrowOptions,
     pub seed: u64,
     /// Slope scale of the normal map (tangent of the tilt for a unit height step per texel).
     pub normal_strength: f32,
@@ -36,7 +45,15 @@ pub struct DetailOptions {
 
 impl Default for DetailOptions {
     fn default() -> Self {
-        DetailOptions { seed: 0x5eed_d37a, normal_strength: 0.25, albedo_strength: 0.03, wrinkles: 0.5 }
+        DetailOptions {
+            procedural: true,
+            brows: None,
+            brow: crate::brows::BrowOptions::default(),
+            seed: 0x5eed_d37a,
+            normal_strength: 0.25,
+            albedo_strength: 0.03,
+            wrinkles: 0.5,
+        }
     }
 }
 

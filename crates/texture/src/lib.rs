@@ -367,7 +367,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     // Detail layer.
     let t = Instant::now();
     let (normal, normal_desc) = match (method, uv.as_ref()) {
-        (TextureMethod::Full, Some(uv)) => {
+        (TextureMethod::Full, Some(uv)) if opts.detail.procedural => {
             let nv = mesh.positions.len();
             let skin_v: Vec<f32> = (0..nv)
                 .map(|i| {
@@ -378,12 +378,16 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 .collect();
             let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
             let skin = pyramid::resize(&unwrap::texel_weights(mesh, uv, &skin_v), s, s);
-            let h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
+            let mut h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
-            (
-                detail::normal_map(&h, opts.detail.normal_strength),
-                "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
-            )
+            let desc = match &opts.detail.brows {
+                Some(g) => {
+                    brows::add_strands(&mut albedo, &mut h, g, &opts.detail.brow);
+                    "procedural pores, fine wrinkles and eyebrow strands along the fitted brows (seeded; not learned, not measured), none on the eyes, weaker on the lips"
+                }
+                None => "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
+            };
+            (detail::normal_map(&h, opts.detail.normal_strength), desc)
         }
         _ => (detail::flat_normal_map(s), "flat (no detail layer for this method)"),
     };

@@ -70,12 +70,19 @@ pub struct Args {
     /// unwrap-only (delit photos, holes filled) or fit-only (the model albedo).
     #[arg(long, default_value = "full", value_name = "full|unwrap-only|fit-only")]
     pub texture: String,
+    /// A `hifihead train-detail` checkpoint: its networks refine the full maps (paper
+    /// §6.3) in place of the procedural detail layer.
+    #[arg(long, value_name = "FILE")]
+    pub detail_model: Option<PathBuf>,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     require_input(&args.capture, "capture")?;
     if let Some(m) = &args.model {
         require_input(m, "model")?;
+    }
+    if let Some(m) = &args.detail_model {
+        require_input(m, "detail model")?;
     }
     check_output(&args.out, args.force)?;
     let intrinsics = args.intrinsics.as_deref().map(parse_intrinsics).transpose()?;
@@ -124,6 +131,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.rig = !args.no_rig;
     inputs.hair = hair;
     inputs.texture = texture;
+    inputs.detail_model = args.detail_model.clone();
     use hifihead_pipeline::build::{Progress, STAGES};
     let mut bars = StageBars::new(ctx, "hifihead build", STAGES.len());
     let report = hifihead_pipeline::build::run_build(&inputs, |p| match p {

@@ -11,3 +11,4 @@ pub mod render;
 pub mod select;
 pub mod setup;
 pub mod synth;
+pub mod train_detail;

@@ -224,3 +224,63 @@ pub fn crop_tensor(img: &Image<u8>, x0: usize, y0: usize, side: usize, f: impl F
     }
     t
 }
+
+/// Writes a small **synthetic** dataset in the layout above to `dir` (tests, and a
+/// first run of `hifihead train-detail`; not face maps): targets with a dot pattern (albedo: darker
+/// dots on a per-pair skin tone; normal: bumps on the dots), inputs that lost it
+/// (the fitted albedo a blurred, paler copy; the fitted normal flat), regions (left
+/// and right halves) and a mask that leaves out a border.
+pub fn write_synthetic(dir: &Path, pairs: usize, side: usize) -> Result<()> {
+    for sub in ["fitted_albedo", "fitted_normal", "albedo", "normal", "mask"] {
+        let d = dir.join(sub);
+        std::fs::create_dir_all(&d).map_err(|e| DetailNetError::Io { path: d.clone(), source: e })?;
+    }
+    for p in 0..pairs {
+        let q = (p % 5) as f32;
+        let tone = [0.75 - 0.1 * q, 0.55 - 0.08 * q, 0.45 - 0.07 * q];
+        let mut albedo = Image::new(side, side, 3, 0u8);
+        let mut fitted = Image::new(side, side, 3, 0u8);
+        let mut normal = Image::new(side, side, 3, 0u8);
+        let mut flat = Image::new(side, side, 3, 0u8);
+        let mut mask = Image::new(side, side, 1, 0u8);
+        let dot = |x: usize, y: usize| {
+            let (dx, dy) = (((x + 3 * p) % 6) as f32 - 2.5, ((y + p) % 6) as f32 - 2.5);
+            (1.0 - (dx * dx + dy * dy) / 4.0).max(0.0)
+        };
+        for y in 0..side {
+            for x in 0..side {
+                let d = dot(x, y);
+                for c in 0..3 {
+                    albedo.set(x, y, c, ((tone[c] * (1.0 - 0.5 * d)) * 255.0) as u8);
+                    // The fitted albedo: the dots blurred to a third of their
+                    // contrast, the whole paler (what a low-frequency fit keeps).
+                    let blurred = (0..9).map(|k| dot(x + k % 3, y + k / 3)).sum::<f32>() / 9.0;
+                    fitted.set(x, y, c, ((0.85 * tone[c] * (1.0 - 0.5 * blurred / 1.5) + 0.08) * 255.0) as u8);
+                }
+                let (gx, gy) = (dot(x + 1, y) - d, dot(x, y + 1) - d);
+                let n = [-0.8 * gx, 0.8 * gy, 1.0];
+                let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                for c in 0..3 {
+                    normal.set(x, y, c, ((0.5 * n[c] / l + 0.5) * 255.0) as u8);
+                }
+                flat.pixel_mut(x, y).copy_from_slice(&[128, 128, 255]);
+                let inside = x >= 4 && y >= 4 && x + 4 < side && y + 4 < side;
+                mask.set(x, y, 0, if inside { 255 } else { 0 });
+            }
+        }
+        let name = format!("pair{p:02}.png");
+        hifihead_core::io::write_u8(dir.join("albedo").join(&name), &albedo)?;
+        hifihead_core::io::write_u8(dir.join("fitted_albedo").join(&name), &fitted)?;
+        hifihead_core::io::write_u8(dir.join("normal").join(&name), &normal)?;
+        hifihead_core::io::write_u8(dir.join("fitted_normal").join(&name), &flat)?;
+        hifihead_core::io::write_u8(dir.join("mask").join(&name), &mask)?;
+    }
+    let mut regions = Image::new(side, side, 1, 0u8);
+    for y in 0..side {
+        for x in 0..side {
+            regions.set(x, y, 0, if x < side / 2 { 1 } else { 2 });
+        }
+    }
+    hifihead_core::io::write_u8(dir.join("regions.png"), &regions)?;
+    Ok(())
+}

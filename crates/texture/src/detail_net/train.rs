@@ -540,64 +540,9 @@ fn pair_step(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use crate::detail_net::dataset::write_synthetic;
     use hifihead_core::Image;
     use std::path::PathBuf;
-
-    /// A small synthetic dataset in `dir`: targets with a dot pattern (albedo: darker
-    /// dots on a per-pair skin tone; normal: bumps on the dots), inputs that lost it
-    /// (the fitted albedo a blurred, paler copy; the fitted normal flat), regions (left
-    /// and right halves) and a mask that leaves out a border.
-    pub(crate) fn write_dataset(dir: &Path, pairs: usize, side: usize) {
-        for sub in ["fitted_albedo", "fitted_normal", "albedo", "normal", "mask"] {
-            std::fs::create_dir_all(dir.join(sub)).unwrap();
-        }
-        for p in 0..pairs {
-            let tone = [0.75 - 0.1 * p as f32, 0.55 - 0.08 * p as f32, 0.45 - 0.07 * p as f32];
-            let mut albedo = Image::new(side, side, 3, 0u8);
-            let mut fitted = Image::new(side, side, 3, 0u8);
-            let mut normal = Image::new(side, side, 3, 0u8);
-            let mut flat = Image::new(side, side, 3, 0u8);
-            let mut mask = Image::new(side, side, 1, 0u8);
-            let dot = |x: usize, y: usize| {
-                let (dx, dy) = (((x + 3 * p) % 6) as f32 - 2.5, ((y + p) % 6) as f32 - 2.5);
-                (1.0 - (dx * dx + dy * dy) / 4.0).max(0.0)
-            };
-            for y in 0..side {
-                for x in 0..side {
-                    let d = dot(x, y);
-                    for c in 0..3 {
-                        albedo.set(x, y, c, ((tone[c] * (1.0 - 0.5 * d)) * 255.0) as u8);
-                        // The fitted albedo: the dots blurred to a third of their
-                        // contrast, the whole paler (what a low-frequency fit keeps).
-                        let blurred = (0..9).map(|k| dot(x + k % 3, y + k / 3)).sum::<f32>() / 9.0;
-                        fitted.set(x, y, c, ((0.85 * tone[c] * (1.0 - 0.5 * blurred / 1.5) + 0.08) * 255.0) as u8);
-                    }
-                    let (gx, gy) = (dot(x + 1, y) - d, dot(x, y + 1) - d);
-                    let n = [-0.8 * gx, 0.8 * gy, 1.0];
-                    let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-                    for c in 0..3 {
-                        normal.set(x, y, c, ((0.5 * n[c] / l + 0.5) * 255.0) as u8);
-                    }
-                    flat.pixel_mut(x, y).copy_from_slice(&[128, 128, 255]);
-                    let inside = x >= 4 && y >= 4 && x + 4 < side && y + 4 < side;
-                    mask.set(x, y, 0, if inside { 255 } else { 0 });
-                }
-            }
-            let name = format!("pair{p:02}.png");
-            hifihead_core::io::write_u8(dir.join("albedo").join(&name), &albedo).unwrap();
-            hifihead_core::io::write_u8(dir.join("fitted_albedo").join(&name), &fitted).unwrap();
-            hifihead_core::io::write_u8(dir.join("normal").join(&name), &normal).unwrap();
-            hifihead_core::io::write_u8(dir.join("fitted_normal").join(&name), &flat).unwrap();
-            hifihead_core::io::write_u8(dir.join("mask").join(&name), &mask).unwrap();
-        }
-        let mut regions = Image::new(side, side, 1, 0u8);
-        for y in 0..side {
-            for x in 0..side {
-                regions.set(x, y, 0, if x < side / 2 { 1 } else { 2 });
-            }
-        }
-        hifihead_core::io::write_u8(dir.join("regions.png"), &regions).unwrap();
-    }
 
     pub(crate) fn small_options() -> TrainOptions {
         TrainOptions { lr: 5e-3, crop: 64, widths: [8, 8, 16, 16], disc_width: 8, ..Default::default() }
@@ -610,7 +555,7 @@ pub(crate) mod tests {
     #[test]
     fn training_lowers_the_losses_on_a_small_synthetic_dataset() {
         let dir = tempfile::tempdir().unwrap();
-        write_dataset(dir.path(), 4, 64);
+        write_synthetic(dir.path(), 4, 64).unwrap();
         let data = Dataset::open(dir.path()).unwrap();
         assert_eq!((data.len(), data.size), (4, (64, 64)));
         let mut t = Trainer::new(small_options());
@@ -645,7 +590,7 @@ pub(crate) mod tests {
     #[test]
     fn a_checkpoint_resumes_exactly_and_loads_for_inference() {
         let dir = tempfile::tempdir().unwrap();
-        write_dataset(dir.path(), 3, 32);
+        write_synthetic(dir.path(), 3, 32).unwrap();
         let data = Dataset::open(dir.path()).unwrap();
         let opts = TrainOptions { crop: 32, ..small_options() };
         let mut straight = Trainer::new(opts);
@@ -684,7 +629,7 @@ pub(crate) mod tests {
         let root: PathBuf = dir.path().to_path_buf();
         let e = Dataset::open(&root.join("nowhere")).unwrap_err().to_string();
         assert!(e.contains("nowhere"), "{e}");
-        write_dataset(&root, 2, 32);
+        write_synthetic(&root, 2, 32).unwrap();
         // A missing partner.
         std::fs::remove_file(root.join("fitted_normal/pair01.png")).unwrap();
         let e = Dataset::open(&root).unwrap_err();
@@ -702,7 +647,7 @@ pub(crate) mod tests {
         assert!(e.contains("fitted_normal/pair01.png"), "{e}");
         // Sides not multiples of 8.
         let odd = root.join("odd");
-        write_dataset(&odd, 1, 20);
+        write_synthetic(&odd, 1, 20).unwrap();
         let e = Dataset::open(&odd).unwrap_err().to_string();
         assert!(e.contains("multiple of 8"), "{e}");
         // An empty folder.
