@@ -40,7 +40,7 @@ fn bench(c: &mut Criterion) {
             detail::normal_map(&h, opts.normal_strength)
         })
     });
-    let widths = [8, 16, 32, 64];
+    let widths = TrainOptions::default().widths;
     let nets = DetailNetworks {
         albedo: Generator::new(GeneratorConfig { in_channels: 3, residual_from: 0, widths }, 1),
         normal: Generator::new(GeneratorConfig { in_channels: 6, residual_from: 3, widths }, 2),

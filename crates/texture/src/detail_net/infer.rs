@@ -16,7 +16,8 @@ use rayon::prelude::*;
 use super::net::Generator;
 use super::{DetailNetError, Result};
 
-/// Options of [`DetailNetworks::refine`].
+/// Options of [`DetailNetworks::refine`] (the default tile of 512² keeps the halo's
+/// overhead at 20 %; 256² would cost 41 %).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RefineOptions {
     /// Tile side (a multiple of 8).
@@ -28,7 +29,7 @@ pub struct RefineOptions {
 
 impl Default for RefineOptions {
     fn default() -> Self {
-        RefineOptions { tile: 256, halo: 24 }
+        RefineOptions { tile: 512, halo: 24 }
     }
 }
 
@@ -105,32 +106,159 @@ impl DetailNetworks {
         }
         let tiles = tile_grid(w, h, opts.tile);
         let run: Vec<bool> = tiles.iter().map(|&t| used.is_none_or(|u| tile_used(u, t, w, h))).collect();
-        // Albedo: linear → sRGB code → 2v − 1.
-        let a_in = to_tensor(albedo, |v| srgb_from_linear(v) * 2.0 - 1.0);
-        let n_in = to_tensor(normal, |v| v * 2.0 - 1.0);
-        let a_out = run_tiled(&self.albedo, &a_in, &tiles, &run, opts)?;
-        let cond = super::ops::concat(&a_out, &n_in);
-        let n_out = run_tiled(&self.normal, &cond, &tiles, &run, opts)?;
+        self.albedo.check_input(3, 8, 8).map_err(DetailNetError::Shape)?;
+        self.normal.check_input(6, 8, 8).map_err(DetailNetError::Shape)?;
+        // Albedo: linear → sRGB code → 2v − 1; normal: stored (n + 1)/2 → n.
+        let to_srgb = Lut::new(srgb_from_linear);
+        let to_linear = Lut::new(linear_from_srgb);
+        let a_dom = |v: f32| to_srgb.get(v) * 2.0 - 1.0;
+        let n_dom = |v: f32| v * 2.0 - 1.0;
+        // Pass 1, the albedo network, tile by tile (each tile gathers its own window).
+        let a_cores = run_tiles(&tiles, &run, w, h, opts.halo, |win| {
+            let mut x = Tensor::zeros(3, win.3, win.2);
+            gather_image(albedo, &a_dom, win, &mut x, 0);
+            self.albedo.run(&x, Threads::One).map_err(DetailNetError::Shape)
+        })?;
+        // The refined albedo in the networks' domain (planar), the normal network's input.
+        let mut refined = Tensor::zeros(3, h, w);
+        for (&t, core) in tiles.iter().zip(&a_cores) {
+            match core {
+                Some(c) => place(&mut refined, c, t),
+                None => {
+                    let mut c = Tensor::zeros(3, t.3, t.2);
+                    gather_image(albedo, &a_dom, t, &mut c, 0);
+                    place(&mut refined, &c, t);
+                }
+            }
+        }
+        drop(a_cores);
+        // Pass 2, the normal network on (refined albedo, normal).
+        let n_cores = run_tiles(&tiles, &run, w, h, opts.halo, |win| {
+            let mut x = Tensor::zeros(6, win.3, win.2);
+            gather_planar(&refined, win, &mut x);
+            gather_image(normal, &n_dom, win, &mut x, 3);
+            let mut y = self.normal.run(&x, Threads::One).map_err(DetailNetError::Shape)?;
+            // Unit normals, stored (n + 1)/2, here in parallel rather than when placed.
+            let p = y.h * y.w;
+            for k in 0..p {
+                let v = [y.data[k], y.data[p + k], y.data[2 * p + k]];
+                let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                let v = if l > 1e-6 { v.map(|x| x / l) } else { [0.0, 0.0, 1.0] };
+                for c in 0..3 {
+                    y.data[c * p + k] = 0.5 * v[c] + 0.5;
+                }
+            }
+            Ok(y)
+        })?;
         let plane = w * h;
         let mut ra = Image::new(w, h, 3, 0.0f32);
-        let mut rn = Image::new(w, h, 3, 0.0f32);
-        ra.data_mut().par_chunks_mut(3).zip(rn.data_mut().par_chunks_mut(3)).enumerate().for_each(|(k, (pa, pn))| {
-            for c in 0..3 {
-                pa[c] = linear_from_srgb(((a_out.data[c * plane + k] + 1.0) * 0.5).clamp(0.0, 1.0));
-            }
-            let v = [n_out.data[k], n_out.data[plane + k], n_out.data[2 * plane + k]];
-            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-            let v = if l > 1e-6 { v.map(|x| x / l) } else { [0.0, 0.0, 1.0] };
-            for c in 0..3 {
-                pn[c] = 0.5 * v[c] + 0.5;
+        ra.data_mut().par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
+            for (x, px) in row.chunks_mut(3).enumerate() {
+                for c in 0..3 {
+                    px[c] = to_linear.get((refined.data[c * plane + y * w + x] + 1.0) * 0.5);
+                }
             }
         });
+        drop(refined);
+        let mut rn = normal.clone();
+        for (&(x0, y0, tw, th), core) in tiles.iter().zip(&n_cores) {
+            let Some(core) = core else { continue };
+            let cp = tw * th;
+            for yy in 0..th {
+                let row = &mut rn.data_mut()[((y0 + yy) * w + x0) * 3..][..tw * 3];
+                for (xx, px) in row.chunks_mut(3).enumerate() {
+                    let k = yy * tw + xx;
+                    for c in 0..3 {
+                        px[c] = core.data[c * cp + k];
+                    }
+                }
+            }
+        }
         Ok(RefinedMaps { albedo: ra, normal: rn, tiles_run: run.iter().filter(|&&r| r).count(), tiles: tiles.len() })
     }
 }
 
+/// A tile `(x0, y0, w, h)`.
+type Rect = (usize, usize, usize, usize);
+
+/// The tile grown by `halo` on each side, cut to the map.
+fn window((x0, y0, tw, th): Rect, w: usize, h: usize, halo: usize) -> Rect {
+    let (wx0, wy0) = (x0.saturating_sub(halo), y0.saturating_sub(halo));
+    let (wx1, wy1) = ((x0 + tw + halo).min(w), (y0 + th + halo).min(h));
+    (wx0, wy0, wx1 - wx0, wy1 - wy0)
+}
+
+/// Runs `f` on the window of every tile to run (in parallel) and keeps each output's
+/// part over its tile (`None` for the tiles not run).
+fn run_tiles(
+    tiles: &[Rect],
+    run: &[bool],
+    w: usize,
+    h: usize,
+    halo: usize,
+    f: impl Fn(Rect) -> Result<Tensor<f32>> + Sync,
+) -> Result<Vec<Option<Tensor<f32>>>> {
+    tiles
+        .par_iter()
+        .zip(run)
+        .map(|(&t, &go)| {
+            if !go {
+                return Ok(None);
+            }
+            let win = window(t, w, h, halo);
+            let y = f(win)?;
+            let (x0, y0, tw, th) = t;
+            let mut core = Tensor::zeros(y.c, th, tw);
+            for c in 0..y.c {
+                for yy in 0..th {
+                    let src = &y.data[(c * win.3 + y0 - win.1 + yy) * win.2 + x0 - win.0..][..tw];
+                    core.data[(c * th + yy) * tw..][..tw].copy_from_slice(src);
+                }
+            }
+            Ok(Some(core))
+        })
+        .collect()
+}
+
+/// Channels `c0..c0 + 3` of `dst` (`win`'s size) from the interleaved `img` through `f`.
+fn gather_image(img: &Image<f32>, f: &(dyn Fn(f32) -> f32 + Sync), win: Rect, dst: &mut Tensor<f32>, c0: usize) {
+    let (wx0, wy0, ww, wh) = win;
+    let w = img.width();
+    let n = img.channels();
+    for yy in 0..wh {
+        let src = &img.data()[((wy0 + yy) * w + wx0) * n..][..ww * n];
+        for c in 0..n.min(3) {
+            let row = &mut dst.data[((c0 + c) * wh + yy) * ww..][..ww];
+            for (xx, d) in row.iter_mut().enumerate() {
+                *d = f(src[xx * n + c]);
+            }
+        }
+    }
+}
+
+/// Channels 0..3 of `dst` (`win`'s size) from the planar map `src`.
+fn gather_planar(src: &Tensor<f32>, win: Rect, dst: &mut Tensor<f32>) {
+    let (wx0, wy0, ww, wh) = win;
+    for c in 0..3 {
+        for yy in 0..wh {
+            let s = &src.data[(c * src.h + wy0 + yy) * src.w + wx0..][..ww];
+            dst.data[(c * wh + yy) * ww..][..ww].copy_from_slice(s);
+        }
+    }
+}
+
+/// `core` (a tile's size) into the planar map `dst` at the tile.
+fn place(dst: &mut Tensor<f32>, core: &Tensor<f32>, (x0, y0, tw, th): Rect) {
+    for c in 0..core.c.min(dst.c) {
+        for yy in 0..th {
+            dst.data[(c * dst.h + y0 + yy) * dst.w + x0..][..tw]
+                .copy_from_slice(&core.data[(c * th + yy) * tw..][..tw]);
+        }
+    }
+}
+
 /// Tiles `(x0, y0, w, h)` covering `w × h`.
-fn tile_grid(w: usize, h: usize, tile: usize) -> Vec<(usize, usize, usize, usize)> {
+fn tile_grid(w: usize, h: usize, tile: usize) -> Vec<Rect> {
     let mut out = Vec::new();
     for y0 in (0..h).step_by(tile) {
         for x0 in (0..w).step_by(tile) {
@@ -141,7 +269,7 @@ fn tile_grid(w: usize, h: usize, tile: usize) -> Vec<(usize, usize, usize, usize
 }
 
 /// Whether `used` (scaled to `w × h`) has a texel > 0 inside the tile.
-fn tile_used(used: &Image<u8>, (x0, y0, tw, th): (usize, usize, usize, usize), w: usize, h: usize) -> bool {
+fn tile_used(used: &Image<u8>, (x0, y0, tw, th): Rect, w: usize, h: usize) -> bool {
     let (uw, uh) = used.dims();
     let ux0 = x0 * uw / w;
     let uy0 = y0 * uh / h;
@@ -150,74 +278,24 @@ fn tile_used(used: &Image<u8>, (x0, y0, tw, th): (usize, usize, usize, usize), w
     (uy0..uy1).any(|y| (ux0..ux1).any(|x| used.data()[(y * uw + x) * used.channels()] > 0))
 }
 
-fn to_tensor(img: &Image<f32>, f: impl Fn(f32) -> f32 + Sync) -> Tensor<f32> {
-    let (w, h) = img.dims();
-    let c = img.channels();
-    let mut t = Tensor::zeros(c, h, w);
-    let plane = w * h;
-    for (k, px) in img.data().chunks(c).enumerate() {
-        for (ci, &v) in px.iter().enumerate() {
-            t.data[ci * plane + k] = f(v);
-        }
-    }
-    t
-}
+/// A curve on [0, 1] tabulated at 4096 intervals, read with linear interpolation
+/// (the sRGB curves: within 1e-4 of the exact ones, far cheaper than `powf`).
+struct Lut(Vec<f32>);
 
-/// `g` over `x` tile by tile (module doc); skipped tiles take `x`'s residual channels.
-fn run_tiled(
-    g: &Generator<f32>,
-    x: &Tensor<f32>,
-    tiles: &[(usize, usize, usize, usize)],
-    run: &[bool],
-    opts: &RefineOptions,
-) -> Result<Tensor<f32>> {
-    g.check_input(x.c, x.h, x.w).map_err(DetailNetError::Shape)?;
-    let (w, h) = (x.w, x.h);
-    let r = g.config.residual_from;
-    let outs: Vec<Result<Option<Tensor<f32>>>> = tiles
-        .par_iter()
-        .zip(run)
-        .map(|(&(x0, y0, tw, th), &go)| {
-            if !go {
-                return Ok(None);
-            }
-            let wx0 = x0.saturating_sub(opts.halo);
-            let wy0 = y0.saturating_sub(opts.halo);
-            let wx1 = (x0 + tw + opts.halo).min(w);
-            let wy1 = (y0 + th + opts.halo).min(h);
-            let (ww, wh) = (wx1 - wx0, wy1 - wy0);
-            let mut win = Tensor::zeros(x.c, wh, ww);
-            for c in 0..x.c {
-                for y in 0..wh {
-                    let src = &x.data[(c * h + wy0 + y) * w + wx0..][..ww];
-                    win.data[(c * wh + y) * ww..][..ww].copy_from_slice(src);
-                }
-            }
-            let y = g.run(&win, Threads::One).map_err(DetailNetError::Shape)?;
-            let mut core = Tensor::zeros(3, th, tw);
-            for c in 0..3 {
-                for yy in 0..th {
-                    let src = &y.data[(c * wh + y0 - wy0 + yy) * ww + x0 - wx0..][..tw];
-                    core.data[(c * th + yy) * tw..][..tw].copy_from_slice(src);
-                }
-            }
-            Ok(Some(core))
-        })
-        .collect();
-    let mut out = Tensor::zeros(3, h, w);
-    for (&(x0, y0, tw, th), o) in tiles.iter().zip(outs) {
-        let o = o?;
-        for c in 0..3 {
-            for yy in 0..th {
-                let dst = &mut out.data[(c * h + y0 + yy) * w + x0..][..tw];
-                match &o {
-                    Some(core) => dst.copy_from_slice(&core.data[(c * th + yy) * tw..][..tw]),
-                    None => dst.copy_from_slice(&x.data[((r + c) * h + y0 + yy) * w + x0..][..tw]),
-                }
-            }
-        }
+impl Lut {
+    const N: usize = 4096;
+
+    fn new(f: impl Fn(f32) -> f32) -> Self {
+        Lut((0..=Self::N).map(|i| f(i as f32 / Self::N as f32)).collect())
     }
-    Ok(out)
+
+    #[inline]
+    fn get(&self, v: f32) -> f32 {
+        let x = v.clamp(0.0, 1.0) * Self::N as f32;
+        let i = (x as usize).min(Self::N - 1);
+        let f = x - i as f32;
+        self.0[i] + f * (self.0[i + 1] - self.0[i])
+    }
 }
 
 #[cfg(test)]

@@ -5,18 +5,22 @@
 //! runs on tiles, and per-tile statistics would show the tile grid.
 //!
 //! **Generator** (`widths = [w0, w1, w2, w3]`, default `[8, 16, 32, 64]`; every
-//! activation a leaky ReLU of slope 0.2; `↓` a 3×3 stride-2 convolution, `↑` a 1×1
-//! convolution to 4× the channels + depth-to-space (a transposed 2×2 stride-2
-//! convolution); skips are added, not concatenated, which keeps the decoder cheap):
+//! activation a leaky ReLU of slope 0.2; `↓` space-to-depth + a 1×1 convolution (a 2×2
+//! stride-2 convolution without im2col), `↑` a 1×1 convolution to 4× the channels +
+//! depth-to-space (a transposed 2×2 stride-2 convolution); skips are added, not
+//! concatenated, which keeps the decoder cheap; the one wide 3×3 layer, `d2`, works at
+//! a quarter of the resolution):
 //!
 //! ```text
 //! x (cin, H) ─e0 3×3→ a0 (w0, H) ─e1 ↓→ a1 (w1, H/2) ─e2 ↓→ a2 (w2, H/4) ─e3 ↓→ a3 (w3, H/8)
-//! a3 ─up2 ↑→ + a2 ─d2 3×3→ ─up1 ↑→ + a1 ─up0 ↑→ + a0 ─out 3×3→ o (3, H)
+//! a3 ─up2 ↑→ + a2 ─d2 3×3→ ─up1 ↑→ + a1 ─up0 ↑→ + a0 ─out 1×1→ o (3, H)
 //! y = x[r..r+3] + o      (a residual on the channels the network refines)
 //! ```
 //!
-//! ≈ 2.3 k multiply-adds per texel at the default widths (3 input channels; 2.5 k
-//! for 6). `H` and `W` must be multiples of 8.
+//! ≈ 1.6 k multiply-adds per texel at the default widths (3 input channels; 1.8 k
+//! for 6) — sized for ≤ 2 s per 2048² map pair on two cores. The receptive field
+//! stays within a 24-texel halo (tiled inference equals the whole-map result, tested).
+//! `H` and `W` must be multiples of 8.
 //!
 //! **Discriminator** (conditional PatchGAN): `concat(condition, image)` → three 4×4
 //! stride-2 convolutions (`w`, `2w`, `4w` channels) → a 3×3 convolution to one logit
@@ -123,14 +127,14 @@ impl<T: Real> Generator<T> {
         let cin = config.in_channels;
         let layers = vec![
             conv_init(cin, w0, win(3, 1, 1), 1.0, &mut rng),
-            conv_init(w0, w1, win(3, 2, 1), 1.0, &mut rng),
-            conv_init(w1, w2, win(3, 2, 1), 1.0, &mut rng),
-            conv_init(w2, w3, win(3, 2, 1), 1.0, &mut rng),
+            conv_init(4 * w0, w1, win(1, 1, 0), 1.0, &mut rng),
+            conv_init(4 * w1, w2, win(1, 1, 0), 1.0, &mut rng),
+            conv_init(4 * w2, w3, win(1, 1, 0), 1.0, &mut rng),
             conv_init(w3, 4 * w2, win(1, 1, 0), 1.0, &mut rng),
             conv_init(w2, w2, win(3, 1, 1), 1.0, &mut rng),
             conv_init(w2, 4 * w1, win(1, 1, 0), 1.0, &mut rng),
             conv_init(w1, 4 * w0, win(1, 1, 0), 1.0, &mut rng),
-            conv_init(w0, 3, win(3, 1, 1), 0.1, &mut rng),
+            conv_init(w0, 3, win(1, 1, 0), 0.1, &mut rng),
         ];
         Generator { config, layers }
     }
@@ -162,9 +166,9 @@ impl<T: Real> Generator<T> {
             t
         };
         let a0 = act(fwd(&l[0], x, threads)?);
-        let a1 = act(fwd(&l[1], &a0, threads)?);
-        let a2 = act(fwd(&l[2], &a1, threads)?);
-        let a3 = act(fwd(&l[3], &a2, threads)?);
+        let a1 = act(fwd(&l[1], &pixel_unshuffle(&a0), threads)?);
+        let a2 = act(fwd(&l[2], &pixel_unshuffle(&a1), threads)?);
+        let a3 = act(fwd(&l[3], &pixel_unshuffle(&a2), threads)?);
         let p2 = act(pixel_shuffle(&fwd(&l[4], &a3, threads)?));
         let mut s2 = p2.clone();
         add_assign(&mut s2, &a2);
@@ -183,9 +187,35 @@ impl<T: Real> Generator<T> {
         Ok((y, cache))
     }
 
-    /// The output alone (inference).
+    /// The output alone (inference): the same arithmetic as [`Generator::forward`]
+    /// without keeping (or cloning) the activations for a backward pass.
     pub fn run(&self, x: &Tensor<T>, threads: Threads) -> Result<Tensor<T>, String> {
-        Ok(self.forward(x, threads)?.0)
+        self.check_input(x.c, x.h, x.w)?;
+        let l = &self.layers;
+        let act = |mut t: Tensor<T>| {
+            lrelu(&mut t);
+            t
+        };
+        let mut a0 = act(fwd(&l[0], x, threads)?);
+        let mut a1 = act(fwd(&l[1], &pixel_unshuffle(&a0), threads)?);
+        let mut a2 = act(fwd(&l[2], &pixel_unshuffle(&a1), threads)?);
+        let a3 = act(fwd(&l[3], &pixel_unshuffle(&a2), threads)?);
+        // Each skip sum in one pass: a += lrelu(shuffle(up(·))).
+        shuffle_lrelu_add(&mut a2, &fwd(&l[4], &a3, threads)?);
+        drop(a3);
+        let b2 = act(fwd(&l[5], &a2, threads)?);
+        drop(a2);
+        shuffle_lrelu_add(&mut a1, &fwd(&l[6], &b2, threads)?);
+        drop(b2);
+        shuffle_lrelu_add(&mut a0, &fwd(&l[7], &a1, threads)?);
+        drop(a1);
+        let mut y = fwd(&l[8], &a0, threads)?;
+        let r = self.config.residual_from;
+        let plane = x.h * x.w;
+        for (o, &v) in y.data.iter_mut().zip(&x.data[r * plane..(r + 3) * plane]) {
+            *o += v;
+        }
+        Ok(y)
     }
 
     /// The gradients of every layer ([`GENERATOR_LAYERS`] order) for the output gradient
@@ -230,22 +260,23 @@ impl<T: Real> Generator<T> {
         grads[4] = Some(g);
         let mut da3 = da3.unwrap_or_else(|| Tensor::zeros(c.a3.c, c.a3.h, c.a3.w));
         lrelu_backward(&mut da3, &c.a3);
-        let (g, d) = bwd(&l[3], &c.a2, &da3, true, threads);
+        // e_k = conv1×1(unshuffle(a_{k−1})): the input gradient goes back through shuffle.
+        let (g, d) = bwd(&l[3], &pixel_unshuffle(&c.a2), &da3, true, threads);
         grads[3] = Some(g);
         if let Some(d) = d {
-            add_assign(&mut da2, &d);
+            add_assign(&mut da2, &pixel_shuffle(&d));
         }
         lrelu_backward(&mut da2, &c.a2);
-        let (g, d) = bwd(&l[2], &c.a1, &da2, true, threads);
+        let (g, d) = bwd(&l[2], &pixel_unshuffle(&c.a1), &da2, true, threads);
         grads[2] = Some(g);
         if let Some(d) = d {
-            add_assign(&mut da1, &d);
+            add_assign(&mut da1, &pixel_shuffle(&d));
         }
         lrelu_backward(&mut da1, &c.a1);
-        let (g, d) = bwd(&l[1], &c.a0, &da1, true, threads);
+        let (g, d) = bwd(&l[1], &pixel_unshuffle(&c.a0), &da1, true, threads);
         grads[1] = Some(g);
         if let Some(d) = d {
-            add_assign(&mut da0, &d);
+            add_assign(&mut da0, &pixel_shuffle(&d));
         }
         lrelu_backward(&mut da0, &c.a0);
         let (g, dx) = bwd(&l[0], &c.x, &da0, need_dx, threads);
@@ -338,14 +369,34 @@ pub fn generator_macs_per_texel(config: &GeneratorConfig) -> f64 {
     let [w0, w1, w2, w3] = config.widths.map(|w| w as f64);
     let cin = config.in_channels as f64;
     9.0 * cin * w0
-        + 9.0 * w0 * w1 / 4.0
-        + 9.0 * w1 * w2 / 16.0
-        + 9.0 * w2 * w3 / 64.0
+        + 4.0 * w0 * w1 / 4.0
+        + 4.0 * w1 * w2 / 16.0
+        + 4.0 * w2 * w3 / 64.0
         + w3 * 4.0 * w2 / 64.0
         + 9.0 * w2 * w2 / 16.0
         + w2 * 4.0 * w1 / 16.0
         + w1 * 4.0 * w0 / 4.0
-        + 9.0 * w0 * 3.0
+        + w0 * 3.0
+}
+
+/// `a += lrelu(shuffle(c))` in one pass (inference; `c` has 4× `a`'s channels at half
+/// its size).
+fn shuffle_lrelu_add<T: Real>(a: &mut Tensor<T>, c: &Tensor<T>) {
+    let (h, w) = (c.h, c.w);
+    let leak = T::c(super::ops::LEAK);
+    for ci in 0..a.c {
+        for dy in 0..2 {
+            for dx in 0..2 {
+                let src = &c.data[(4 * ci + 2 * dy + dx) * h * w..][..h * w];
+                for i in 0..h {
+                    let row = &mut a.data[(ci * 2 * h + 2 * i + dy) * 2 * w..][..2 * w];
+                    for (j, &v) in src[i * w..(i + 1) * w].iter().enumerate() {
+                        row[2 * j + dx] += if v < T::zero() { v * leak } else { v };
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -452,7 +503,11 @@ mod tests {
         assert!(g.run(&Tensor::zeros(3, 12, 16), Threads::One).is_err());
         assert!(g.run(&Tensor::zeros(4, 16, 16), Threads::One).is_err());
         assert_eq!(g.run(&Tensor::zeros(3, 16, 24), Threads::One).unwrap().dims(), (3, 16, 24));
+        // The inference path is the training forward's arithmetic.
+        let x =
+            Tensor { c: 3, h: 24, w: 16, data: (0..3 * 24 * 16).map(|i| ((i * 31) % 17) as f32 * 0.1 - 0.8).collect() };
+        assert_eq!(g.run(&x, Threads::One).unwrap(), g.forward(&x, Threads::One).unwrap().0);
         let macs = generator_macs_per_texel(&g.config);
-        assert!((2200.0..2400.0).contains(&macs), "{macs}");
+        assert!((1500.0..1700.0).contains(&macs), "{macs}");
     }
 }

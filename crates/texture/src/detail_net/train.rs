@@ -77,7 +77,7 @@ impl Default for TrainOptions {
             augment: AugmentOptions::default(),
             albedo_weights: PAPER_WEIGHTS,
             normal_weights: PAPER_WEIGHTS,
-            widths: [8, 16, 32, 64],
+            widths: [4, 16, 32, 64],
             disc_width: 16,
         }
     }
