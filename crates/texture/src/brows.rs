@@ -399,7 +399,9 @@ fn draw_segment(
             *c += cov * (1.0 - *c);
             let prof = (1.0 - (dist / (radius + 0.5)).powi(2)).max(0.0).sqrt();
             let v = &mut hair.data_mut()[k];
-            *v = v.max(h * prof * alpha.min(1.0));
+            // Thin (faint) hairs keep more of their relief than of their colour:
+            // a sub-texel hair still tilts the texel's normal.
+            *v = v.max(h * prof * alpha.min(1.0).sqrt());
         }
     }
 }

@@ -27,8 +27,9 @@
 //!    the two baselines.
 //!
 //! Not built yet (issue 11): the face-first UV re-parameterisation, the skin-tone
-//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2) and the
-//! trained detail networks (§6.3); the detail layer here is procedural.
+//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2). The
+//! detail networks of §6.3 are [`detail_net`] (trained by `hifihead train-detail`; none
+//! ships trained, so the procedural layer, with [`brows`], is the default).
 //!
 //! ```
 //! use hifihead_core::{sh, Camera, Image, Pose};

@@ -74,7 +74,7 @@ fn losses_path(out: &Path) -> PathBuf {
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
-    if args.crop < 8 || args.crop % 8 != 0 {
+    if args.crop < 8 || !args.crop.is_multiple_of(8) {
         return Err(CliError::usage(anyhow!("--crop must be a positive multiple of 8, got {}", args.crop)));
     }
     if !(args.lr > 0.0 && args.lr < 1.0) {

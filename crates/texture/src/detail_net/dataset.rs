@@ -106,7 +106,7 @@ impl Dataset {
             let d = dims(p)?;
             match size {
                 None => {
-                    if d.0 < MIN_SIDE || d.1 < MIN_SIDE || d.0 % 8 != 0 || d.1 % 8 != 0 {
+                    if d.0 < MIN_SIDE || d.1 < MIN_SIDE || !d.0.is_multiple_of(8) || !d.1.is_multiple_of(8) {
                         return Err(DetailNetError::dataset(
                             p,
                             format!(

@@ -98,7 +98,12 @@ impl DetailNetworks {
                 normal.channels()
             )));
         }
-        if w % 8 != 0 || h % 8 != 0 || opts.tile % 8 != 0 || opts.halo % 8 != 0 || opts.tile == 0 {
+        if !w.is_multiple_of(8)
+            || !h.is_multiple_of(8)
+            || !opts.tile.is_multiple_of(8)
+            || !opts.halo.is_multiple_of(8)
+            || opts.tile == 0
+        {
             return Err(DetailNetError::Shape(format!(
                 "map {w}×{h}, tile {} and halo {} must be multiples of 8",
                 opts.tile, opts.halo

@@ -4,7 +4,8 @@
 //! gradients) and the ops of [`super::ops`]. No normalisation layers: the generator
 //! runs on tiles, and per-tile statistics would show the tile grid.
 //!
-//! **Generator** (`widths = [w0, w1, w2, w3]`, default `[8, 16, 32, 64]`; every
+//! **Generator** (`widths = [w0, w1, w2, w3]`, `[4, 16, 32, 64]` by default
+//! (`TrainOptions::widths`); every
 //! activation a leaky ReLU of slope 0.2; `↓` space-to-depth + a 1×1 convolution (a 2×2
 //! stride-2 convolution without im2col), `↑` a 1×1 convolution to 4× the channels +
 //! depth-to-space (a transposed 2×2 stride-2 convolution); skips are added, not
@@ -17,8 +18,9 @@
 //! y = x[r..r+3] + o      (a residual on the channels the network refines)
 //! ```
 //!
-//! ≈ 1.6 k multiply-adds per texel at the default widths (3 input channels; 1.8 k
-//! for 6) — sized for ≤ 2 s per 2048² map pair on two cores. The receptive field
+//! ≈ 1.3 k multiply-adds per texel at the default widths (3 input channels; 1.4 k
+//! for 6; `w0 = 8` costs 1.6 k and ≈ 30 % more time, most of it memory traffic at full
+//! resolution) — sized for ≤ 2 s per 2048² map pair on two cores. The receptive field
 //! stays within a 24-texel halo (tiled inference equals the whole-map result, tested).
 //! `H` and `W` must be multiples of 8.
 //!
@@ -144,7 +146,7 @@ impl<T: Real> Generator<T> {
         if c != self.config.in_channels {
             return Err(format!("the generator takes {} channels, got {c}", self.config.in_channels));
         }
-        if h == 0 || w == 0 || h % 8 != 0 || w % 8 != 0 {
+        if h == 0 || w == 0 || !h.is_multiple_of(8) || !w.is_multiple_of(8) {
             return Err(format!("the generator's input must be a positive multiple of 8 on each side, got {w}×{h}"));
         }
         if self.config.residual_from + 3 > c {
@@ -323,7 +325,7 @@ impl<T: Real> Discriminator<T> {
 
     /// One logit per 8×8 patch (`1 × H/8 × W/8`) for `x = concat(condition, image)`.
     pub fn forward(&self, x: &Tensor<T>, threads: Threads) -> Result<(Tensor<T>, DiscriminatorCache<T>), String> {
-        if x.c != self.config.in_channels || x.h % 8 != 0 || x.w % 8 != 0 || x.h == 0 || x.w == 0 {
+        if x.c != self.config.in_channels || !x.h.is_multiple_of(8) || !x.w.is_multiple_of(8) || x.h == 0 || x.w == 0 {
             return Err(format!(
                 "the discriminator takes {} channels, sides multiples of 8; got {}×{}×{}",
                 self.config.in_channels, x.c, x.h, x.w

@@ -73,7 +73,7 @@ impl Default for TrainOptions {
             beta1: 0.5,
             beta2: 0.999,
             crop: 256,
-            seed: 0xde7a_11,
+            seed: 0x00de_7a11,
             augment: AugmentOptions::default(),
             albedo_weights: PAPER_WEIGHTS,
             normal_weights: PAPER_WEIGHTS,
