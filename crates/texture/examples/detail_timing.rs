@@ -5,7 +5,7 @@
 //! is the wall time it would take alone. The criterion bench (`benches/detail.rs`) is
 //! the statistic; this is the check that reads the CPU clock too.
 //!
-//! `cargo run --release -p hifihead-texture --example detail_timing [-- RUNS [W0]]`
+//! `cargo run --release -p hifihead-texture --example detail_timing [-- RUNS [W0 [W2]]]`
 
 use std::time::Instant;
 
@@ -33,8 +33,11 @@ fn main() {
     }
     let normal = detail::flat_normal_map(side);
     let mut widths = TrainOptions::default().widths;
-    if let Some(w0) = std::env::args().nth(2).and_then(|a| a.parse().ok()) {
-        widths[0] = w0; // e.g. 8: the full-resolution width's cost
+    // Other widths to compare: W0 (full resolution), W2 (quarter resolution).
+    for (arg, slot) in [(2, 0), (3, 2)] {
+        if let Some(w) = std::env::args().nth(arg).and_then(|a| a.parse().ok()) {
+            widths[slot] = w;
+        }
     }
     let nets = DetailNetworks {
         albedo: Generator::new(GeneratorConfig { in_channels: 3, residual_from: 0, widths }, 1),

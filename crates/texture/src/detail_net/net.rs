@@ -4,7 +4,7 @@
 //! gradients) and the ops of [`super::ops`]. No normalisation layers: the generator
 //! runs on tiles, and per-tile statistics would show the tile grid.
 //!
-//! **Generator** (`widths = [w0, w1, w2, w3]`, `[4, 16, 32, 64]` by default
+//! **Generator** (`widths = [w0, w1, w2, w3]`, `[4, 16, 24, 64]` by default
 //! (`TrainOptions::widths`); every
 //! activation a leaky ReLU of slope 0.2; `↓` space-to-depth + a 1×1 convolution (a 2×2
 //! stride-2 convolution without im2col), `↑` a 1×1 convolution to 4× the channels +
@@ -18,9 +18,9 @@
 //! y = x[r..r+3] + o      (a residual on the channels the network refines)
 //! ```
 //!
-//! ≈ 1.3 k multiply-adds per texel at the default widths (3 input channels; 1.4 k
-//! for 6; `w0 = 8` costs 1.6 k and ≈ 30 % more time, most of it memory traffic at full
-//! resolution) — sized for ≤ 2 s per 2048² map pair on two cores. The receptive field
+//! ≈ 0.96 k multiply-adds per texel at the default widths (3 input channels; 1.06 k
+//! for 6; `w0 = 8` costs ≈ 30 % more time, most of it memory traffic at full
+//! resolution, `w2 = 32` ≈ 10 % more) — sized for ≤ 2 s per 2048² map pair on two cores. The receptive field
 //! stays within a 24-texel halo (tiled inference equals the whole-map result, tested).
 //! `H` and `W` must be multiples of 8.
 //!
@@ -511,5 +511,8 @@ mod tests {
         assert_eq!(g.run(&x, Threads::One).unwrap(), g.forward(&x, Threads::One).unwrap().0);
         let macs = generator_macs_per_texel(&g.config);
         assert!((1500.0..1700.0).contains(&macs), "{macs}");
+        // The default widths (the module doc's ≈ 0.96 k).
+        let default = GeneratorConfig { widths: crate::detail_net::TrainOptions::default().widths, ..g.config };
+        assert!((900.0..1000.0).contains(&generator_macs_per_texel(&default)));
     }
 }

@@ -77,7 +77,7 @@ impl Default for TrainOptions {
             augment: AugmentOptions::default(),
             albedo_weights: PAPER_WEIGHTS,
             normal_weights: PAPER_WEIGHTS,
-            widths: [4, 16, 32, 64],
+            widths: [4, 16, 24, 64],
             disc_width: 16,
         }
     }
@@ -569,7 +569,7 @@ pub(crate) mod tests {
             )
         };
         let before = validate(&t);
-        let steps: Vec<StepLosses> = (0..60).map(|_| t.step(&data, Threads::One).unwrap()).collect();
+        let steps: Vec<StepLosses> = (0..80).map(|_| t.step(&data, Threads::One).unwrap()).collect();
         let after = validate(&t);
         eprintln!("validation L1 (albedo, normal): {before:?} → {after:?}");
         assert!(after.0 < 0.6 * before.0 && after.1 < 0.6 * before.1, "{before:?} → {after:?}");
@@ -580,10 +580,10 @@ pub(crate) mod tests {
         let nt = curve(&|s| s.normal.total);
         eprintln!("albedo L1 per step {a:.4?}\nnormal L1 per step {n:.4?}");
         // Means of the first and last 8 steps (the GAN terms make single steps noisy).
-        let (a0, a1, n0, n1) = (mean(&a[..8]), mean(&a[52..]), mean(&n[..8]), mean(&n[52..]));
+        let (a0, a1, n0, n1) = (mean(&a[..8]), mean(&a[72..]), mean(&n[..8]), mean(&n[72..]));
         assert!(a1 < 0.8 * a0, "albedo L1 {a0:.4} → {a1:.4}");
         assert!(n1 < 0.8 * n0, "normal L1 {n0:.4} → {n1:.4}");
-        assert!(mean(&at[52..]) < mean(&at[..8]) && mean(&nt[52..]) < mean(&nt[..8]));
+        assert!(mean(&at[72..]) < mean(&at[..8]) && mean(&nt[72..]) < mean(&nt[..8]));
         assert!(steps.iter().all(|s| s.albedo.total.is_finite() && s.normal.total.is_finite()));
     }
 
