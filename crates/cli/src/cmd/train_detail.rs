@@ -101,6 +101,15 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
             "train-detail: resuming {} at step {resumed_from} (with its stored options)",
             args.out.display()
         );
+        let o = &trainer.options;
+        if o.crop != args.crop || o.lr != args.lr || args.seed.is_some_and(|s| s != o.seed) {
+            tracing::warn!(
+                "train-detail: resuming with the checkpoint's options (crop {}, lr {}, seed {}); --restart applies new ones",
+                o.crop,
+                o.lr,
+                o.seed
+            );
+        }
     }
     let log_path = losses_path(&args.out);
     let mut log = std::fs::OpenOptions::new()
