@@ -27,8 +27,9 @@
 //!    the two baselines.
 //!
 //! Not built yet (issue 11): the face-first UV re-parameterisation, the skin-tone
-//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2) and the
-//! trained detail networks (§6.3); the detail layer here is procedural.
+//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2). The
+//! detail networks of §6.3 are [`detail_net`] (trained by `hifihead train-detail`; none
+//! ships trained, so the procedural layer, with [`brows`], is the default).
 //!
 //! ```
 //! use hifihead_core::{sh, Camera, Image, Pose};
@@ -50,7 +51,9 @@
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod blend;
+pub mod brows;
 pub mod detail;
+pub mod detail_net;
 pub mod pyramid;
 pub mod unwrap;
 
@@ -365,7 +368,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     // Detail layer.
     let t = Instant::now();
     let (normal, normal_desc) = match (method, uv.as_ref()) {
-        (TextureMethod::Full, Some(uv)) => {
+        (TextureMethod::Full, Some(uv)) if opts.detail.procedural => {
             let nv = mesh.positions.len();
             let skin_v: Vec<f32> = (0..nv)
                 .map(|i| {
@@ -376,12 +379,16 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 .collect();
             let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
             let skin = pyramid::resize(&unwrap::texel_weights(mesh, uv, &skin_v), s, s);
-            let h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
+            let mut h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
-            (
-                detail::normal_map(&h, opts.detail.normal_strength),
-                "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
-            )
+            let desc = match &opts.detail.brows {
+                Some(g) => {
+                    brows::add_strands(&mut albedo, &mut h, g, &opts.detail.brow);
+                    "procedural pores, fine wrinkles and eyebrow strands along the fitted brows (seeded; not learned, not measured), none on the eyes, weaker on the lips"
+                }
+                None => "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
+            };
+            (detail::normal_map(&h, opts.detail.normal_strength), desc)
         }
         _ => (detail::flat_normal_map(s), "flat (no detail layer for this method)"),
     };
