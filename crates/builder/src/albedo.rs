@@ -207,6 +207,18 @@ fn eval_field(f: &[([f32; 3], f32, f32)], p: [f32; 3]) -> f32 {
 /// from 0.9 — thin arched brows on the brow ridge (looked at on synthetic frames).
 const BROW_CORE: (f64, f64) = (0.7, 0.2);
 
+/// What a draw of [`ProceduralAlbedo`] paints beyond the skin, lips, lids, brows and
+/// blotches.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AlbedoDraw {
+    /// Replaces the melanin drawn from the Fitzpatrick type.
+    pub melanin: Option<f32>,
+    /// Freckles and moles, when the draw has them.
+    pub spots: bool,
+    /// The beard shadow, when the draw has one.
+    pub beard: bool,
+}
+
 /// Melanin per Fitzpatrick type I–VI (relative units of the two-chromophore model).
 pub const FITZPATRICK_MELANIN: [f32; 6] = [0.08, 0.3, 0.65, 1.1, 1.9, 2.9];
 
@@ -257,14 +269,14 @@ impl Spots {
 /// density, blotches and lip redness as before; and as options, freckles (60–300 on
 /// the cheeks and nose; probability 0.6 on types I–II, 0.3 on III, 0.1 above), moles
 /// (0–12 anywhere on the face) and a beard shadow (30 %: a grey-blue darkening below
-/// the nose and over the jaw, [`ProceduralAlbedo`]'s beard area). With `spots` false
-/// the freckles and moles are drawn but not painted.
-fn albedo_sample(g: &ProceduralAlbedo, seed: u64, index: u64, melanin: Option<f32>, spots: bool) -> Vec<f64> {
+/// the nose and over the jaw, [`ProceduralAlbedo`]'s beard area). The options are
+/// always drawn (so the other draws do not move) and painted as `draw` says.
+fn albedo_sample(g: &ProceduralAlbedo, seed: u64, index: u64, draw: &AlbedoDraw) -> Vec<f64> {
     let texels = &g.texels;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03) ^ 0xA1BE);
     let fitz = rng.gen_range(0..6usize);
     let m = FITZPATRICK_MELANIN[fitz] * rng.gen_range(0.85..1.15f32);
-    let m = melanin.unwrap_or(m);
+    let m = draw.melanin.unwrap_or(m);
     let h: f32 = rng.gen_range(0.1..0.4);
     let hair = [rng.gen_range(0.01..0.25f32), 0.0, 0.0];
     let hair = [hair[0], hair[0] * rng.gen_range(0.55..0.8), hair[0] * rng.gen_range(0.3..0.6)];
@@ -273,12 +285,12 @@ fn albedo_sample(g: &ProceduralAlbedo, seed: u64, index: u64, melanin: Option<f3
     let hb_field = gauss_field(&mut rng, 8, 0.35, (0.01, 0.04));
     let lip_red: f32 = rng.gen_range(0.8..1.8);
     let beard: f32 = if rng.gen_bool(0.3) { rng.gen_range(0.3..0.7) } else { 0.0 };
+    let beard = if draw.beard { beard } else { 0.0 };
     let p_freckles = [0.6, 0.6, 0.3, 0.1, 0.1, 0.1][fitz];
     let n_freckles = if rng.gen_bool(p_freckles) { rng.gen_range(60..=300) } else { 0 };
     let n_moles = rng.gen_range(0..=12usize);
-    let paint_spots = spots;
     let mut spots = Vec::new();
-    if paint_spots && !g.face_texels.is_empty() {
+    if draw.spots && !g.face_texels.is_empty() {
         let mut tries = 0;
         while spots.len() < n_freckles && tries < 50 * n_freckles {
             tries += 1;
@@ -388,11 +400,17 @@ impl ProceduralAlbedo {
     }
 
     /// Sample `index` of population `seed` as a linear-RGB `size`² image (texels the
-    /// UVs do not cover are 0), freckles and moles included when drawn (unlike the
-    /// basis' population); `melanin` (the generator draws it by Fitzpatrick type,
+    /// UVs do not cover are 0): skin, lips, lids, brows and blotches, no spots and no
+    /// beard (the synthetic subjects paint their own, and the landmark embedding's
+    /// heads want neither); `melanin` (the generator draws it by Fitzpatrick type,
     /// [`FITZPATRICK_MELANIN`]) replaces the drawn one when given.
     pub fn sample(&self, seed: u64, index: u64, melanin: Option<f32>) -> hifihead_core::Image<f32> {
-        let vals = albedo_sample(self, seed, index, melanin, true);
+        self.sample_with(seed, index, &AlbedoDraw { melanin, ..Default::default() })
+    }
+
+    /// [`Self::sample`] with the options of `draw` (freckles, moles, beard shadow).
+    pub fn sample_with(&self, seed: u64, index: u64, draw: &AlbedoDraw) -> hifihead_core::Image<f32> {
+        let vals = albedo_sample(self, seed, index, draw);
         let mut img = hifihead_core::Image::new(self.size, self.size, 3, 0.0f32);
         for (t, c) in self.texels.iter().zip(vals.chunks_exact(3)) {
             let (x, y) = (t.index as usize % self.size, t.index as usize / self.size);
@@ -430,7 +448,7 @@ pub fn build_albedo(
     let samples: Vec<Vec<f64>> = (0..opts.albedo_samples as u64)
         .into_par_iter()
         .map(|i| {
-            let mut v = albedo_sample(&generator, opts.seed, i, None, false);
+            let mut v = albedo_sample(&generator, opts.seed, i, &AlbedoDraw { beard: true, ..Default::default() });
             v.iter_mut().for_each(|x| *x = hifihead_core::colour::srgb_from_linear(*x as f32) as f64);
             v
         })

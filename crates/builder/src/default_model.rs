@@ -219,7 +219,17 @@ pub fn procedural_albedos(
     let tpl = HeadTemplate::load(&anny)?;
     let size = model.albedo.as_ref().map_or(512, |a| a.size as usize);
     let generator = crate::albedo::ProceduralAlbedo::new(&tpl, &model.mean, &model.regions, size)?;
-    Ok((0..count as u64).map(|k| generator.sample(EMBEDDING_ALBEDO_SEED, k, None)).collect())
+    // Types I–V in turn (melanin jittered ±15 %): dlib's predictor places the lips of
+    // the synthetic type VI heads poorly, and the vote then moved the inner-lip
+    // landmarks onto the upper lip (builder version 7's first build: `jawOpen` opened
+    // them 0.3 mm on a 2σ head; `crates/rig/tests/default_model.rs`).
+    Ok((0..count as u64)
+        .map(|k| {
+            let jitter = 0.85 + 0.3 * ((k as f32 * 0.618_034) % 1.0);
+            let m = crate::albedo::FITZPATRICK_MELANIN[(k % 5) as usize] * jitter;
+            generator.sample(EMBEDDING_ALBEDO_SEED, k, Some(m))
+        })
+        .collect())
 }
 
 /// Replaces the hand-picked landmark embedding of a full build by the one found

@@ -6,10 +6,10 @@
 //! darker); eyebrow strands along the fitted brows join it when their place is known
 //! ([`crate::brows`], [`DetailOptions::brows`]).
 //!
-//! * pores: white noise blurred to ≈ 1.5 texels at 2048² (a 0.5 mm pore at the
-//!   face's ≈ 2.6 texels/mm of the default layout), of which only the deepest
-//!   quarter are kept as pits, plus a fainter fine roughness;
-//! * fine wrinkles: noise stretched 12× along the UV axis that the head's lateral
+//! * pores: white noise blurred to ≈ 3 texels at 2048² (a 0.4 mm pore at the face's
+//!   7.6 texels/mm in the default model's face-first layout), of which only the
+//!   deepest quarter are kept as pits, plus a fainter fine roughness;
+//! * fine wrinkles: noise stretched 12× (24 texels, 3 mm on the face) along the UV axis that the head's lateral
 //!   (x) direction maps to (horizontal lines on the forehead, under the eyes and on
 //!   the cheeks, whatever way the layout turns the face: [`lateral_uv_axis`]).
 //!
@@ -79,10 +79,10 @@ fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f
 /// the same size; 0 = no detail).
 /// `lateral_along_u`: the head's x axis runs along u in the face (else along v).
 pub fn height_field(size: usize, skin: &Image<f32>, lateral_along_u: bool, opts: &DetailOptions) -> Image<f32> {
-    let pores = blurred_noise(size, size, opts.seed, 1, 1);
+    let pores = blurred_noise(size, size, opts.seed, 2, 2);
     // Stretched along x; transposed when the lateral axis is v (the box blur's
     // horizontal pass is the cheap one).
-    let mut wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 12, 1);
+    let mut wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 24, 2);
     if !lateral_along_u {
         let src = wrinkles.clone();
         wrinkles.data_mut().par_chunks_mut(size).enumerate().for_each(|(y, row)| {

@@ -374,7 +374,11 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 .map(|i| {
                     let e = inputs.eyes.and_then(|m| m.get(i)).copied().unwrap_or(0.0).clamp(0.0, 1.0);
                     let m = inputs.mouth.and_then(|m| m.get(i)).copied().unwrap_or(0.0).clamp(0.0, 1.0);
-                    (1.0 - e) * (1.0 - 0.6 * m)
+                    // Off the face (scalp, ears, neck: ≈ 2 texels/mm in the default
+                    // layout against the face's 7.6) the texel-sized detail is 3.8×
+                    // coarser on the skin: a third as strong.
+                    let f = inputs.face.get(i).copied().unwrap_or(1.0).clamp(0.0, 1.0);
+                    (1.0 - e) * (1.0 - 0.6 * m) * (0.35 + 0.65 * f)
                 })
                 .collect();
             let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
