@@ -29,14 +29,9 @@ fn check_against_truth(sel: &Selection, truth: &[hifihead_capture::gt::FrameTrut
     let tf = &truth[front.frame];
     for v in &sel.views {
         let t = &truth[v.frame];
-        // Never a frame the truth flags. A mouth opening's first and last ramp frames
-        // (`jawOpen` 0.05 of the synthetic openings' ≤ 0.6, lips ≈ 2 mm apart) are let
-        // through: dlib reads those lips as closed, at full and half resolution (seed 1 at
-        // 150 frames since builder version 7's skin: the left pick is such a frame at 24°
-        // of yaw). Catching them needs another cue than the landmarks (mouth darkness,
-        // depth in the lip gap); not built.
+        // Never a frame the truth flags.
         assert!(
-            t.blink == 0.0 && t.mouth_open < 0.1 && t.blur == 0.0,
+            t.blink == 0.0 && t.mouth_open < 0.05 && t.blur == 0.0,
             "seed {seed}: {} pick {} is flagged: blink {} mouth {} blur {}",
             v.group,
             v.frame,
