@@ -355,7 +355,7 @@ pub fn build_into(
         "outputs": ["avatar.obj", "avatar.mtl", "avatar.glb", "albedo.png", "normal.png", "preview.png", "landmarks3d.json", "params.json", "report.html"],
         "rig": rig_report,
         "not_implemented": [
-            "texture: face-first UV layout, regional pyramid bases and regional fit (paper §6.1-6.2); no trained detail network ships (§6.3: the detail is procedural unless --detail-model gives a `hifihead train-detail` checkpoint)"
+            "texture: regional pyramid bases and regional fit (paper §6.1-6.2); no trained detail network ships (§6.3: the detail is procedural unless --detail-model gives a `hifihead train-detail` checkpoint)"
         ],
         "warnings": warnings,
     });

@@ -26,8 +26,9 @@
 //!    from the procedural height field of pores and fine wrinkles (`full`), flat for
 //!    the two baselines.
 //!
-//! Not built yet (issue 11): the face-first UV re-parameterisation, the skin-tone
-//! albedo population, the regional pyramid bases and regional fit (§6.1–6.2). The
+//! The maps live in the model's UV layout: the default model's is face-first (the face
+//! 58 % of the square, 7.6 texels/mm at 2048², `hifihead_builder::uv_layout`). Not
+//! built yet (issue 11): the regional pyramid bases and regional fit (§6.1–6.2). The
 //! detail networks of §6.3 are [`detail_net`] (trained by `hifihead train-detail`; none
 //! ships trained, so the procedural layer, with [`brows`], is the default).
 //!
