@@ -50,7 +50,9 @@ impl Default for DetailOptions {
             brows: None,
             brow: crate::brows::BrowOptions::default(),
             seed: 0x5eed_d37a,
-            normal_strength: 0.25,
+            // 0.25 for the 1-texel pores of the old layout; the pores are twice as wide
+            // in texels now (same tilt, twice the depth in texels).
+            normal_strength: 0.5,
             albedo_strength: 0.03,
             wrinkles: 0.5,
         }
