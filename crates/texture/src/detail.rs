@@ -1,13 +1,15 @@
-//! The procedural detail layer (the fallback of paper §6.3 until trained refinement
-//! networks exist): **procedural, not learned, not measured**. A seeded height field of
-//! pores and fine wrinkles over the UV square, weighted by a skin mask (none on the
-//! eyes, weaker on the lips), converted to a tangent-space normal map and, faintly, to
-//! an albedo modulation (pores a little darker).
+//! The procedural detail layer (the default of paper §6.3 until trained refinement
+//! networks are supplied, [`crate::detail_net`]): **procedural, not learned, not
+//! measured**. A seeded height field of pores and fine wrinkles over the UV square,
+//! weighted by a skin mask (none on the eyes, weaker on the lips), converted to a
+//! tangent-space normal map and, faintly, to an albedo modulation (pores a little
+//! darker); eyebrow strands along the fitted brows join it when their place is known
+//! ([`crate::brows`], [`DetailOptions::brows`]).
 //!
-//! * pores: white noise blurred to ≈ 1.5 texels at 2048² (a 0.5 mm pore at the
-//!   face's ≈ 2.6 texels/mm of the default layout), of which only the deepest
-//!   quarter are kept as pits, plus a fainter fine roughness;
-//! * fine wrinkles: noise stretched 12× along the UV axis that the head's lateral
+//! * pores: white noise blurred to ≈ 3 texels at 2048² (a 0.4 mm pore at the face's
+//!   7.6 texels/mm in the default model's face-first layout), of which only the
+//!   deepest quarter are kept as pits, plus a fainter fine roughness;
+//! * fine wrinkles: noise stretched 12× (24 texels, 3 mm on the face) along the UV axis that the head's lateral
 //!   (x) direction maps to (horizontal lines on the forehead, under the eyes and on
 //!   the cheeks, whatever way the layout turns the face: [`lateral_uv_axis`]).
 //!
@@ -25,6 +27,13 @@ use crate::pyramid::box_blur_xy;
 /// Options of the procedural layer.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct DetailOptions {
+    /// Run the procedural layer (`full`); off when trained detail networks
+    /// ([`crate::detail_net`]) refine the maps instead.
+    pub procedural: bool,
+    /// Where the fitted brows lie in the UV layout: eyebrow strands ([`crate::brows`])
+    /// are drawn along them when set.
+    pub brows: Option<crate::brows::BrowGuide>,
+    pub brow: crate::brows::BrowOptions,
     pub seed: u64,
     /// Slope scale of the normal map (tangent of the tilt for a unit height step per texel).
     pub normal_strength: f32,
@@ -36,7 +45,17 @@ pub struct DetailOptions {
 
 impl Default for DetailOptions {
     fn default() -> Self {
-        DetailOptions { seed: 0x5eed_d37a, normal_strength: 0.25, albedo_strength: 0.03, wrinkles: 0.5 }
+        DetailOptions {
+            procedural: true,
+            brows: None,
+            brow: crate::brows::BrowOptions::default(),
+            seed: 0x5eed_d37a,
+            // 0.25 for the 1-texel pores of the old layout; the pores are twice as wide
+            // in texels now (same tilt, twice the depth in texels).
+            normal_strength: 0.5,
+            albedo_strength: 0.03,
+            wrinkles: 0.5,
+        }
     }
 }
 
@@ -62,10 +81,10 @@ fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f
 /// the same size; 0 = no detail).
 /// `lateral_along_u`: the head's x axis runs along u in the face (else along v).
 pub fn height_field(size: usize, skin: &Image<f32>, lateral_along_u: bool, opts: &DetailOptions) -> Image<f32> {
-    let pores = blurred_noise(size, size, opts.seed, 1, 1);
+    let pores = blurred_noise(size, size, opts.seed, 2, 2);
     // Stretched along x; transposed when the lateral axis is v (the box blur's
     // horizontal pass is the cheap one).
-    let mut wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 12, 1);
+    let mut wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 24, 2);
     if !lateral_along_u {
         let src = wrinkles.clone();
         wrinkles.data_mut().par_chunks_mut(size).enumerate().for_each(|(y, row)| {

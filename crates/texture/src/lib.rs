@@ -32,8 +32,10 @@
 //!    the regional fit's (`full`, `regional`) with the procedural height field of
 //!    pores and fine wrinkles on top (`full`); flat for `unwrap-only` and `fit-only`.
 //!
-//! Not built yet (issue 11): the trained detail networks (§6.3); the detail layer
-//! here is procedural.
+//! The maps live in the model's UV layout: the default model's is face-first (the face
+//! 58 % of the square, 7.6 texels/mm at 2048², `hifihead_builder::uv_layout`). The
+//! detail networks of §6.3 are [`detail_net`] (trained by `hifihead train-detail`; none
+//! ships trained, so the procedural layer, with [`brows`], is the default).
 //!
 //! ```
 //! use hifihead_core::{sh, Camera, Image, Pose};
@@ -55,7 +57,9 @@
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod blend;
+pub mod brows;
 pub mod detail;
+pub mod detail_net;
 pub mod pyramid;
 pub mod regional;
 pub mod unwrap;
@@ -435,32 +439,44 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     // Detail layer.
     let t = Instant::now();
     let (mut normal, mut normal_desc) = match (method, uv.as_ref()) {
-        (TextureMethod::Full, Some(uv)) => {
+        (TextureMethod::Full, Some(uv)) if opts.detail.procedural => {
             let nv = mesh.positions.len();
             let skin_v: Vec<f32> = (0..nv)
                 .map(|i| {
                     let e = inputs.eyes.and_then(|m| m.get(i)).copied().unwrap_or(0.0).clamp(0.0, 1.0);
                     let m = inputs.mouth.and_then(|m| m.get(i)).copied().unwrap_or(0.0).clamp(0.0, 1.0);
-                    (1.0 - e) * (1.0 - 0.6 * m)
+                    // Off the face (scalp, ears, neck: ≈ 2 texels/mm in the default
+                    // layout against the face's 7.6) the texel-sized detail is 3.8×
+                    // coarser on the skin: a third as strong.
+                    let f = inputs.face.get(i).copied().unwrap_or(1.0).clamp(0.0, 1.0);
+                    (1.0 - e) * (1.0 - 0.6 * m) * (0.35 + 0.65 * f)
                 })
                 .collect();
             let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
             let skin = pyramid::resize(&unwrap::texel_weights(mesh, uv, &skin_v), s, s);
-            let h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
+            let mut h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
-            (
-                detail::normal_map(&h, opts.detail.normal_strength),
-                "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
-            )
+            let desc = match &opts.detail.brows {
+                Some(g) => {
+                    brows::add_strands(&mut albedo, &mut h, g, &opts.detail.brow);
+                    "procedural pores, fine wrinkles and eyebrow strands along the fitted brows (seeded; not learned, not measured), none on the eyes, weaker on the lips"
+                }
+                None => "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
+            };
+            (detail::normal_map(&h, opts.detail.normal_strength), desc)
         }
         _ => (detail::flat_normal_map(s), "flat (no detail layer for this method)"),
     };
     if let Some(r) = &regional_maps {
         let fitted = r.normal_map(s);
         (normal, normal_desc) = match method {
-            TextureMethod::Full => (
+            TextureMethod::Full if opts.detail.procedural => (
                 combine_normals(&fitted, &normal),
-                "regional pyramid bases' normal at the fitted coefficients, with procedural pores and fine wrinkles (seeded noise; not learned) on top",
+                if opts.detail.brows.is_some() {
+                    "regional pyramid bases' normal at the fitted coefficients, with procedural pores, fine wrinkles and eyebrow strands (seeded; not learned) on top"
+                } else {
+                    "regional pyramid bases' normal at the fitted coefficients, with procedural pores and fine wrinkles (seeded noise; not learned) on top"
+                },
             ),
             _ => (fitted, "regional pyramid bases' normal at the fitted coefficients"),
         };
