@@ -115,7 +115,9 @@ pub fn load_prediction(result: &Path) -> Result<Prediction> {
 /// `geometry` holds `mean_mm`, `median_mm`, `std_mm`, `regions` (ground truth →
 /// result, per ground-truth face vertex), `area_weighted_mean_mm`, `reverse`
 /// (`{mean_mm, median_mm, std_mm, points}`: result → ground truth), `points`,
-/// `alignment`, `scale` ([`crate::GeometryReport`]); non-finite numbers are `null`.
+/// `alignment`, `scale`, `correspondence` (`{mean_mm, median_mm, mean_offset_mm}` or
+/// `null`: same-vertex distances when the result has the ground truth's vertex order)
+/// ([`crate::GeometryReport`]); non-finite numbers are `null`.
 pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&Path>) -> serde_json::Value {
     let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
     let r = &geo.report;
@@ -140,6 +142,11 @@ pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&
             "points": r.points,
             "alignment": r.alignment,
             "scale": r.scale,
+            "correspondence": r.correspondence.map(|c| serde_json::json!({
+                "mean_mm": num(c.mean_mm),
+                "median_mm": num(c.median_mm),
+                "mean_offset_mm": c.mean_offset_mm.map(num),
+            })),
         }
     });
     if let Some(p) = psnr_db {

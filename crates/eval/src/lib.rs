@@ -215,6 +215,42 @@ pub struct GeometryReport {
     pub alignment: String,
     /// Scale of the alignment (1 unless scale was allowed).
     pub scale: f64,
+    /// When the result has the ground truth's vertex order (a capture of the model's
+    /// own topology): how far each face vertex of the result lies from the same vertex
+    /// of the aligned ground truth. Surface distance misses a fit that slid along the
+    /// surface; this does not, and the albedo map (whose texels follow the vertices)
+    /// inherits it: a photographed mole lands that far from its place.
+    pub correspondence: Option<Correspondence>,
+}
+
+/// Same-vertex distances of [`GeometryReport::correspondence`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Correspondence {
+    /// Mean of |result vertex − aligned ground-truth vertex| (mm).
+    pub mean_mm: f64,
+    pub median_mm: f64,
+    /// The mean of the offset vectors in the result's frame (mm): a systematic slide.
+    pub mean_offset_mm: [f64; 3],
+}
+
+/// [`Correspondence`] over `face` when both meshes have the same vertex count.
+fn correspondence(gt: &TriMesh, pred: &TriMesh, face: &[u32], xf: &Similarity) -> Option<Correspondence> {
+    if gt.positions.len() != pred.positions.len() || face.is_empty() {
+        return None;
+    }
+    let mut d = Vec::with_capacity(face.len());
+    let mut sum = [0.0f64; 3];
+    for &v in face {
+        let g = xf.apply(to_f64(gt.positions[v as usize]));
+        let p = to_f64(pred.positions[v as usize]);
+        let o = [(p[0] - g[0]) * 1e3, (p[1] - g[1]) * 1e3, (p[2] - g[2]) * 1e3];
+        (0..3).for_each(|k| sum[k] += o[k]);
+        d.push((o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt());
+    }
+    let n = d.len() as f64;
+    let mean_mm = d.iter().sum::<f64>() / n;
+    d.sort_by(f64::total_cmp);
+    Some(Correspondence { mean_mm, median_mm: d[d.len() / 2], mean_offset_mm: sum.map(|v| v / n) })
 }
 
 /// The report plus the per-vertex errors (mm, NaN outside the face region, on the ground-truth mesh).
@@ -302,6 +338,7 @@ pub fn evaluate_geometry(gt: &GroundTruth, pred: &Prediction, opts: &EvalOptions
         points: s.count,
         alignment: if alignment.is_empty() { "none".into() } else { alignment.join("+") },
         scale: xf.scale,
+        correspondence: correspondence(&gt.mesh, &pred.mesh, &face, &xf),
     };
     Ok(GeometryResult { report, errors_mm, regions, gt_to_pred: xf })
 }

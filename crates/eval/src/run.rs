@@ -98,6 +98,13 @@ pub fn evaluate(req: &EvalRequest) -> Result<Evaluation> {
         "\n  area-weighted mean {:.3} mm\n  reverse (result -> ground truth face): mean {:.3} mm, median {:.3} mm, std {:.3} mm over {} result points",
         r.area_weighted_mean_mm, r.reverse.mean_mm, r.reverse.median_mm, r.reverse.std_mm, r.reverse.count
     ));
+    if let Some(c) = r.correspondence {
+        let o = c.mean_offset_mm;
+        text.push_str(&format!(
+            "\n  same-vertex distance (the fit's slide along the surface): mean {:.2} mm, median {:.2} mm, mean offset ({:.2}, {:.2}, {:.2}) mm",
+            c.mean_mm, c.median_mm, o[0], o[1], o[2]
+        ));
+    }
     match psnr {
         Some(p) => text.push_str(&format!("\nalbedo: PSNR {p:.2} dB over the face region")),
         None => text.push_str("\nalbedo: not compared (no albedo map on both sides in one UV layout)"),

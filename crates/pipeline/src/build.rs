@@ -235,8 +235,16 @@ pub fn build_into(
     };
     stage(3, &message, progress);
     let mesh = model.to_trimesh(&fit.vertices);
-    let (mut maps, detail_report, guide) =
-        build_texture(&model, regional.as_ref(), &mesh, &views, &capture.intrinsics, &fit, inputs.texture, detail_nets.as_ref())?;
+    let (mut maps, detail_report, guide) = build_texture(
+        &model,
+        regional.as_ref(),
+        &mesh,
+        &views,
+        &capture.intrinsics,
+        &fit,
+        inputs.texture,
+        detail_nets.as_ref(),
+    )?;
     if let (true, Some(g)) = (inputs.debug, guide.as_ref()) {
         // The brows close up (albedo above, normal map below); the maps move into the
         // rig before the other debug pictures are written.
@@ -499,15 +507,18 @@ fn build_texture(
 ) -> Result<(TextureMaps, serde_json::Value, Option<brows::BrowGuide>)> {
     let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
     let model_albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
-    // Which photo pixels are the face's skin: inside the landmark hull (brows, eyes,
-    // lips) or skin-coloured outside it; hair over the forehead is neither. The fit's
-    // own data mask, at the frame's size.
+    // Which photo pixels are the face's skin: inside the landmark hull (brows, lids,
+    // lips) or skin-coloured outside it, less the eye openings; hair over the forehead
+    // is neither. The fit's own data mask, at the frame's size.
     let masks: Vec<Option<Image<u8>>> = views
         .iter()
         .map(|sv| {
             (sv.face_mask.dims() == sv.colour.dims()).then(|| {
                 let on = Image::new(sv.colour.width(), sv.colour.height(), 1, 1u8);
-                hifihead_fit::views::data_mask(&sv.colour, &on, &sv.face_mask, &sv.landmarks_2d)
+                let mut m = hifihead_fit::views::data_mask(&sv.colour, &on, &sv.face_mask, &sv.landmarks_2d);
+                // The eye openings show the eyeball, not skin (1.5 px: the lash line).
+                hifihead_texture::unwrap::clear_eye_openings(&mut m, &sv.landmarks_2d, 1.5);
+                m
             })
         })
         .collect();

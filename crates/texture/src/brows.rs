@@ -240,10 +240,113 @@ pub fn add_strands(
     guide: &BrowGuide,
     opts: &BrowOptions,
 ) -> BrowStats {
-    let s = albedo.width();
     if albedo.dims() != height.dims() || height.channels() != 1 || albedo.channels() != 3 {
         return BrowStats::default();
     }
+    let strands = draw_strands(albedo.width(), guide, opts);
+    apply_strands(albedo, height, &strands, opts.darkening);
+    strands.stats
+}
+
+/// The hairs of a guide on an `s × s` map, before they touch the albedo.
+#[derive(Clone, Debug)]
+pub struct Strands {
+    /// Hair coverage per texel, 0..1.
+    pub cover: Image<f32>,
+    /// The hairs' own relief.
+    pub height: Image<f32>,
+    pub stats: BrowStats,
+}
+
+/// The darkening that makes the hairs as dark as the brows the photographs show:
+/// `photo` (delit, any square size) over `model` (the albedo the hairs go on, that
+/// size), luminance, in the band the hairs cover, against the same ratio in the ring
+/// of skin within `ring_mm` around them (which cancels the tone and light errors the
+/// brows share with their surroundings). The mean factor `F` of that ratio over the
+/// band gives `darkening = (1 − F) Σ cover / Σ cover²`, in `[0, max]`. `None` when the
+/// photographs saw too little of the band or its ring (`trust` > 0.5 on at least a
+/// third of either, by cover).
+pub fn photo_darkening(
+    strands: &Strands,
+    photo: &Image<f32>,
+    model: &Image<f32>,
+    trust: &Image<f32>,
+    ring_mm: f32,
+    max: f32,
+) -> Option<f32> {
+    let s = strands.cover.width();
+    let n = photo.width();
+    if model.dims() != photo.dims() || trust.dims() != photo.dims() || photo.channels() < 3 || n == 0 {
+        return None;
+    }
+    let lum = |img: &Image<f32>, k: usize| {
+        let d = &img.data()[k * 3..k * 3 + 3];
+        0.2126 * d[0] + 0.7152 * d[1] + 0.0722 * d[2]
+    };
+    // The ring: texels near the hairs (a box dilation of the cover) without hair.
+    let r = (ring_mm * strands.stats.texels_per_mm).round().max(1.0) as usize;
+    let near = crate::pyramid::box_blur(&strands.cover.map(|c| if c > 0.0 { 1.0 } else { 0.0 }), r);
+    let (mut band_w, mut band_seen, mut band_p, mut band_m) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut ring_w, mut ring_seen, mut ring_p, mut ring_m) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut sum_c, mut sum_c2) = (0.0f64, 0.0f64);
+    for y in 0..s {
+        for x in 0..s {
+            let ks = y * s + x;
+            let cv = strands.cover.data()[ks] as f64;
+            let ring = cv <= 0.0 && near.data()[ks] > 0.0;
+            if cv <= 0.0 && !ring {
+                continue;
+            }
+            let k = (y * n / s) * n + x * n / s;
+            let seen = trust.data()[k] > 0.5;
+            let (p, m) = (lum(photo, k) as f64, lum(model, k) as f64);
+            if cv > 0.0 {
+                band_w += cv;
+                sum_c += cv;
+                sum_c2 += cv * cv;
+                if seen && m > 1e-3 {
+                    band_seen += cv;
+                    band_p += cv * p;
+                    band_m += cv * m;
+                }
+            } else {
+                ring_w += 1.0;
+                if seen && m > 1e-3 {
+                    ring_seen += 1.0;
+                    ring_p += p;
+                    ring_m += m;
+                }
+            }
+        }
+    }
+    if band_seen < band_w / 3.0 || ring_seen < ring_w / 3.0 || band_m <= 0.0 || ring_m <= 0.0 || ring_p <= 0.0 {
+        return None;
+    }
+    let f = ((band_p / band_m) / (ring_p / ring_m)).clamp(0.0, 1.0);
+    Some((((1.0 - f) * sum_c / sum_c2.max(1e-12)) as f32).clamp(0.0, max))
+}
+
+/// Darkens `albedo` under the hairs by `darkening` × coverage and raises them in
+/// `height` (under the hairs the skin's own relief fades).
+pub fn apply_strands(albedo: &mut Image<f32>, height: &mut Image<f32>, strands: &Strands, darkening: f32) {
+    if albedo.dims() != strands.cover.dims() || height.dims() != strands.cover.dims() || albedo.channels() != 3 {
+        return;
+    }
+    let dark = darkening.clamp(0.0, 1.0);
+    for (k, px) in albedo.data_mut().chunks_mut(3).enumerate() {
+        let cv = strands.cover.data()[k];
+        if cv <= 0.0 {
+            continue;
+        }
+        let f = 1.0 - dark * cv;
+        px.iter_mut().for_each(|v| *v *= f);
+        let h = &mut height.data_mut()[k];
+        *h = *h * (1.0 - cv) + strands.height.data()[k];
+    }
+}
+
+/// Draws the strands of `guide` on an `s × s` map (module doc).
+pub fn draw_strands(s: usize, guide: &BrowGuide, opts: &BrowOptions) -> Strands {
     let mut stats = BrowStats::default();
     let mut cover = Image::new(s, s, 1, 0.0f32);
     let mut hair_h = Image::new(s, s, 1, 0.0f32);
@@ -302,18 +405,7 @@ pub fn add_strands(
         }
         stats.strands += count;
     }
-    let dark = opts.darkening.clamp(0.0, 1.0);
-    for (k, px) in albedo.data_mut().chunks_mut(3).enumerate() {
-        let cv = cover.data()[k];
-        if cv <= 0.0 {
-            continue;
-        }
-        let f = 1.0 - dark * cv;
-        px.iter_mut().for_each(|v| *v *= f);
-        let h = &mut height.data_mut()[k];
-        *h = *h * (1.0 - cv) + hair_h.data()[k];
-    }
-    stats
+    Strands { cover, height: hair_h, stats }
 }
 
 /// A close-up of both brows for looking at (`debug/texture_brows.png`): the albedo
@@ -475,6 +567,45 @@ mod tests {
         let mut h2 = Image::new(s, s, 1, 0.0f32);
         add_strands(&mut a2, &mut h2, &g, &BrowOptions::default());
         assert_eq!(a2.data(), albedo.data());
+    }
+
+    #[test]
+    fn darkening_follows_the_photographed_brows() {
+        let s = 512;
+        let g = test_guide();
+        let strands = draw_strands(s, &g, &BrowOptions::default());
+        let n = 256;
+        let model = Image::new(n, n, 3, 0.5f32);
+        let trust = Image::new(n, n, 1, 1.0f32);
+        // Photos whose brows are as dark as the model's surroundings: no darkening.
+        let flat = Image::new(n, n, 3, 0.4f32);
+        let d0 = photo_darkening(&strands, &flat, &model, &trust, 3.0, 0.85).unwrap();
+        assert!(d0 < 1e-4, "{d0}");
+        // Photos with dark brows (the hairs' band at 40 % of the skin around it).
+        let mut dark = flat.clone();
+        for y in 0..n {
+            for x in 0..n {
+                if strands.cover.get(x * s / n, y * s / n, 0) > 0.0 {
+                    (0..3).for_each(|c| dark.set(x, y, c, 0.16));
+                }
+            }
+        }
+        let d1 = photo_darkening(&strands, &dark, &model, &trust, 3.0, 0.85).unwrap();
+        let mut a = Image::new(s, s, 3, 0.5f32);
+        let mut h = Image::new(s, s, 1, 0.0f32);
+        apply_strands(&mut a, &mut h, &strands, d1);
+        // The band's mean albedo then falls to ≈ 40 % of the skin's (cover-weighted).
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (k, &cv) in strands.cover.data().iter().enumerate() {
+            num += (cv * a.data()[k * 3]) as f64;
+            den += cv as f64;
+        }
+        let f = num / den / 0.5;
+        assert!((0.3..0.55).contains(&f) || d1 >= 0.85 - 1e-6, "factor {f}, darkening {d1}");
+        assert!(d1 > 0.5, "{d1}");
+        // Unseen brows: no measurement.
+        let blind = Image::new(n, n, 1, 0.0f32);
+        assert!(photo_darkening(&strands, &dark, &model, &blind, 3.0, 0.85).is_none());
     }
 
     #[test]

@@ -179,6 +179,12 @@ pub struct TextureOptions {
     pub confidence_full: f32,
     /// Garrote threshold of the photo − model residual, in robust noise σ per band (`full`).
     pub shrink_sigmas: f32,
+    /// How many of the residual's finest Laplacian bands `full` keeps (at the 1024²
+    /// unwrap of the default layout, 3 bands hold features up to ≈ 2 mm on the face).
+    pub residual_bands: usize,
+    /// A view votes in the residual's consensus where its weight is at least this
+    /// fraction of the best view's (`full`).
+    pub consensus_ratio: f32,
     pub unwrap: UnwrapOptions,
     pub detail: DetailOptions,
     /// The regional fit's weights (`full`, `regional`).
@@ -200,6 +206,8 @@ impl Default for TextureOptions {
             region_feather_rings: 4,
             confidence_full: 0.3,
             shrink_sigmas: 3.0,
+            residual_bands: 3,
+            consensus_ratio: 0.25,
             unwrap: UnwrapOptions::default(),
             detail: DetailOptions::default(),
             regional: RegionalFitOptions::default(),
@@ -244,6 +252,9 @@ pub struct TextureReport {
     pub observed_fraction: Option<f64>,
     /// What the normal map holds.
     pub normal_map: &'static str,
+    /// The eyebrow hairs' darkening under full cover, when measured from the photos
+    /// (`full`; else the default of the brow options applied).
+    pub brow_darkening: Option<f32>,
     /// The regional fit (§6.2), when it ran.
     pub regional: Option<RegionalFitReport>,
     pub timings: TextureTimings,
@@ -328,6 +339,9 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     let (mut mean_conf, mut observed) = (None, None);
     let mut albedo_n: Option<Image<f32>> = None;
     let mut regional_maps: Option<RegionalMaps> = None;
+    // `full`'s background and photo trust at the unwrap size, for the brows' darkness.
+    let mut brow_ref: Option<(Image<f32>, Image<f32>)> = None;
+    let mut brow_darkening = None;
     if let (true, Some(uv)) = (method.unwraps(), uv.as_ref()) {
         let t = Instant::now();
         let feathered = unwrap::smooth_vertex_weights(inputs.face, &mesh.triangles, opts.region_feather_rings);
@@ -407,7 +421,9 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 if let (Some(r), true) = (&regional_maps, opts.regional_background) {
                     r.blend_albedo_into(&mut m);
                 }
-                compose_full(&b.texture, &m, &w, opts.shrink_sigmas, rect)
+                let full = compose_full(&textures, &weights, &m, &w, opts, rect);
+                brow_ref = Some((m, w.clone()));
+                full
             }
             (TextureMethod::Regional, m) => {
                 let mut bg = background(m);
@@ -458,7 +474,15 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
             let desc = match &opts.detail.brows {
                 Some(g) => {
-                    brows::add_strands(&mut albedo, &mut h, g, &opts.detail.brow);
+                    let strands = brows::draw_strands(s, g, &opts.detail.brow);
+                    // As dark as the photographed brows where the photos saw them
+                    // (faint brows get faint hairs, dark ones dark hairs).
+                    let dark = match (&brow_ref, &unwrap_img) {
+                        (Some((m, w)), Some(photo)) => brows::photo_darkening(&strands, photo, m, w, 3.0, 0.85),
+                        _ => None,
+                    };
+                    brow_darkening = dark;
+                    brows::apply_strands(&mut albedo, &mut h, &strands, dark.unwrap_or(opts.detail.brow.darkening));
                     "procedural pores, fine wrinkles and eyebrow strands along the fitted brows (seeded; not learned, not measured), none on the eyes, weaker on the lips"
                 }
                 None => "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
@@ -491,6 +515,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         mean_confidence: mean_conf,
         observed_fraction: observed,
         normal_map: normal_desc,
+        brow_darkening,
         regional: regional_maps.map(|r| r.fit.report),
         timings,
         warnings,
@@ -596,98 +621,87 @@ fn combine_normals(a: &Image<f32>, b: &Image<f32>) -> Image<f32> {
     out
 }
 
-/// The `full` albedo at the unwrap size: `model′ + w · shrink(photo − model′)`.
+/// The `full` albedo at the unwrap size: `model + w · shrink(consensus(photo − model))`,
+/// fine bands only.
 ///
-/// * `model′` is the model albedo times the low-frequency colour ratio photo / model,
-///   measured where the photo is trusted (`w > 0.5`) and extrapolated everywhere by
-///   pull-push: the unobserved part of the head takes the observed skin tone, so the
-///   seam does not show.
-/// * The residual `photo − model′` holds what the model cannot say (moles, brows,
-///   lips, the real tone at high frequency) and the photographs' noise. Each band of
-///   its Laplacian pyramid is shrunk by the non-negative garrote `x · (1 − τ²/x²)⁺`
-///   (Breiman 1995; Gao 1998 for wavelets) at `τ = shrink_sigmas` times the band's
-///   robust noise level (1.4826 · median |band| over the trusted texels): strong,
-///   sparse features keep nearly their contrast, the noise goes.
-/// * `w` (the feathered confidence) blends it in: 0 where no view saw the texel.
+/// * `model` is the background: the model albedo at the fitted coefficients (or the
+///   regional fit). Its tone stands: the fit already chose the albedo that explains
+///   the photographs under the fitted light, and what the delit photos add at low and
+///   middle frequencies is mostly what that light cannot say — cast shadows in the eye
+///   sockets and under the nose, ambient occlusion, specular highlights (measured: a
+///   low-frequency photo / model colour ratio and the residual's coarse bands each
+///   lowered the albedo PSNR, DESIGN §7b).
+/// * **Consensus across views.** Each view's delit residual `r_i = T_i − model` is
+///   taken where the view's weight is at least [`TextureOptions::consensus_ratio`] of
+///   the best view's; per texel and channel the residual is the one nearest zero when
+///   they all share a sign, and zero when they disagree. Albedo (a mole, a freckle, the
+///   lip border) is where it is in every view; a highlight moves with the view and a
+///   shadow with the head's turn under the light, so they rarely survive. A texel one
+///   view alone saw keeps that view's residual.
+/// * **Fine bands, shrunk.** The consensus residual's Laplacian pyramid keeps its
+///   [`TextureOptions::residual_bands`] finest bands (the coarser ones go), each shrunk
+///   by the non-negative garrote `x · (1 − τ²/x²)⁺` (Breiman 1995; Gao 1998 for
+///   wavelets) at `τ = shrink_sigmas` times the band's robust noise level (1.4826 ·
+///   median |band| over the trusted texels): strong, sparse features keep nearly their
+///   contrast, the noise goes.
+/// * `w` (the feathered confidence, zero on the eye openings) blends it in: 0 where no
+///   view saw the texel.
 fn compose_full(
-    photo: &Image<f32>,
+    textures: &[Image<f32>],
+    weights: &[Image<f32>],
     model: &Image<f32>,
     w: &Image<f32>,
-    shrink_sigmas: f32,
+    opts: &TextureOptions,
     rect: Option<(usize, usize, usize, usize)>,
 ) -> Image<f32> {
-    let (n, _) = photo.dims();
-    let Some(rect) = rect else { return model.clone() };
-    // The colour ratio at 1/8 of the side (it is smooth by construction): area means of
-    // the trusted log ratio, filled by pull-push, low-passed, and resized back up.
-    let f = 8usize.min(n / 16).max(1);
-    let mut log_ratio = Image::new(n, n, 3, 0.0f32);
-    let mut trust = Image::new(n, n, 1, 0.0f32);
-    for k in 0..n * n {
-        let wk = w.data()[k];
-        if wk <= 0.5 {
-            continue;
-        }
-        let mut ok = true;
-        let mut lr = [0.0f32; 3];
-        for c in 0..3 {
-            let (p, m) = (photo.data()[k * 3 + c], model.data()[k * 3 + c]);
-            if p < 0.01 || m < 0.01 {
-                ok = false;
-                break;
-            }
-            lr[c] = (p / m).ln();
-        }
-        if ok {
-            for c in 0..3 {
-                log_ratio.data_mut()[k * 3 + c] = wk * lr[c];
-            }
-            trust.data_mut()[k] = wk;
-        }
-    }
-    if trust.data().iter().all(|&t| t <= 0.0) {
-        return model.clone();
-    }
-    let lr_small = pyramid::downsample_area(&log_ratio, f);
-    let tr_small = pyramid::downsample_area(&trust, f);
-    let mut lr_mean = lr_small.clone();
-    for (k, &t) in tr_small.data().iter().enumerate() {
-        for c in 0..3 {
-            let v = &mut lr_mean.data_mut()[k * 3 + c];
-            *v = if t > 0.0 { *v / t } else { 0.0 };
-        }
-    }
-    // A coarse texel counts fully once a quarter of it is trusted.
-    let filled = pyramid::pull_push(&lr_mean, &tr_small.map(|t| (4.0 * t).min(1.0)));
-    let g = pyramid::gaussian_pyramid(&filled, 3);
-    let mut low = g.last().cloned().unwrap_or_else(|| filled.clone());
-    for k in (0..g.len().saturating_sub(1)).rev() {
-        low = pyramid::expand(&low, g[k].width(), g[k].height());
-    }
-    let low = pyramid::resize(&low, n, n);
-    let mut toned = model.clone();
-    toned.data_mut().par_iter_mut().zip(low.data().par_iter()).for_each(|(m, &lr)| *m *= lr.clamp(-0.7, 0.7).exp());
-    // The residual where the photo says something (inside `rect`), shrunk band by band.
-    let (x0, y0, rw, rh) = rect;
+    let (n, _) = model.dims();
+    let Some((x0, y0, rw, rh)) = rect else { return model.clone() };
+    let ratio = opts.consensus_ratio.clamp(0.0, 1.0);
     let mut resid = Image::new(rw, rh, 3, 0.0f32);
     let mut wr = Image::new(rw, rh, 1, 0.0f32);
-    for y in 0..rh {
-        for x in 0..rw {
-            let k = (y0 + y) * n + x0 + x;
-            let wk = w.data()[k];
-            wr.set(x, y, 0, wk);
-            if wk > 0.0 {
+    resid.data_mut().par_chunks_mut(rw * 3).zip(wr.data_mut().par_chunks_mut(rw)).enumerate().for_each(
+        |(y, (row, wrow))| {
+            for x in 0..rw {
+                let k = (y0 + y) * n + x0 + x;
+                let wk = w.data()[k];
+                wrow[x] = wk;
+                if wk <= 0.0 {
+                    continue;
+                }
+                let best = weights.iter().map(|wt| wt.data()[k]).fold(0.0f32, f32::max);
+                if best <= 0.0 {
+                    continue;
+                }
                 for c in 0..3 {
-                    resid.set(x, y, c, photo.data()[k * 3 + c] - toned.data()[k * 3 + c]);
+                    let m = model.data()[k * 3 + c];
+                    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for (t, wt) in textures.iter().zip(weights) {
+                        if wt.data()[k] >= ratio * best {
+                            let r = t.data()[k * 3 + c] - m;
+                            lo = lo.min(r);
+                            hi = hi.max(r);
+                        }
+                    }
+                    row[x * 3 + c] = if lo > 0.0 {
+                        lo
+                    } else if hi < 0.0 {
+                        hi
+                    } else {
+                        0.0
+                    };
                 }
             }
-        }
-    }
-    let bands = 5;
-    let mut lap = pyramid::laplacian_pyramid(&resid, bands);
-    let gw = pyramid::gaussian_pyramid(&wr, bands);
+        },
+    );
+    let bands = opts.residual_bands.clamp(1, 8);
+    let mut lap = pyramid::laplacian_pyramid(&resid, bands + 1);
+    let gw = pyramid::gaussian_pyramid(&wr, bands + 1);
     let top = lap.len().saturating_sub(1);
-    for (band, wk) in lap.iter_mut().zip(&gw).take(top) {
+    for (i, (band, wk)) in lap.iter_mut().zip(&gw).enumerate() {
+        if i >= bands.min(top) {
+            band.data_mut().iter_mut().for_each(|v| *v = 0.0);
+            continue;
+        }
         let mut mags: Vec<f32> = band
             .data()
             .chunks(3)
@@ -700,7 +714,7 @@ fn compose_full(
         }
         let mid = mags.len() / 2;
         let (_, med, _) = mags.select_nth_unstable_by(mid, f32::total_cmp);
-        let tau = shrink_sigmas * 1.4826 * *med;
+        let tau = opts.shrink_sigmas * 1.4826 * *med;
         // Non-negative garrote: small coefficients go, large ones keep nearly their size
         // (soft thresholding would take τ off every mole's contrast).
         let tau2 = tau * tau;
@@ -710,7 +724,7 @@ fn compose_full(
         });
     }
     let kept = pyramid::collapse(&lap);
-    let mut out = toned;
+    let mut out = model.clone();
     for y in 0..rh {
         for x in 0..rw {
             let k = (y0 + y) * n + x0 + x;

@@ -270,3 +270,55 @@ pub fn smooth_vertex_weights(weights: &[f32], triangles: &[[u32; 3]], iterations
     }
     cur
 }
+
+/// Clears, in a view's photo mask, the pixels inside the two eye contours of its
+/// 68 iBUG landmarks (points 36–41 and 42–47) grown by `grow_px`: there the photograph
+/// shows the eyeball and the lashes, not the lids' skin that the fitted surface puts
+/// there. Masks of another size than the landmarks' frame, or fewer than 48
+/// landmarks, are left as they are.
+pub fn clear_eye_openings(mask: &mut Image<u8>, landmarks: &[[f64; 2]], grow_px: f64) {
+    if landmarks.len() < 48 {
+        return;
+    }
+    let (w, h) = mask.dims();
+    for eye in [&landmarks[36..42], &landmarks[42..48]] {
+        let x0 = eye.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min) - grow_px;
+        let x1 = eye.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max) + grow_px;
+        let y0 = eye.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min) - grow_px;
+        let y1 = eye.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max) + grow_px;
+        if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
+            continue;
+        }
+        let (xa, xb) = (x0.floor().max(0.0) as usize, (x1.ceil().max(0.0) as usize).min(w.saturating_sub(1)));
+        let (ya, yb) = (y0.floor().max(0.0) as usize, (y1.ceil().max(0.0) as usize).min(h.saturating_sub(1)));
+        for y in ya..=yb {
+            for x in xa..=xb {
+                let p = [x as f64 + 0.5, y as f64 + 0.5];
+                if inside_or_near(eye, p, grow_px) {
+                    mask.set(x, y, 0, 0);
+                }
+            }
+        }
+    }
+}
+
+/// Whether `p` lies inside the closed polygon `poly` or within `grow` of its border.
+fn inside_or_near(poly: &[[f64; 2]], p: [f64; 2], grow: f64) -> bool {
+    let mut inside = false;
+    let mut near = false;
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = (dx * dx + dy * dy).max(1e-12);
+        let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0);
+        let (ex, ey) = (a[0] + t * dx - p[0], a[1] + t * dy - p[1]);
+        near |= ex * ex + ey * ey <= grow * grow;
+    }
+    inside || near
+}

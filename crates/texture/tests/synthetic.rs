@@ -139,13 +139,15 @@ fn unwrap_recovers_the_albedo_and_leaves_unseen_texels_at_zero_confidence() {
 }
 
 #[test]
-fn full_method_tone_matches_the_model_albedo_where_unseen() {
+fn full_method_keeps_the_model_tone_and_takes_no_broad_photo_difference() {
     let mesh = shapes::head_like(60, 80);
     let tex = albedo();
     let shots = shots(&mesh, &tex);
     let views = inputs_for(&shots);
     let face = vec![1.0f32; mesh.positions.len()];
-    // The model albedo is right in pattern but 25 % too dark and too blue.
+    // The model albedo is right in pattern but 25 % too dark and too blue: a broad
+    // difference of the kind unmodelled shadows and occlusion put between the delit
+    // photos and the fit, which `full` leaves to the fit (its fine bands only differ).
     let model = tex.map(|v| v * 0.75);
     let mut model_tinted = model.clone();
     for px in model_tinted.data_mut().chunks_mut(3) {
@@ -160,28 +162,58 @@ fn full_method_tone_matches_the_model_albedo_where_unseen() {
         model_albedo: Some(&model_tinted),
         regional: None,
     };
-    let opts =
+    let mut opts =
         TextureOptions { method: TextureMethod::Full, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
+    opts.detail.albedo_strength = 0.0;
     let maps = build_maps(&inputs, &opts).unwrap();
     let conf = maps.confidence.as_ref().unwrap();
-    let (mut err_out, mut err_model, mut n) = (0.0f64, 0.0f64, 0usize);
-    for y in 20..SIZE - 20 {
-        for x in (0..8).chain(SIZE - 8..SIZE) {
-            assert_eq!(conf.get(x, y, 0), 0.0);
-            for c in 0..3 {
-                err_out += (maps.albedo.get(x, y, c) - tex.get(x, y, c)).abs() as f64;
-                err_model += (model_tinted.get(x, y, c) - tex.get(x, y, c)).abs() as f64;
-                n += 1;
+    let (mut d_model, mut d_photo, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
+    for y in 0..SIZE {
+        for x in 0..SIZE {
+            if conf.get(x, y, 0) < 0.8 {
+                continue;
             }
+            for c in 0..3 {
+                d_model[c] += (maps.albedo.get(x, y, c) - model_tinted.get(x, y, c)) as f64;
+                d_photo[c] += (maps.albedo.get(x, y, c) - tex.get(x, y, c)) as f64;
+            }
+            n += 1;
         }
     }
-    let (err_out, err_model) = (err_out / n as f64, err_model / n as f64);
-    // Without the tone match the back would be off by the model's error (≈ 0.1).
-    assert!(err_model > 0.08, "{err_model}");
-    assert!(err_out < 0.5 * err_model, "tone-matched {err_out} vs model {err_model}");
+    assert!(n > 1000, "{n}");
+    for c in 0..3 {
+        let (m, p) = (d_model[c] / n as f64, d_photo[c] / n as f64);
+        // The seen texels keep the model's mean, not the photos' (0.03–0.1 away).
+        assert!(m.abs() < 0.01 && p.abs() > 0.02, "channel {c}: mean − model {m}, mean − photo {p}");
+    }
     // The detail layer is on: the normal map is not flat on the skin.
     let tilted = maps.normal.data().chunks(3).filter(|p| p[2] < 0.999).count();
     assert!(tilted > SIZE * SIZE / 4, "{tilted}");
+}
+
+/// Pixels inside the eye contours (landmarks 36–41, 42–47), grown by the lash line,
+/// leave the photo mask; the lids around them stay.
+#[test]
+fn eye_openings_leave_the_photo_mask() {
+    let mut lm = vec![[0.0f64, 0.0]; 68];
+    let eye = |cx: f64| {
+        [[cx - 6.0, 20.0], [cx - 3.0, 18.0], [cx + 3.0, 18.0], [cx + 6.0, 20.0], [cx + 3.0, 22.0], [cx - 3.0, 22.0]]
+    };
+    lm[36..42].copy_from_slice(&eye(16.0));
+    lm[42..48].copy_from_slice(&eye(44.0));
+    let mut mask = Image::new(64, 40, 1, 1u8);
+    hifihead_texture::unwrap::clear_eye_openings(&mut mask, &lm, 1.0);
+    assert_eq!(mask.get(16, 20, 0), 0);
+    assert_eq!(mask.get(44, 20, 0), 0);
+    assert_eq!(mask.get(9, 20, 0), 0, "within the grown border");
+    assert_eq!(mask.get(16, 26, 0), 1, "the lower lid");
+    assert_eq!(mask.get(30, 20, 0), 1, "between the eyes");
+    let cleared = mask.data().iter().filter(|&&v| v == 0).count();
+    assert!((60..200).contains(&cleared), "{cleared}");
+    // Too few landmarks: the mask is left as it is.
+    let mut m2 = Image::new(64, 40, 1, 1u8);
+    hifihead_texture::unwrap::clear_eye_openings(&mut m2, &lm[..40], 1.0);
+    assert!(m2.data().iter().all(|&v| v == 1));
 }
 
 #[test]
