@@ -283,17 +283,35 @@ pub fn photo_darkening(
         let d = &img.data()[k * 3..k * 3 + 3];
         0.2126 * d[0] + 0.7152 * d[1] + 0.0722 * d[2]
     };
-    // The ring: texels near the hairs (a box dilation of the cover) without hair.
+    // The ring: texels near the hairs (a box dilation of the cover) without hair, in
+    // the hairs' bounding box grown by the ring.
     let r = (ring_mm * strands.stats.texels_per_mm).round().max(1.0) as usize;
-    let near = crate::pyramid::box_blur(&strands.cover.map(|c| if c > 0.0 { 1.0 } else { 0.0 }), r);
+    let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for (k, &c) in strands.cover.data().iter().enumerate() {
+        if c > 0.0 {
+            let (x, y) = (k % s, k / s);
+            bx0 = bx0.min(x);
+            by0 = by0.min(y);
+            bx1 = bx1.max(x);
+            by1 = by1.max(y);
+        }
+    }
+    if bx0 == usize::MAX {
+        return None;
+    }
+    let (bx0, by0) = (bx0.saturating_sub(r), by0.saturating_sub(r));
+    let (bx1, by1) = ((bx1 + r).min(s - 1), (by1 + r).min(s - 1));
+    let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
+    let crop = strands.cover.crop(bx0, by0, bw, bh).ok()?;
+    let near = crate::pyramid::box_blur(&crop.map(|c| if c > 0.0 { 1.0 } else { 0.0 }), r);
     let (mut band_w, mut band_seen, mut band_p, mut band_m) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let (mut ring_w, mut ring_seen, mut ring_p, mut ring_m) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let (mut sum_c, mut sum_c2) = (0.0f64, 0.0f64);
-    for y in 0..s {
-        for x in 0..s {
+    for y in by0..=by1 {
+        for x in bx0..=bx1 {
             let ks = y * s + x;
             let cv = strands.cover.data()[ks] as f64;
-            let ring = cv <= 0.0 && near.data()[ks] > 0.0;
+            let ring = cv <= 0.0 && near.data()[(y - by0) * bw + x - bx0] > 0.0;
             if cv <= 0.0 && !ring {
                 continue;
             }

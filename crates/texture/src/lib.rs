@@ -381,7 +381,20 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                     |img: &Image<f32>| img.crop(r.0, r.1, r.2, r.3).map_err(|e| TextureError::Input(e.to_string()));
                 let tc = textures.iter().map(crop).collect::<Result<Vec<_>>>()?;
                 let wc = weights.iter().map(crop).collect::<Result<Vec<_>>>()?;
-                let bc = blend_views(&tc, &wc, opts.levels)?;
+                let bc = if method == TextureMethod::Full && rw_even(r) {
+                    // `full` reads I_init only at the regional fit's size and for the
+                    // brows' darkness (its residual comes from the per-view unwraps):
+                    // it blends at half the side (the paper's 512² I_init), a quarter
+                    // of the work, and is resized back.
+                    let (tc2, wc2): (Vec<_>, Vec<_>) = tc.iter().zip(&wc).map(|(t, w)| half_weighted(t, w)).unzip();
+                    let bh = blend_views(&tc2, &wc2, opts.levels.saturating_sub(1).max(1))?;
+                    Blended {
+                        texture: pyramid::resize(&bh.texture, r.2, r.3),
+                        confidence: pyramid::resize(&bh.confidence, r.2, r.3),
+                    }
+                } else {
+                    blend_views(&tc, &wc, opts.levels)?
+                };
                 Blended { texture: paste(n, &bc.texture, r), confidence: paste(n, &bc.confidence, r) }
             }
             None => Blended { texture: Image::new(n, n, 3, 0.0), confidence: Image::new(n, n, 1, 0.0) },
@@ -739,8 +752,28 @@ fn compose_full(
     out
 }
 
+/// Whether a rectangle's sides are even (it halves exactly).
+fn rw_even(r: (usize, usize, usize, usize)) -> bool {
+    r.2 % 2 == 0 && r.3 % 2 == 0 && r.2 >= 32 && r.3 >= 32
+}
+
+/// A view's unwrap and weight at half the side: the weight's area mean and the
+/// weight-weighted colour mean (texels no view saw do not darken their neighbours).
+fn half_weighted(tex: &Image<f32>, wt: &Image<f32>) -> (Image<f32>, Image<f32>) {
+    let mut tw = tex.clone();
+    tw.data_mut().par_chunks_mut(3).zip(wt.data().par_iter()).for_each(|(px, &v)| px.iter_mut().for_each(|c| *c *= v));
+    let ts = pyramid::downsample_area(&tw, 2);
+    let ws = pyramid::downsample_area(wt, 2);
+    let mut t = ts;
+    t.data_mut().par_chunks_mut(3).zip(ws.data().par_iter()).for_each(|(px, &v)| {
+        px.iter_mut().for_each(|c| *c = if v > 1e-6 { *c / v } else { 0.0 });
+    });
+    (t, ws)
+}
+
 /// The rectangle `(x0, y0, width, height)` around the texels where any weight is
-/// positive, grown by `margin` on each side and clamped to the map; `None` when no
+/// positive, grown by `margin` on each side (and by one more texel where that makes a
+/// side even) and clamped to the map; `None` when no
 /// texel has weight.
 fn observed_rect(weights: &[Image<f32>], margin: usize) -> Option<(usize, usize, usize, usize)> {
     let (w, h) = weights.first()?.dims();
@@ -761,7 +794,14 @@ fn observed_rect(weights: &[Image<f32>], margin: usize) -> Option<(usize, usize,
         return None;
     }
     let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
-    let (x1, y1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+    let (mut x1, mut y1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+    // Even sides where the map allows (the rectangle then halves exactly).
+    if (x1 - x0 + 1) % 2 == 1 && x1 + 1 < w {
+        x1 += 1;
+    }
+    if (y1 - y0 + 1) % 2 == 1 && y1 + 1 < h {
+        y1 += 1;
+    }
     Some((x0, y0, x1 - x0 + 1, y1 - y0 + 1))
 }
 
