@@ -754,7 +754,7 @@ fn compose_full(
 
 /// Whether a rectangle's sides are even (it halves exactly).
 fn rw_even(r: (usize, usize, usize, usize)) -> bool {
-    r.2 % 2 == 0 && r.3 % 2 == 0 && r.2 >= 32 && r.3 >= 32
+    r.2.is_multiple_of(2) && r.3.is_multiple_of(2) && r.2 >= 32 && r.3 >= 32
 }
 
 /// A view's unwrap and weight at half the side: the weight's area mean and the
@@ -796,10 +796,10 @@ fn observed_rect(weights: &[Image<f32>], margin: usize) -> Option<(usize, usize,
     let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
     let (mut x1, mut y1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
     // Even sides where the map allows (the rectangle then halves exactly).
-    if (x1 - x0 + 1) % 2 == 1 && x1 + 1 < w {
+    if !(x1 - x0 + 1).is_multiple_of(2) && x1 + 1 < w {
         x1 += 1;
     }
-    if (y1 - y0 + 1) % 2 == 1 && y1 + 1 < h {
+    if !(y1 - y0 + 1).is_multiple_of(2) && y1 + 1 < h {
         y1 += 1;
     }
     Some((x0, y0, x1 - x0 + 1, y1 - y0 + 1))
