@@ -65,6 +65,9 @@ pub struct BuildInputs<'a> {
     /// A `hifihead train-detail` checkpoint: its networks refine the `full` maps instead
     /// of the procedural detail layer (`--detail-model`).
     pub detail_model: Option<std::path::PathBuf>,
+    /// Set the albedo's lightness from its chromaticity (`texture::tone`; off:
+    /// `--no-skin-tone-prior`, the fit's own scale).
+    pub skin_tone_prior: bool,
 }
 
 impl<'a> BuildInputs<'a> {
@@ -83,6 +86,7 @@ impl<'a> BuildInputs<'a> {
             hair: hifihead_rig::HairChoice::Auto,
             texture: TextureMethod::Full,
             detail_model: None,
+            skin_tone_prior: true,
         }
     }
 }
@@ -244,6 +248,7 @@ pub fn build_into(
         &fit,
         inputs.texture,
         detail_nets.as_ref(),
+        inputs.skin_tone_prior,
     )?;
     if let (true, Some(g)) = (inputs.debug, guide.as_ref()) {
         // The brows close up (albedo above, normal map below); the maps move into the
@@ -504,9 +509,36 @@ fn build_texture(
     fit: &FitResult,
     method: TextureMethod,
     detail_nets: Option<&DetailNetworks>,
+    tone_prior: bool,
 ) -> Result<(TextureMaps, serde_json::Value, Option<brows::BrowGuide>)> {
     let albedo_coeffs: Vec<f32> = fit.albedo_coefficients.iter().map(|&a| a as f32).collect();
-    let model_albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
+    let mut model_albedo = model.albedo.as_ref().map(|a| a.linear_image(&albedo_coeffs));
+    let n = model.vertex_count();
+    let region = |name: &str| model.regions.get(name).map(|m| m.weights.clone()).filter(|w| w.len() == n);
+    let face = region(hifihead_morph::model::region::FACE).unwrap_or_else(|| vec![1.0; n]);
+    // The light–albedo scale the photos cannot fix, from the skin's chromaticity
+    // (`texture::tone`): the albedo goes up by it, the light down.
+    let tone = match (&model.albedo, tone_prior) {
+        (Some(a), true) => {
+            let size = a.size as usize;
+            let uv =
+                hifihead_render::uv::rasterize_uv(mesh, size, size, &hifihead_render::uv::UvOptions { dilate_px: 0 })?;
+            let fw = hifihead_texture::unwrap::texel_weights(mesh, &uv, &face);
+            let texels: Vec<(u32, f32)> = fw
+                .data()
+                .iter()
+                .enumerate()
+                .filter(|(k, &w)| w > 0.5 && k % 7 == 0)
+                .map(|(k, &w)| (k as u32, w))
+                .collect();
+            hifihead_texture::tone::skin_tone_scale(a, &texels, &albedo_coeffs, 400, 0x70E5)
+        }
+        _ => None,
+    };
+    let tone_scale = tone.map_or(1.0, |t| t.scale);
+    if let (Some(img), true) = (model_albedo.as_mut(), tone_scale != 1.0) {
+        img.data_mut().iter_mut().for_each(|v| *v = (*v * tone_scale).min(1.0));
+    }
     // Which photo pixels are the face's skin: inside the landmark hull (brows, lids,
     // lips) or skin-coloured outside it, less the eye openings; hair over the forehead
     // is neither. The fit's own data mask, at the frame's size.
@@ -532,6 +564,7 @@ fn build_texture(
         }
         let mut sh = [0.0f64; 27];
         sh.copy_from_slice(&vf.sh);
+        sh.iter_mut().for_each(|v| *v /= tone_scale as f64);
         inputs_views.push(ViewInput {
             name: sv.group.name(),
             colour: &sv.colour,
@@ -541,9 +574,6 @@ fn build_texture(
             mask: mask.as_ref(),
         });
     }
-    let n = model.vertex_count();
-    let region = |name: &str| model.regions.get(name).map(|m| m.weights.clone()).filter(|w| w.len() == n);
-    let face = region(hifihead_morph::model::region::FACE).unwrap_or_else(|| vec![1.0; n]);
     let eyes = region(hifihead_morph::model::region::EYES);
     let mouth = region(hifihead_morph::model::region::MOUTH);
     let inputs = hifihead_texture::TextureInputs {
@@ -561,6 +591,15 @@ fn build_texture(
     let mut maps = hifihead_texture::build_maps(&inputs, &TextureOptions { method, detail, ..Default::default() })?;
     if model.regions.get(hifihead_morph::model::region::FACE).is_none() {
         maps.report.warnings.push("the model has no face region: every texel may take photo colour".into());
+    }
+    maps.report.skin_tone = tone;
+    if let Some(t) =
+        tone.filter(|t| t.scale <= hifihead_texture::tone::MIN_SCALE || t.scale >= hifihead_texture::tone::MAX_SCALE)
+    {
+        maps.report.warnings.push(format!(
+            "skin tone prior: the albedo's chromaticity asks for ×{:.2} lightness, at the limit (a tinted light or white balance?); --no-skin-tone-prior keeps the fit's",
+            t.scale
+        ));
     }
     let detail_report = match networks {
         Some(nets) => {

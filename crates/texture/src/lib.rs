@@ -7,20 +7,24 @@
 //! 1. **Delit unwrap** ([`unwrap`]): each view is unwrapped into the model's UV layout
 //!    (at [`TextureOptions::unwrap_size`], 1024² by default, where the photographs'
 //!    resolution runs out), divided by the fitted shading, weighted by view angle,
-//!    shading, image border and the model's (feathered) face region.
+//!    shading, image border, the model's (feathered) face region and the photo's
+//!    skin mask (less the eye openings, [`unwrap::clear_eye_openings`]).
 //! 2. **Blending** ([`blend`]): multi-band Laplacian-pyramid blending of the views into
-//!    `I_init` and a confidence map (the sum of the weights; 0 where unseen).
+//!    `I_init` and a confidence map (the sum of the weights; 0 where unseen); `full`
+//!    blends at half the unwrap side (512², the paper's `I_init`).
 //! 3. **Regional fit** ([`regional`], §6.2), when the model has regional pyramid
 //!    bases ([`TextureInputs::regional`]): their 512² albedo part fitted to `I_init`,
 //!    the coefficients applied to their high-resolution albedo and normal parts.
 //! 4. **Final maps** ([`build_maps`]), by [`TextureMethod`]:
-//!    * `full` — the model albedo at the fitted coefficients tone-matched to the
-//!      observed skin (a low-frequency colour ratio, extrapolated across the seam),
-//!      plus, where the photos saw the face (by the feathered confidence), what they
-//!      show beyond the model: the photo − model residual with its noise shrunk away
-//!      band by band (moles, brows, lips stay); plus the procedural detail layer
-//!      ([`detail`]); the regional fit replaces the model albedo as the background
-//!      only with [`TextureOptions::regional_background`] (off: it measured lower);
+//!    * `full` — the model albedo at the fitted coefficients, its tone kept (the
+//!      caller may first set its lightness by [`tone`]), plus, where the photos saw
+//!      the face (by the feathered confidence), the fine detail the views agree on: a
+//!      per-texel consensus of the per-view residuals, its finest Laplacian band(s)
+//!      shrunk by a garrote ([`TextureOptions::residual_bands`]); plus the procedural
+//!      detail layer ([`detail`]) with eyebrow hairs as dark as the photographed
+//!      brows ([`brows`]); the regional fit replaces the model albedo as the
+//!      background only with [`TextureOptions::regional_background`] (off: it
+//!      measured lower);
 //!    * `unwrap-only` — `I_init` with its holes filled by pull-push (no model);
 //!    * `fit-only` — the model albedo at the fitted coefficients (the baseline);
 //!    * `regional` — the regional fit alone where its regions hold texels, the model
@@ -62,6 +66,7 @@ pub mod detail;
 pub mod detail_net;
 pub mod pyramid;
 pub mod regional;
+pub mod tone;
 pub mod unwrap;
 
 use std::time::Instant;
@@ -179,8 +184,11 @@ pub struct TextureOptions {
     pub confidence_full: f32,
     /// Garrote threshold of the photo − model residual, in robust noise σ per band (`full`).
     pub shrink_sigmas: f32,
-    /// How many of the residual's finest Laplacian bands `full` keeps (at the 1024²
-    /// unwrap of the default layout, 3 bands hold features up to ≈ 2 mm on the face).
+    /// How many of the residual's finest Laplacian bands `full` keeps. At the 1024²
+    /// unwrap of the default layout band 0 holds features up to ≈ 0.5 mm on the face
+    /// (freckles, the lip border's edge), 3 bands up to ≈ 2 mm (moles); 1 measured
+    /// best (DESIGN §7b): the fit's correspondence slides 2.6–6 mm along the surface,
+    /// so a larger photographed feature lands off its place.
     pub residual_bands: usize,
     /// A view votes in the residual's consensus where its weight is at least this
     /// fraction of the best view's (`full`).
@@ -206,7 +214,7 @@ impl Default for TextureOptions {
             region_feather_rings: 4,
             confidence_full: 0.3,
             shrink_sigmas: 3.0,
-            residual_bands: 3,
+            residual_bands: 1,
             consensus_ratio: 0.25,
             unwrap: UnwrapOptions::default(),
             detail: DetailOptions::default(),
@@ -255,6 +263,9 @@ pub struct TextureReport {
     /// The eyebrow hairs' darkening under full cover, when measured from the photos
     /// (`full`; else the default of the brow options applied).
     pub brow_darkening: Option<f32>,
+    /// The light–albedo scale from the skin's chromaticity ([`tone`]), when the caller
+    /// applied one (the pipeline does, unless `--no-skin-tone-prior`).
+    pub skin_tone: Option<tone::ToneScale>,
     /// The regional fit (§6.2), when it ran.
     pub regional: Option<RegionalFitReport>,
     pub timings: TextureTimings,
@@ -529,6 +540,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         observed_fraction: observed,
         normal_map: normal_desc,
         brow_darkening,
+        skin_tone: None,
         regional: regional_maps.map(|r| r.fit.report),
         timings,
         warnings,

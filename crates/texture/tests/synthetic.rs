@@ -290,6 +290,9 @@ fn full_method_keeps_a_mole_the_model_lacks_and_drops_the_photo_noise() {
         };
         let mut opts = TextureOptions { method, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
         opts.detail.albedo_strength = 0.0;
+        // The mole spans 7 texels: the three finest bands hold it (the default keeps
+        // one, DESIGN §7b).
+        opts.residual_bands = 3;
         build_maps(&inputs, &opts).unwrap()
     };
     let full = run(TextureMethod::Full, Some(&smooth));

@@ -66,8 +66,9 @@ pub struct Args {
     /// buzz, short, medium, bob, long, tied.
     #[arg(long, default_value = "auto")]
     pub hair: String,
-    /// How the albedo is made: full (delit photos + the regional fit of the model's
-    /// pyramid bases, tone-matched, + detail), unwrap-only (delit photos, holes filled),
+    /// How the albedo is made: full (the model albedo at the fit + the fine detail all
+    /// the delit photos agree on + procedural detail; normal map from the regional fit
+    /// of the model's pyramid bases), unwrap-only (delit photos, holes filled),
     /// fit-only (the model albedo) or regional (the regional fit alone, §6.2).
     #[arg(long, default_value = "full", value_name = "full|unwrap-only|fit-only|regional")]
     pub texture: String,
@@ -75,6 +76,11 @@ pub struct Args {
     /// §6.3) in place of the procedural detail layer.
     #[arg(long, value_name = "FILE")]
     pub detail_model: Option<PathBuf>,
+    /// Keep the fit's own albedo lightness: by default it is set from the skin's
+    /// chromaticity (the light–albedo scale the photos cannot fix; report.json's
+    /// texture.skin_tone says by how much).
+    #[arg(long)]
+    pub no_skin_tone_prior: bool,
 }
 
 pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
@@ -133,6 +139,7 @@ pub fn run(args: &Args, ctx: &Ctx) -> CmdResult {
     inputs.hair = hair;
     inputs.texture = texture;
     inputs.detail_model = args.detail_model.clone();
+    inputs.skin_tone_prior = !args.no_skin_tone_prior;
     use hifihead_pipeline::build::{Progress, STAGES};
     let mut bars = StageBars::new(ctx, "hifihead build", STAGES.len());
     let report = hifihead_pipeline::build::run_build(&inputs, |p| match p {
