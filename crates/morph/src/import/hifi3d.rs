@@ -236,16 +236,8 @@ pub fn import_albedo(path: &Path, size: Option<u32>) -> Result<(AlbedoModel, ser
     if need > size {
         return Err(MorphError::import(path, format!("texel index {maxi} outside a {size}² map")));
     }
-    let b = var(&mat, "basis", path)?;
-    let k = if b.dims.len() == 2 && b.dims[1] == 3 * p { b.dims[0] } else { b.dims.get(1).copied().unwrap_or(0) };
-    let (rows, data) = matrix_rows(b, k, path)?;
-    if rows != 3 * p {
-        return Err(MorphError::import(path, format!("basis has {rows} rows per component, mu has {}", 3 * p)));
-    }
-    let sigma = real_f64(var(&mat, "sigma", path)?, path)?;
-    if sigma.len() != k {
-        return Err(MorphError::import(path, format!("sigma has {} values for {k} components", sigma.len())));
-    }
+    let (k, data, sigma) = super::texture_basis(&mat, p, path)?;
+    let rows = 3 * p;
     // Sort texels (row-major y·size + x) and carry mean and basis rows along.
     let mut order: Vec<(u32, usize)> =
         (0..p).map(|j| ((idx[2 * j] as u32) * size + idx[2 * j + 1] as u32, j)).collect();

@@ -60,16 +60,8 @@ fn read_part(path: &Path, part: Part, size: u32) -> Result<Read> {
     if idx.iter().any(|&x| x < 0.0 || x.fract() != 0.0 || x >= size as f64) {
         return Err(MorphError::import(path, format!("indices must be integers in 0..{size} (a {size}² map)")));
     }
-    let b = var(&mat, "basis", path)?;
-    let k = if b.dims.len() == 2 && b.dims[1] == 3 * p { b.dims[0] } else { b.dims.get(1).copied().unwrap_or(0) };
-    let (rows, data) = matrix_rows(b, k, path)?;
-    if rows != 3 * p {
-        return Err(MorphError::import(path, format!("basis has {rows} rows per component, mu has {}", 3 * p)));
-    }
-    let sigma = real_f64(var(&mat, "sigma", path)?, path)?;
-    if sigma.len() != k {
-        return Err(MorphError::import(path, format!("sigma has {} values for {k} components", sigma.len())));
-    }
+    let (k, data, sigma) = super::texture_basis(&mat, p, path)?;
+    let rows = 3 * p;
     let weight = match mat.get("weight") {
         None => None,
         Some(w) => {

@@ -186,6 +186,23 @@ pub(crate) fn faces_inward(positions: &[[f32; 3]], tris: &[[u32; 3]]) -> bool {
     vol < 0.0
 }
 
+/// A texture basis of `p` texels from `mat`: `basis` (`K × 3P` or `3P × K`) as `3P` rows
+/// of `K` values, and `sigma` (`K` values); sizes that do not agree are errors naming
+/// `path`. Returns `(K, rows, sigma)`.
+pub(crate) fn texture_basis(mat: &MatFile, p: usize, path: &Path) -> Result<(usize, Vec<f64>, Vec<f64>)> {
+    let b = var(mat, "basis", path)?;
+    let k = if b.dims.len() == 2 && b.dims[1] == 3 * p { b.dims[0] } else { b.dims.get(1).copied().unwrap_or(0) };
+    let (rows, data) = matrix_rows(b, k, path)?;
+    if rows != 3 * p {
+        return Err(MorphError::import(path, format!("basis has {rows} rows per component, mu has {}", 3 * p)));
+    }
+    let sigma = real_f64(var(mat, "sigma", path)?, path)?;
+    if sigma.len() != k {
+        return Err(MorphError::import(path, format!("sigma has {} values for {k} components", sigma.len())));
+    }
+    Ok((k, data, sigma))
+}
+
 pub(crate) fn file_name(p: &Path) -> String {
     p.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default()
 }
