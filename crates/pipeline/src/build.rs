@@ -372,9 +372,7 @@ pub fn build_into(
         "detail": detail_report,
         "outputs": ["avatar.obj", "avatar.mtl", "avatar.glb", "albedo.png", "normal.png", "preview.png", "landmarks3d.json", "params.json", "report.html"],
         "rig": rig_report,
-        "not_implemented": [
-            "texture: no trained detail network ships (§6.3: the detail is procedural unless --detail-model gives a `hifihead train-detail` checkpoint)"
-        ],
+        "not_implemented": NOT_IMPLEMENTED,
         "warnings": warnings,
     });
     let mut report = report;
@@ -496,6 +494,12 @@ fn brow_guide(
     }
 }
 
+/// What the paper describes and `build` (and the demo) do not do yet: `report.json`'s
+/// `not_implemented`.
+pub const NOT_IMPLEMENTED: &[&str] = &[
+    "texture: no trained detail network ships (§6.3: the detail is procedural unless --detail-model gives a `hifihead train-detail` checkpoint)",
+];
+
 /// Step 4: the albedo and normal maps of `mesh` (the fitted head) from the selected
 /// views and the fit's per-view pose and light; with trained detail networks, those
 /// refine the `full` maps in place of the procedural layer. Also the `detail` section
@@ -524,14 +528,12 @@ fn build_texture(
             let uv =
                 hifihead_render::uv::rasterize_uv(mesh, size, size, &hifihead_render::uv::UvOptions { dilate_px: 0 })?;
             let fw = hifihead_texture::unwrap::texel_weights(mesh, &uv, &face);
-            let texels: Vec<(u32, f32)> = fw
-                .data()
-                .iter()
-                .enumerate()
-                .filter(|(k, &w)| w > 0.5 && k % 7 == 0)
-                .map(|(k, &w)| (k as u32, w))
-                .collect();
-            hifihead_texture::tone::skin_tone_scale(a, &texels, &albedo_coeffs, 400, 0x70E5)
+            // About 1000 face texels, evenly spread: the face's mean colour, not its map.
+            let face_texels: Vec<(u32, f32)> =
+                fw.data().iter().enumerate().filter(|(_, &w)| w > 0.5).map(|(k, &w)| (k as u32, w)).collect();
+            let step = (face_texels.len() / 1000).max(1);
+            let texels: Vec<(u32, f32)> = face_texels.into_iter().step_by(step).collect();
+            hifihead_texture::tone::skin_tone_scale(a, &texels, &albedo_coeffs, 256, 0x70E5)
         }
         _ => None,
     };

@@ -150,7 +150,7 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
     tick("eval", t);
     timings.insert("total".into(), json!((t_all.elapsed().as_secs_f64() * 1000.0).round() / 1000.0));
 
-    let not_implemented = ["texture: regional pyramid bases and fit, trained detail networks"];
+    let not_implemented = crate::build::NOT_IMPLEMENTED;
     let mut warnings = built.json["warnings"].as_array().cloned().unwrap_or_default();
     warnings.push(json!("the capture is synthetic (DESIGN §8): its shading is the fitter's own image model, so these errors flatter the fit (issue 15)"));
     let report = json!({

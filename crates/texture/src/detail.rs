@@ -71,10 +71,17 @@ fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f
     });
     let b = box_blur_xy(&box_blur_xy(&img, rx, ry), rx, ry);
     let n = b.data().len().max(1) as f64;
-    let mean = b.data().iter().map(|&v| v as f64).sum::<f64>() / n;
-    let var = b.data().iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+    // Row sums in parallel, added in row order (the same result on any thread count).
+    let rows = |f: &(dyn Fn(f32) -> f64 + Sync)| -> f64 {
+        let per_row: Vec<f64> = b.data().par_chunks(w.max(1)).map(|r| r.iter().map(|&v| f(v)).sum()).collect();
+        per_row.iter().sum()
+    };
+    let mean = rows(&|v| v as f64) / n;
+    let var = rows(&|v| (v as f64 - mean).powi(2)) / n;
     let inv = if var > 0.0 { 1.0 / var.sqrt() } else { 0.0 };
-    b.map(|v| ((v as f64 - mean) * inv) as f32)
+    let mut out = b;
+    out.data_mut().par_iter_mut().for_each(|v| *v = ((*v as f64 - mean) * inv) as f32);
+    out
 }
 
 /// The height field (texel units, ≤ 0 in pits) of `size²`, times `skin` (1 channel,

@@ -22,6 +22,7 @@
 use hifihead_core::colour::linear_from_srgb;
 use hifihead_core::SplitMix64;
 use hifihead_morph::{AlbedoModel, ColourEncoding};
+use rayon::prelude::*;
 use serde::Serialize;
 
 /// The prediction of [`skin_tone_scale`].
@@ -112,13 +113,14 @@ pub fn skin_tone_scale(
         let u2 = ((rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     };
+    // The draws in sequence (seeded), their colours in parallel.
+    let draws: Vec<Vec<f64>> = (0..samples).map(|_| (0..k).map(|_| gauss()).collect()).collect();
+    let colours: Vec<[f64; 3]> = draws.par_iter().map(|a| mean_colour(albedo, &rows, a)).collect();
     let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
     let mut aty = nalgebra::SVector::<f64, 6>::zeros();
     let mut ys = Vec::with_capacity(samples);
     let mut xs = Vec::with_capacity(samples);
-    for _ in 0..samples {
-        let a: Vec<f64> = (0..k).map(|_| gauss()).collect();
-        let c = mean_colour(albedo, &rows, &a);
+    for c in colours {
         let (Some(f), l) = (features(c), luminance(c)) else { continue };
         if l <= 1e-6 {
             continue;
