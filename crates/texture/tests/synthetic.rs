@@ -77,6 +77,16 @@ fn inputs_for<'a>(shots: &'a [Shot]) -> Vec<ViewInput<'a>> {
         .collect()
 }
 
+/// The inputs of a test: no eye or mouth region, no regional bases.
+fn test_inputs<'a>(
+    mesh: &'a TriMesh,
+    views: &'a [ViewInput<'a>],
+    face: &'a [f32],
+    model_albedo: Option<&'a Image<f32>>,
+) -> TextureInputs<'a> {
+    TextureInputs { mesh, views, face, eyes: None, mouth: None, model_albedo, regional: None }
+}
+
 #[test]
 fn unwrap_recovers_the_albedo_and_leaves_unseen_texels_at_zero_confidence() {
     let mesh = shapes::head_like(60, 80);
@@ -84,15 +94,7 @@ fn unwrap_recovers_the_albedo_and_leaves_unseen_texels_at_zero_confidence() {
     let shots = shots(&mesh, &tex);
     let views = inputs_for(&shots);
     let face = vec![1.0f32; mesh.positions.len()];
-    let inputs = TextureInputs {
-        mesh: &mesh,
-        views: &views,
-        face: &face,
-        eyes: None,
-        mouth: None,
-        model_albedo: None,
-        regional: None,
-    };
+    let inputs = test_inputs(&mesh, &views, &face, None);
     let opts = TextureOptions {
         method: TextureMethod::UnwrapOnly,
         unwrap_size: SIZE,
@@ -153,15 +155,7 @@ fn full_method_keeps_the_model_tone_and_takes_no_broad_photo_difference() {
     for px in model_tinted.data_mut().chunks_mut(3) {
         px[2] = (px[2] * 1.2).min(1.0);
     }
-    let inputs = TextureInputs {
-        mesh: &mesh,
-        views: &views,
-        face: &face,
-        eyes: None,
-        mouth: None,
-        model_albedo: Some(&model_tinted),
-        regional: None,
-    };
+    let inputs = test_inputs(&mesh, &views, &face, Some(&model_tinted));
     let mut opts =
         TextureOptions { method: TextureMethod::Full, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
     opts.detail.albedo_strength = 0.0;
@@ -230,15 +224,7 @@ fn bad_inputs_are_typed_errors() {
         mask: None,
     };
     let views = [view];
-    let inputs = TextureInputs {
-        mesh: &mesh,
-        views: &views,
-        face: &face,
-        eyes: None,
-        mouth: None,
-        model_albedo: None,
-        regional: None,
-    };
+    let inputs = test_inputs(&mesh, &views, &face, None);
     let small = TextureOptions { unwrap_size: 32, output_size: 32, ..Default::default() };
     let e = build_maps(&inputs, &TextureOptions { method: TextureMethod::UnwrapOnly, ..small }).unwrap_err();
     assert!(e.to_string().contains("colour is 32×32"), "{e}");
@@ -279,15 +265,7 @@ fn full_method_keeps_a_mole_the_model_lacks_and_drops_the_photo_noise() {
     let views = inputs_for(&shots);
     let face = vec![1.0f32; mesh.positions.len()];
     let run = |method, model: Option<&Image<f32>>| {
-        let inputs = TextureInputs {
-            mesh: &mesh,
-            views: &views,
-            face: &face,
-            eyes: None,
-            mouth: None,
-            model_albedo: model,
-            regional: None,
-        };
+        let inputs = test_inputs(&mesh, &views, &face, model);
         let mut opts = TextureOptions { method, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
         opts.detail.albedo_strength = 0.0;
         // The mole spans 7 texels: the three finest bands hold it (the default keeps
@@ -355,15 +333,7 @@ fn masked_photo_pixels_do_not_reach_the_unwrap() {
     let masked_views: Vec<ViewInput> =
         plain_views.iter().zip(&masks).map(|(v, m)| ViewInput { mask: Some(m), ..*v }).collect();
     let run = |views: &[ViewInput]| {
-        let inputs = TextureInputs {
-            mesh: &mesh,
-            views,
-            face: &face,
-            eyes: None,
-            mouth: None,
-            model_albedo: None,
-            regional: None,
-        };
+        let inputs = test_inputs(&mesh, views, &face, None);
         build_maps(&inputs, &opts).unwrap()
     };
     let (plain, masked) = (run(&plain_views), run(&masked_views));
@@ -387,15 +357,7 @@ fn masked_photo_pixels_do_not_reach_the_unwrap() {
     // A mask of the wrong size is a typed error naming the view.
     let small = Image::new(8, 8, 1, 1u8);
     let bad = [ViewInput { mask: Some(&small), ..plain_views[0] }];
-    let inputs = TextureInputs {
-        mesh: &mesh,
-        views: &bad,
-        face: &face,
-        eyes: None,
-        mouth: None,
-        model_albedo: None,
-        regional: None,
-    };
+    let inputs = test_inputs(&mesh, &bad, &face, None);
     let e = build_maps(&inputs, &opts).unwrap_err();
     assert!(e.to_string().contains("front: mask is 8×8"), "{e}");
 }
@@ -455,15 +417,7 @@ fn regional_fit_follows_the_photos_and_gives_the_normal_map() {
     let bases = regional_bases(&tex);
     // The model albedo is 25 % too dark: the regional fit, from the photos, is not.
     let model = tex.map(|v| v * 0.75);
-    let inputs = TextureInputs {
-        mesh: &mesh,
-        views: &views,
-        face: &face,
-        eyes: None,
-        mouth: None,
-        model_albedo: Some(&model),
-        regional: Some(&bases),
-    };
+    let inputs = TextureInputs { regional: Some(&bases), ..test_inputs(&mesh, &views, &face, Some(&model)) };
     let opts = TextureOptions { unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
     let maps = build_maps(&inputs, &TextureOptions { method: TextureMethod::Regional, ..opts }).unwrap();
     let rep = maps.report.regional.as_ref().expect("the regional fit ran");
