@@ -496,14 +496,19 @@ pub fn face_uv_mask(mesh: &TriMesh, face: &[u32], w: usize, h: usize) -> Image<u
 }
 
 /// PSNR (dB) of `pred` against `gt` over the texels where `mask` is set, on
-/// sRGB-encoded values in [0, 1] (what a person sees in the map). `pred` is resampled
-/// bilinearly to `gt`'s size when they differ. `None` when the mask is empty.
+/// sRGB-encoded values in [0, 1] (what a person sees in the map). A `pred` that is an
+/// integer multiple of `gt`'s size is reduced to it by averaging each block of texels
+/// (in linear values: the mip level a renderer shows at the ground truth's
+/// resolution); any other size is resampled bilinearly. Sampling a 2048² map at 512²
+/// bilinearly would read 4 of every 16 texels: detail finer than the ground truth
+/// resolves would count as noise instead of averaging out. `None` when the mask is
+/// empty.
 pub fn albedo_psnr(gt: &Image<f32>, pred: &Image<f32>, mask: &Image<u8>) -> Option<f64> {
     let (w, h) = gt.dims();
     if gt.channels() < 3 || pred.channels() < 3 || mask.dims() != (w, h) {
         return None;
     }
-    let pred = if pred.dims() != (w, h) { pred.resize_bilinear(w, h) } else { pred.clone() };
+    let pred = reduce_to(pred, w, h);
     let (mut se, mut n) = (0.0f64, 0usize);
     for y in 0..h {
         for x in 0..w {
@@ -523,6 +528,36 @@ pub fn albedo_psnr(gt: &Image<f32>, pred: &Image<f32>, mask: &Image<u8>) -> Opti
     }
     let mse = se / n as f64;
     Some(if mse <= 1e-12 { 120.0 } else { 10.0 * (1.0 / mse).log10() })
+}
+
+/// `img` at `w × h`: block means when its size is an integer multiple of it (the same
+/// factor on both axes), else bilinear ([`albedo_psnr`]).
+fn reduce_to(img: &Image<f32>, w: usize, h: usize) -> Image<f32> {
+    let (iw, ih) = img.dims();
+    if (iw, ih) == (w, h) {
+        return img.clone();
+    }
+    let f = iw / w.max(1);
+    if w == 0 || h == 0 || f < 2 || iw != f * w || ih != f * h {
+        return img.resize_bilinear(w, h);
+    }
+    let c = img.channels();
+    let inv = 1.0 / (f * f) as f32;
+    let mut out = Image::new(w, h, c, 0.0f32);
+    for y in 0..h {
+        for x in 0..w {
+            for ch in 0..c {
+                let mut sum = 0.0f32;
+                for dy in 0..f {
+                    for dx in 0..f {
+                        sum += img.get(x * f + dx, y * f + dy, ch);
+                    }
+                }
+                out.set(x, y, ch, sum * inv);
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -590,5 +625,32 @@ mod tests {
         assert!(albedo_psnr(&a, &a, &mask).unwrap() > 100.0);
         let p = albedo_psnr(&a, &b, &mask).unwrap();
         assert!(p > 20.0 && p < 60.0, "{p}");
+    }
+
+    #[test]
+    fn a_finer_map_is_compared_at_its_block_means() {
+        // A 4× finer map of the same grey with zero-mean checker detail (±0.2 on
+        // alternate texels): at the ground truth's 8² it is the same grey.
+        let gt = Image::new(8, 8, 3, 0.4f32);
+        let mut fine = Image::new(32, 32, 3, 0.0f32);
+        for y in 0..32 {
+            for x in 0..32 {
+                let v = if (x + y) % 2 == 0 { 0.6 } else { 0.2 };
+                (0..3).for_each(|c| fine.set(x, y, c, v));
+            }
+        }
+        let mask = Image::new(8, 8, 1, 255u8);
+        assert!(albedo_psnr(&gt, &fine, &mask).unwrap() > 100.0);
+        // A real difference still counts: one block darker by 0.1.
+        for y in 0..4 {
+            for x in 0..4 {
+                (0..3).for_each(|c| fine.set(x, y, c, fine.get(x, y, c) - 0.1));
+            }
+        }
+        let p = albedo_psnr(&gt, &fine, &mask).unwrap();
+        assert!(p > 20.0 && p < 60.0, "{p}");
+        // A size that is no integer multiple is resampled (and compared).
+        let odd = Image::new(12, 12, 3, 0.4f32);
+        assert!(albedo_psnr(&gt, &odd, &mask).unwrap() > 100.0);
     }
 }

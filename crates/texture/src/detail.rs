@@ -37,7 +37,7 @@ pub struct DetailOptions {
     pub seed: u64,
     /// Slope scale of the normal map (tangent of the tilt for a unit height step per texel).
     pub normal_strength: f32,
-    /// Relative albedo darkening at a unit pore depth (0 = albedo untouched).
+    /// Relative albedo darkening at a unit pore depth (0, the default: albedo untouched).
     pub albedo_strength: f32,
     /// Weight of the wrinkle layer against the pores.
     pub wrinkles: f32,
@@ -53,7 +53,11 @@ impl Default for DetailOptions {
             // 0.25 for the 1-texel pores of the old layout; the pores are twice as wide
             // in texels now (same tilt, twice the depth in texels).
             normal_strength: 0.5,
-            albedo_strength: 0.03,
+            // Off: a pore is a shading feature (the normal map carries it), and noise
+            // uncorrelated with the subject's own skin only adds error to the albedo
+            // (measured: 0.03 cost 0.01–0.06 dB of albedo PSNR on each of five
+            // synthetic captures, DESIGN §7b).
+            albedo_strength: 0.0,
             wrinkles: 0.5,
         }
     }

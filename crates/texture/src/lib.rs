@@ -268,8 +268,24 @@ pub struct TextureReport {
     pub skin_tone: Option<tone::ToneScale>,
     /// The regional fit (§6.2), when it ran.
     pub regional: Option<RegionalFitReport>,
+    /// `full`'s photo residual: which of its finest bands the photographs resolve.
+    pub residual: Option<ResidualReport>,
     pub timings: TextureTimings,
     pub warnings: Vec<String>,
+}
+
+/// Which bands of `full`'s photo residual were added ([`TextureOptions::residual_bands`]).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ResidualReport {
+    /// How many unwrap texels the sharpest view's pixel spans on the face
+    /// ([`unwrap::texels_per_pixel`]).
+    pub texels_per_pixel: Option<f64>,
+    /// Bands `first_band..bands` of the residual's Laplacian pyramid were added (none
+    /// when `first_band ≥ bands`): band k holds features of 2^k to 2^(k+1) texels, and
+    /// one finer than the photos' Nyquist limit (a period of two pixels) is only their
+    /// interpolation.
+    pub first_band: usize,
+    pub bands: usize,
 }
 
 /// The stage's output.
@@ -353,6 +369,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     // `full`'s background and photo trust at the unwrap size, for the brows' darkness.
     let mut brow_ref: Option<(Image<f32>, Image<f32>)> = None;
     let mut brow_darkening = None;
+    let mut residual_report = None;
     if let (true, Some(uv)) = (method.unwraps(), uv.as_ref()) {
         let t = Instant::now();
         let feathered = unwrap::smooth_vertex_weights(inputs.face, &mesh.triangles, opts.region_feather_rings);
@@ -445,7 +462,17 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 if let (Some(r), true) = (&regional_maps, opts.regional_background) {
                     r.blend_albedo_into(&mut m);
                 }
-                let full = compose_full(&textures, &weights, &m, &w, opts, rect);
+                // The finest band the sharpest view resolves: band k's finest period,
+                // 2^(k+1) texels, at least two of its pixels.
+                let tpp = inputs
+                    .views
+                    .iter()
+                    .filter_map(|v| unwrap::texels_per_pixel(mesh, inputs.face, v, n))
+                    .fold(None, |a: Option<f64>, p| Some(a.map_or(p, |a| a.min(p))));
+                let first_band = tpp.map_or(0, |p| (0..16).find(|&k| (1u64 << k) as f64 >= p).unwrap_or(16));
+                let bands = opts.residual_bands.clamp(1, 8);
+                residual_report = Some(ResidualReport { texels_per_pixel: tpp, first_band, bands });
+                let full = compose_full(&textures, &weights, &m, &w, opts, rect, first_band);
                 brow_ref = Some((m, w.clone()));
                 full
             }
@@ -478,7 +505,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
 
     // Detail layer.
     let t = Instant::now();
-    let (mut normal, mut normal_desc) = match (method, uv.as_ref()) {
+    let (height, mut normal_desc) = match (method, uv.as_ref()) {
         (TextureMethod::Full, Some(uv)) if opts.detail.procedural => {
             let nv = mesh.positions.len();
             let skin_v: Vec<f32> = (0..nv)
@@ -495,6 +522,12 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
             let skin_v = unwrap::smooth_vertex_weights(&skin_v, &mesh.triangles, 2);
             let skin = pyramid::resize(&unwrap::texel_weights(mesh, uv, &skin_v), s, s);
             let mut h = detail::height_field(s, &skin, detail::lateral_uv_axis(mesh, inputs.face), &opts.detail);
+            // What the photos say before the synthesised layers go on
+            // (`keep_observed_tone`): the whole map when the pores modulate the albedo,
+            // else only around the brow strands (below).
+            let hp_r = (2 * s / n).max(1);
+            let mut before =
+                (brow_ref.is_some() && opts.detail.albedo_strength != 0.0).then(|| ((0, 0, s, s), albedo.clone()));
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
             let desc = match &opts.detail.brows {
                 Some(g) => {
@@ -506,29 +539,39 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                         _ => None,
                     };
                     brow_darkening = dark;
+                    if before.is_none() && brow_ref.is_some() {
+                        before = observed_rect(std::slice::from_ref(&strands.cover), 3 * hp_r)
+                            .and_then(|r| albedo.crop(r.0, r.1, r.2, r.3).ok().map(|c| (r, c)));
+                    }
                     brows::apply_strands(&mut albedo, &mut h, &strands, dark.unwrap_or(opts.detail.brow.darkening));
                     "procedural pores, fine wrinkles and eyebrow strands along the fitted brows (seeded; not learned, not measured), none on the eyes, weaker on the lips"
                 }
                 None => "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
             };
-            (detail::normal_map(&h, opts.detail.normal_strength), desc)
+            if let (Some((rect, before)), Some((_, w))) = (before.as_ref(), brow_ref.as_ref()) {
+                keep_observed_tone(&mut albedo, before, *rect, w, hp_r);
+            }
+            (Some(h), desc)
         }
-        _ => (detail::flat_normal_map(s), "flat (no detail layer for this method)"),
+        _ => (None, "flat (no detail layer for this method)"),
     };
-    if let Some(r) = &regional_maps {
-        let fitted = r.normal_map(s);
-        (normal, normal_desc) = match method {
-            TextureMethod::Full if opts.detail.procedural => (
-                combine_normals(&fitted, &normal),
-                if opts.detail.brows.is_some() {
-                    "regional pyramid bases' normal at the fitted coefficients, with procedural pores, fine wrinkles and eyebrow strands (seeded; not learned) on top"
-                } else {
-                    "regional pyramid bases' normal at the fitted coefficients, with procedural pores and fine wrinkles (seeded noise; not learned) on top"
-                },
-            ),
-            _ => (fitted, "regional pyramid bases' normal at the fitted coefficients"),
-        };
-    }
+    let strength = opts.detail.normal_strength;
+    let normal = match (&regional_maps, &height) {
+        (Some(r), Some(h)) => {
+            normal_desc = if opts.detail.brows.is_some() {
+                "regional pyramid bases' normal at the fitted coefficients, with procedural pores, fine wrinkles and eyebrow strands (seeded; not learned) on top"
+            } else {
+                "regional pyramid bases' normal at the fitted coefficients, with procedural pores and fine wrinkles (seeded noise; not learned) on top"
+            };
+            r.normal_with_detail(h, strength)
+        }
+        (Some(r), None) => {
+            normal_desc = "regional pyramid bases' normal at the fitted coefficients";
+            r.normal_map(s)
+        }
+        (None, Some(h)) => detail::normal_map(h, strength),
+        (None, None) => detail::flat_normal_map(s),
+    };
     timings.detail_ms = ms(t);
     timings.total_ms = ms(t_all);
     let report = TextureReport {
@@ -542,6 +585,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         brow_darkening,
         skin_tone: None,
         regional: regional_maps.map(|r| r.fit.report),
+        residual: residual_report,
         timings,
         warnings,
     };
@@ -614,6 +658,39 @@ impl RegionalMaps {
         });
     }
 
+    /// The fitted normal map at the size of `height` with the height field's detail on
+    /// top (slopes added, as [`detail::normal_map`] makes them at `strength`), in one
+    /// pass: the fitted normal and the regions' coverage are read bilinearly where they
+    /// are stored (the same values as [`Self::normal_map`] resized, without its two
+    /// full-size images).
+    fn normal_with_detail(&self, height: &Image<f32>, strength: f32) -> Image<f32> {
+        let (s, hh) = height.dims();
+        let scale = s as f32 / self.normal.width().max(1) as f32;
+        let mut out = Image::new(s, hh, 3, 0.0f32);
+        out.data_mut().par_chunks_mut(s * 3).enumerate().for_each(|(y, row)| {
+            let (ym, yp) = (y.saturating_sub(1), (y + 1).min(hh - 1));
+            for x in 0..s {
+                // `normal_map`'s blend of the fitted normal to flat outside the regions.
+                let al = bilinear_at(&self.alpha, x, y, scale, 0);
+                let f = [0, 1, 2].map(|c| al * bilinear_at(&self.normal, x, y, scale, c));
+                let v = [f[0], f[1], f[2] + (1.0 - al)];
+                let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-6);
+                let fitted = slopes([0.5 * (v[0] / l + 1.0), 0.5 * (v[1] / l + 1.0), 0.5 * (v[2] / l + 1.0)]);
+                let (xm, xp) = (x.saturating_sub(1), (x + 1).min(s - 1));
+                let dx = (height.get(xp, y, 0) - height.get(xm, y, 0)) / (xp - xm).max(1) as f32;
+                let dy = (height.get(x, yp, 0) - height.get(x, ym, 0)) / (yp - ym).max(1) as f32;
+                let dl = (strength * strength * (dx * dx + dy * dy) + 1.0).sqrt();
+                let detail = slopes([
+                    0.5 * (-strength * dx / dl + 1.0),
+                    0.5 * (strength * dy / dl + 1.0),
+                    0.5 * (1.0 / dl + 1.0),
+                ]);
+                from_slopes(fitted, detail, &mut row[x * 3..x * 3 + 3]);
+            }
+        });
+        out
+    }
+
     /// The fitted normal map at `s²`, stored `(n + 1)/2`, flat outside the regions.
     fn normal_map(&self, s: usize) -> Image<f32> {
         let n = pyramid::resize(&self.normal, s, s);
@@ -630,20 +707,81 @@ impl RegionalMaps {
     }
 }
 
-/// Two tangent-space normal maps (stored `(n + 1)/2`) combined by adding their slopes
-/// (`(a.xy/a.z + b.xy/b.z, 1)` normalised): the detail of `b` on the shape of `a`.
-fn combine_normals(a: &Image<f32>, b: &Image<f32>) -> Image<f32> {
-    let mut out = a.clone();
-    out.data_mut().par_chunks_mut(3).zip(b.data().par_chunks(3)).for_each(|(pa, pb)| {
-        let da = [2.0 * pa[0] - 1.0, 2.0 * pa[1] - 1.0, (2.0 * pa[2] - 1.0).max(0.05)];
-        let db = [2.0 * pb[0] - 1.0, 2.0 * pb[1] - 1.0, (2.0 * pb[2] - 1.0).max(0.05)];
-        let v = [da[0] / da[2] + db[0] / db[2], da[1] / da[2] + db[1] / db[2], 1.0];
-        let l = (v[0] * v[0] + v[1] * v[1] + 1.0).sqrt();
-        for c in 0..3 {
-            pa[c] = 0.5 * (v[c] / l + 1.0);
+/// Where the photos saw the skin (`w`, the feathered confidence at the unwrap size),
+/// the synthesised layers (pores, wrinkles, brow strands) keep only what is finer than
+/// the photos resolve: `albedo ← albedo − w · blur_r(albedo − before)`, a box blur of
+/// radius `r` texels applied twice (`r` = two unwrap texels). The tone the photos
+/// show — how dark the brows are, the skin between the strands — stays theirs; the
+/// layers add texture, not a shift of it. Unobserved texels keep the layers whole.
+/// `before` is the albedo of `rect` (x0, y0, width, height) before the layers, which
+/// changed nothing outside it.
+fn keep_observed_tone(
+    albedo: &mut Image<f32>,
+    before: &Image<f32>,
+    rect: (usize, usize, usize, usize),
+    w: &Image<f32>,
+    r: usize,
+) {
+    let (s, _) = albedo.dims();
+    let (x0, y0, rw, rh) = rect;
+    let Ok(mut diff) = albedo.crop(x0, y0, rw, rh) else { return };
+    if diff.dims() != before.dims() {
+        return;
+    }
+    diff.data_mut().par_iter_mut().zip(before.data().par_iter()).for_each(|(d, &b)| *d -= b);
+    let low = pyramid::box_blur(&pyramid::box_blur(&diff, r), r);
+    // The confidence (unwrap size) at the texel's centre, bilinearly.
+    let (n, nh) = w.dims();
+    let scale = n as f32 / s as f32;
+    let w_at = |x: usize, y: usize| -> f32 {
+        let fx = ((x as f32 + 0.5) * scale - 0.5).clamp(0.0, (n - 1) as f32);
+        let fy = ((y as f32 + 0.5) * scale - 0.5).clamp(0.0, (nh - 1) as f32);
+        let (ix, iy) = (fx as usize, fy as usize);
+        let (jx, jy) = ((ix + 1).min(n - 1), (iy + 1).min(nh - 1));
+        let (ax, ay) = (fx - ix as f32, fy - iy as f32);
+        let top = w.get(ix, iy, 0) * (1.0 - ax) + w.get(jx, iy, 0) * ax;
+        let bottom = w.get(ix, jy, 0) * (1.0 - ax) + w.get(jx, jy, 0) * ax;
+        (top * (1.0 - ay) + bottom * ay).clamp(0.0, 1.0)
+    };
+    albedo.data_mut().par_chunks_mut(s * 3).skip(y0).take(rh).enumerate().for_each(|(y, row)| {
+        for x in 0..rw {
+            let wk = w_at(x0 + x, y0 + y);
+            for c in 0..3 {
+                let v = &mut row[(x0 + x) * 3 + c];
+                *v = (*v - wk * low.get(x, y, c)).clamp(0.0, 1.0);
+            }
         }
     });
-    out
+}
+
+/// `img`'s channel `ch` at the position of texel `(x, y)` of a map `scale` times finer
+/// (pixel centres aligned, as [`pyramid::resize`]), bilinearly.
+fn bilinear_at(img: &Image<f32>, x: usize, y: usize, scale: f32, ch: usize) -> f32 {
+    let (w, h) = img.dims();
+    let fx = ((x as f32 + 0.5) / scale - 0.5).clamp(0.0, (w - 1) as f32);
+    let fy = ((y as f32 + 0.5) / scale - 0.5).clamp(0.0, (h - 1) as f32);
+    let (ix, iy) = (fx as usize, fy as usize);
+    let (jx, jy) = ((ix + 1).min(w - 1), (iy + 1).min(h - 1));
+    let (ax, ay) = (fx - ix as f32, fy - iy as f32);
+    let top = img.get(ix, iy, ch) * (1.0 - ax) + img.get(jx, iy, ch) * ax;
+    let bottom = img.get(ix, jy, ch) * (1.0 - ax) + img.get(jx, jy, ch) * ax;
+    top * (1.0 - ay) + bottom * ay
+}
+
+/// The slopes `(x/z, y/z)` of a tangent-space normal stored `(n + 1)/2` (z at least 0.05).
+fn slopes(stored: [f32; 3]) -> [f32; 2] {
+    let z = (2.0 * stored[2] - 1.0).max(0.05);
+    [(2.0 * stored[0] - 1.0) / z, (2.0 * stored[1] - 1.0) / z]
+}
+
+/// The normal of slopes `(a + b)`, stored `(n + 1)/2`: two tangent-space normal maps
+/// combined by adding their slopes (the detail of one on the shape of the other).
+fn from_slopes(a: [f32; 2], b: [f32; 2], out: &mut [f32]) {
+    let v = [a[0] + b[0], a[1] + b[1], 1.0];
+    let l = (v[0] * v[0] + v[1] * v[1] + 1.0).sqrt();
+    for c in 0..3 {
+        out[c] = 0.5 * (v[c] / l + 1.0);
+    }
 }
 
 /// The `full` albedo at the unwrap size: `model + w · shrink(consensus(photo − model))`,
@@ -678,9 +816,11 @@ fn compose_full(
     w: &Image<f32>,
     opts: &TextureOptions,
     rect: Option<(usize, usize, usize, usize)>,
+    first_band: usize,
 ) -> Image<f32> {
     let (n, _) = model.dims();
-    let Some((x0, y0, rw, rh)) = rect else { return model.clone() };
+    let bands = opts.residual_bands.clamp(1, 8);
+    let Some((x0, y0, rw, rh)) = rect.filter(|_| first_band < bands) else { return model.clone() };
     let ratio = opts.consensus_ratio.clamp(0.0, 1.0);
     let mut resid = Image::new(rw, rh, 3, 0.0f32);
     let mut wr = Image::new(rw, rh, 1, 0.0f32);
@@ -718,12 +858,11 @@ fn compose_full(
             }
         },
     );
-    let bands = opts.residual_bands.clamp(1, 8);
     let mut lap = pyramid::laplacian_pyramid(&resid, bands + 1);
     let gw = pyramid::gaussian_pyramid(&wr, bands + 1);
     let top = lap.len().saturating_sub(1);
     for (i, (band, wk)) in lap.iter_mut().zip(&gw).enumerate() {
-        if i >= bands.min(top) {
+        if i < first_band || i >= bands.min(top) {
             band.data_mut().iter_mut().for_each(|v| *v = 0.0);
             continue;
         }

@@ -43,6 +43,48 @@ pub struct ViewInput<'a> {
     pub mask: Option<&'a Image<u8>>,
 }
 
+/// How many texels of an `n²` map one photo pixel of `view` spans on the face (the
+/// side of a pixel's footprint in texels): the square root of the UV area over the
+/// image area of the face triangles (all three vertices with `face` weight > 0.5)
+/// that face the camera. `None` when none does. Detail finer than about this many
+/// texels is not in the photograph, only its interpolation.
+pub fn texels_per_pixel(mesh: &TriMesh, face: &[f32], view: &ViewInput<'_>, n: usize) -> Option<f64> {
+    let pose = &view.camera_from_head;
+    // Per winding sign on the image: (UV area, image area). The face seen from a
+    // selected view mostly faces it, so the sign with the larger image area is the
+    // front (whatever the mesh's winding convention); the other is dropped.
+    let mut sums = [[0.0f64; 2]; 2];
+    for (t, ut) in mesh.triangles.iter().zip(&mesh.uv_triangles) {
+        if !t.iter().all(|&v| face.get(v as usize).is_some_and(|&w| w > 0.5)) {
+            continue;
+        }
+        let mut q = [[0.0f64; 2]; 3];
+        let mut ok = true;
+        for k in 0..3 {
+            let p = mesh.positions.get(t[k] as usize)?;
+            match view.camera.project(pose.transform_point([p[0] as f64, p[1] as f64, p[2] as f64])) {
+                Some(v) => q[k] = v,
+                None => ok = false,
+            }
+        }
+        let a = 0.5 * ((q[1][0] - q[0][0]) * (q[2][1] - q[0][1]) - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]));
+        if !ok || a == 0.0 {
+            continue;
+        }
+        let (Some(u0), Some(u1), Some(u2)) =
+            (mesh.uvs.get(ut[0] as usize), mesh.uvs.get(ut[1] as usize), mesh.uvs.get(ut[2] as usize))
+        else {
+            continue;
+        };
+        let au = 0.5 * ((u1[0] - u0[0]) * (u2[1] - u0[1]) - (u2[0] - u0[0]) * (u1[1] - u0[1])) as f64;
+        let side = &mut sums[usize::from(a > 0.0)];
+        side[0] += au.abs() * (n * n) as f64;
+        side[1] += a.abs();
+    }
+    let [uv_area, px_area] = if sums[1][1] > sums[0][1] { sums[1] } else { sums[0] };
+    (px_area > 0.0 && uv_area > 0.0).then(|| (uv_area / px_area).sqrt())
+}
+
 /// Options of [`unwrap_view`].
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct UnwrapOptions {

@@ -46,7 +46,10 @@ struct Shot {
 }
 
 fn shots(mesh: &TriMesh, tex: &Image<f32>) -> Vec<Shot> {
-    let camera = Camera::new(700.0, 700.0, 159.5, 159.5, 320, 320);
+    shots_with(mesh, tex, Camera::new(700.0, 700.0, 159.5, 159.5, 320, 320))
+}
+
+fn shots_with(mesh: &TriMesh, tex: &Image<f32>, camera: Camera) -> Vec<Shot> {
     let sh = light().map(|v| v as f32);
     [("front", 0.0, 0.0), ("left", 35.0, 0.0), ("right", -35.0, 0.0), ("up", 0.0, 20.0)]
         .into_iter()
@@ -453,4 +456,44 @@ fn regional_fit_follows_the_photos_and_gives_the_normal_map() {
     )
     .unwrap_err();
     assert!(matches!(e, hifihead_texture::TextureError::NoRegionalBases(_)), "{e}");
+}
+
+/// Photo detail finer than the photos resolve is not added: the same mole seen by a
+/// camera with a quarter of the resolution (each pixel ≈ 4× the texels) leaves the
+/// residual's finest bands out, and the full map keeps the model there.
+#[test]
+fn full_method_adds_only_the_bands_the_photos_resolve() {
+    let mesh = shapes::head_like(60, 80);
+    let smooth = albedo();
+    let mut tex = smooth.clone();
+    let (mx, my) = (SIZE / 2, SIZE * 45 / 100);
+    for y in my - 1..=my + 1 {
+        for x in mx - 1..=mx + 1 {
+            (0..3).for_each(|c| tex.set(x, y, c, 0.08));
+        }
+    }
+    let face = vec![1.0f32; mesh.positions.len()];
+    let run = |camera: Camera| {
+        let shots = shots_with(&mesh, &tex, camera);
+        let views = inputs_for(&shots);
+        let inputs = test_inputs(&mesh, &views, &face, Some(&smooth));
+        let opts =
+            TextureOptions { method: TextureMethod::Full, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
+        let maps = build_maps(&inputs, &opts).unwrap();
+        let per_view: Vec<f64> =
+            views.iter().map(|v| hifihead_texture::unwrap::texels_per_pixel(&mesh, &face, v, SIZE).unwrap()).collect();
+        (maps, per_view)
+    };
+    let (sharp, sharp_tpp) = run(Camera::new(700.0, 700.0, 159.5, 159.5, 320, 320));
+    let (coarse, coarse_tpp) = run(Camera::new(175.0, 175.0, 39.5, 39.5, 80, 80));
+    // A pixel's footprint scales with the focal length: 4× the texels at a quarter.
+    for (a, b) in sharp_tpp.iter().zip(&coarse_tpp) {
+        assert!((b / a - 4.0).abs() < 0.2, "{a} → {b}");
+    }
+    let (rs, rc) = (sharp.report.residual.unwrap(), coarse.report.residual.unwrap());
+    assert!(rs.first_band < rs.bands, "{rs:?}");
+    assert!(rc.first_band >= rc.bands, "{rc:?}");
+    // The sharp photos put the mole in; the coarse ones leave the model's colour.
+    assert!(sharp.albedo.get(mx, my, 1) < smooth.get(mx, my, 1) - 0.05);
+    assert!((coarse.albedo.get(mx, my, 1) - smooth.get(mx, my, 1)).abs() < 1e-3);
 }
