@@ -7,15 +7,33 @@ use hifihead_builder::{build_default_model, BuildOptions, BUILDER_VERSION};
 use sha2::Digest;
 
 /// sha256 of the saved bytes of `build_default_model(anny, &BuildOptions::quick(7))`
-/// with the pinned assets, one row per [`BUILDER_VERSION`], oldest first. Recorded on
-/// x86-64 with AVX-512 (the SIMD level picks the kernels of faer/gemm, so another
-/// level may round differently). When the builder's output changes, bump
-/// `BUILDER_VERSION` and append a row: never edit an old row.
-const QUICK_BUILD_SHA256: &[(u32, &str)] = &[
-    (5, "8d0e04082e46e6baa715b51382b452c07833c05648965dfc4f6be2c1a9186671"),
-    (6, "f7084fb024a999ff5a12409c88b16d74184a73115b01e7d4c01f553cbbadaef4"),
-    (7, "ed9c159903cd6b9b27ff901c75d6e33908c28ffb383413aa9cc3f637d1c4f159"),
+/// with the pinned assets, one row per [`BUILDER_VERSION`] and SIMD level
+/// ([`simd_level`]: it picks the kernels of faer/gemm, which round differently), oldest
+/// version first. When the builder's output changes, bump `BUILDER_VERSION` and append
+/// a row for the level of the machine at hand (a machine of another level adds its own
+/// row when it first runs the new version): never edit an old row.
+const QUICK_BUILD_SHA256: &[(u32, &str, &str)] = &[
+    (5, "avx512", "8d0e04082e46e6baa715b51382b452c07833c05648965dfc4f6be2c1a9186671"),
+    (6, "avx512", "f7084fb024a999ff5a12409c88b16d74184a73115b01e7d4c01f553cbbadaef4"),
+    (7, "avx512", "ed9c159903cd6b9b27ff901c75d6e33908c28ffb383413aa9cc3f637d1c4f159"),
+    // The same code on x86-64 with AVX2 + FMA and no AVX-512 (stop 26's machine).
+    (7, "avx2", "306f04a6d883ca7acf41c4a7d81891901030804fa3d9f41a31874a541335b4a9"),
 ];
+
+/// The SIMD level that picks the numeric kernels: "avx512", "avx2" (with FMA) or
+/// "other".
+fn simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            return "avx2";
+        }
+    }
+    "other"
+}
 
 fn sha256_hex(bytes: &[u8]) -> String {
     sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
@@ -23,11 +41,16 @@ fn sha256_hex(bytes: &[u8]) -> String {
 
 #[test]
 fn golden_rows_are_well_formed() {
-    assert!(QUICK_BUILD_SHA256.windows(2).all(|w| w[0].0 < w[1].0), "versions must increase row by row");
-    for (v, h) in QUICK_BUILD_SHA256 {
+    assert!(QUICK_BUILD_SHA256.windows(2).all(|w| w[0].0 <= w[1].0), "versions must not decrease row by row");
+    for (i, (v, level, h)) in QUICK_BUILD_SHA256.iter().enumerate() {
         assert!(h.len() == 64 && h.bytes().all(|b| b.is_ascii_hexdigit()), "row {v}: {h} is not a sha256");
+        assert!(["avx512", "avx2", "other"].contains(level), "row {v}: unknown SIMD level {level}");
+        assert!(
+            !QUICK_BUILD_SHA256[..i].iter().any(|(w, l, _)| w == v && l == level),
+            "two rows for version {v} at {level}"
+        );
     }
-    let (newest, _) = QUICK_BUILD_SHA256.last().unwrap();
+    let (newest, _, _) = QUICK_BUILD_SHA256.last().unwrap();
     assert_eq!(
         *newest, BUILDER_VERSION,
         "BUILDER_VERSION is {BUILDER_VERSION} but the newest golden row of QUICK_BUILD_SHA256 is for version \
@@ -91,15 +114,28 @@ fn quick_build_is_valid_and_deterministic() {
     // The golden hash: cached default models are keyed by BUILDER_VERSION, so output
     // that changes without a version bump would let a stale cached model through.
     let sha = sha256_hex(&bytes);
-    let (version, golden) = QUICK_BUILD_SHA256.last().unwrap();
+    let level = simd_level();
+    let Some((version, _, golden)) =
+        QUICK_BUILD_SHA256.iter().rev().find(|(v, l, _)| *l == level && *v <= BUILDER_VERSION)
+    else {
+        eprintln!("no golden quick-build hash for SIMD level {level}: sha256 {sha} not compared");
+        return;
+    };
+    if *version < BUILDER_VERSION && QUICK_BUILD_SHA256.iter().any(|(v, _, _)| *v == BUILDER_VERSION) {
+        // The version was recorded on another level only: this level's row is due.
+        panic!(
+            "no golden quick-build hash for BUILDER_VERSION {BUILDER_VERSION} at SIMD level {level}: append \
+             ({BUILDER_VERSION}, \"{level}\", \"{sha}\") to QUICK_BUILD_SHA256 (if the builder did not change \
+             since the version's other rows)"
+        );
+    }
     assert!(
         sha == *golden && *version == BUILDER_VERSION,
         "the quick build's bytes changed: sha256 {sha}, golden {golden} (row for BUILDER_VERSION {version}, \
          the code says {BUILDER_VERSION}). The builder's output changed, so cached default models built by the \
          old code would go stale: bump BUILDER_VERSION in crates/builder/src/default_model.rs to {next} and \
-         append ({next}, \"{sha}\") to QUICK_BUILD_SHA256 in crates/builder/tests/default_model.rs, together. \
-         (If the builder did not change, this machine's SIMD level may differ from the one the golden was \
-         recorded on: see the comment on QUICK_BUILD_SHA256.)",
+         append ({next}, \"{level}\", \"{sha}\") to QUICK_BUILD_SHA256 in crates/builder/tests/default_model.rs, \
+         together (this machine's SIMD level is {level}).",
         next = BUILDER_VERSION.max(*version) + 1
     );
     if let Ok(dir) = std::env::var("MORPH_DUMP") {
