@@ -731,18 +731,8 @@ fn keep_observed_tone(
     diff.data_mut().par_iter_mut().zip(before.data().par_iter()).for_each(|(d, &b)| *d -= b);
     let low = pyramid::box_blur(&pyramid::box_blur(&diff, r), r);
     // The confidence (unwrap size) at the texel's centre, bilinearly.
-    let (n, nh) = w.dims();
-    let scale = n as f32 / s as f32;
-    let w_at = |x: usize, y: usize| -> f32 {
-        let fx = ((x as f32 + 0.5) * scale - 0.5).clamp(0.0, (n - 1) as f32);
-        let fy = ((y as f32 + 0.5) * scale - 0.5).clamp(0.0, (nh - 1) as f32);
-        let (ix, iy) = (fx as usize, fy as usize);
-        let (jx, jy) = ((ix + 1).min(n - 1), (iy + 1).min(nh - 1));
-        let (ax, ay) = (fx - ix as f32, fy - iy as f32);
-        let top = w.get(ix, iy, 0) * (1.0 - ax) + w.get(jx, iy, 0) * ax;
-        let bottom = w.get(ix, jy, 0) * (1.0 - ax) + w.get(jx, jy, 0) * ax;
-        (top * (1.0 - ay) + bottom * ay).clamp(0.0, 1.0)
-    };
+    let scale = s as f32 / w.width().max(1) as f32;
+    let w_at = |x: usize, y: usize| bilinear_at(w, x, y, scale, 0).clamp(0.0, 1.0);
     albedo.data_mut().par_chunks_mut(s * 3).skip(y0).take(rh).enumerate().for_each(|(y, row)| {
         for x in 0..rw {
             let wk = w_at(x0 + x, y0 + y);
