@@ -449,7 +449,11 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         // background with `regional_background`), the whole of `regional`.
         if let (TextureMethod::Full | TextureMethod::Regional, Some(rb)) = (method, inputs.regional) {
             let tr = Instant::now();
-            regional_maps = Some(RegionalMaps::fit(rb, &b.texture, &b.confidence, &opts.regional)?);
+            // `full` reads the bases' high-resolution albedo only as its background or
+            // for the band they hold above the unwrap's size.
+            let need_albedo =
+                method == TextureMethod::Regional || opts.regional_background || rb.size(Part::AlbedoHi) as usize > n;
+            regional_maps = Some(RegionalMaps::fit(rb, &b.texture, &b.confidence, &opts.regional, need_albedo)?);
             timings.regional_ms = ms(tr);
         }
         let background = |m: Option<&Image<f32>>| match m {
@@ -596,7 +600,8 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
 /// the bases' regions (1 well inside, ramping to 0 at the border of what they hold).
 struct RegionalMaps {
     fit: RegionalFit,
-    bases_albedo: Image<f32>,
+    /// The high-resolution albedo at the fit, when it was asked for.
+    bases_albedo: Option<Image<f32>>,
     alpha: Image<f32>,
     normal: Image<f32>,
 }
@@ -607,10 +612,17 @@ impl RegionalMaps {
         target: &Image<f32>,
         confidence: &Image<f32>,
         opts: &RegionalFitOptions,
+        need_albedo: bool,
     ) -> Result<Self> {
         let fit = fit_regional(bases, target, confidence, opts)?;
-        let (bases_albedo, cov) = regional::render_part(bases, Part::AlbedoHi, &fit.coefficients);
-        let (normal, _) = regional::render_part(bases, Part::NormalHi, &fit.coefficients);
+        let (normal, normal_cov) = regional::render_part(bases, Part::NormalHi, &fit.coefficients);
+        // The regions' coverage of the albedo part, else of the normal part.
+        let (bases_albedo, cov) = if need_albedo {
+            let (a, c) = regional::render_part(bases, Part::AlbedoHi, &fit.coefficients);
+            (Some(a), c)
+        } else {
+            (None, normal_cov)
+        };
         // Feather inwards over 1/128 of the side (8 texels at 1024²): the seam to the
         // model albedo outside the face does not show.
         let r = (cov.width() / 128).max(1);
@@ -627,9 +639,10 @@ impl RegionalMaps {
 
     /// `albedo ← α · bases + (1 − α) · albedo`, at `albedo`'s size.
     fn blend_albedo_into(&self, albedo: &mut Image<f32>) {
+        let Some(bases_albedo) = &self.bases_albedo else { return };
         let (w, h) = albedo.dims();
         let a = pyramid::resize(&self.alpha, w, h);
-        let b = pyramid::resize(&self.bases_albedo, w, h);
+        let b = pyramid::resize(bases_albedo, w, h);
         albedo.data_mut().par_chunks_mut(3).zip(b.data().par_chunks(3)).zip(a.data().par_iter()).for_each(
             |((px, bp), &al)| {
                 for c in 0..3 {
@@ -643,12 +656,9 @@ impl RegionalMaps {
     /// high-resolution bases finer than the unwrap's `n²`.
     fn add_fine_albedo(&self, albedo: &mut Image<f32>, n: usize) {
         let (s, _) = albedo.dims();
-        let hs = self.bases_albedo.width();
-        if hs <= n {
-            return;
-        }
-        let fine = pyramid::resize(&self.bases_albedo, s, s);
-        let coarse = pyramid::resize(&pyramid::resize(&self.bases_albedo, n, n), s, s);
+        let Some(bases_albedo) = self.bases_albedo.as_ref().filter(|b| b.width() > n) else { return };
+        let fine = pyramid::resize(bases_albedo, s, s);
+        let coarse = pyramid::resize(&pyramid::resize(bases_albedo, n, n), s, s);
         let a = pyramid::resize(&self.alpha, s, s);
         albedo.data_mut().par_chunks_mut(3).enumerate().for_each(|(k, px)| {
             for c in 0..3 {
@@ -665,29 +675,39 @@ impl RegionalMaps {
     /// full-size images).
     fn normal_with_detail(&self, height: &Image<f32>, strength: f32) -> Image<f32> {
         let (s, hh) = height.dims();
-        let scale = s as f32 / self.normal.width().max(1) as f32;
+        let (ncols, nrows) =
+            (pyramid::bilinear_taps(self.normal.width(), s), pyramid::bilinear_taps(self.normal.height(), hh));
+        let (acols, arows) =
+            (pyramid::bilinear_taps(self.alpha.width(), s), pyramid::bilinear_taps(self.alpha.height(), hh));
+        let hd = height.data();
         let mut out = Image::new(s, hh, 3, 0.0f32);
-        out.data_mut().par_chunks_mut(s * 3).enumerate().for_each(|(y, row)| {
-            let (ym, yp) = (y.saturating_sub(1), (y + 1).min(hh - 1));
-            for x in 0..s {
-                // `normal_map`'s blend of the fitted normal to flat outside the regions.
-                let al = bilinear_at(&self.alpha, x, y, scale, 0);
-                let f = [0, 1, 2].map(|c| al * bilinear_at(&self.normal, x, y, scale, c));
-                let v = [f[0], f[1], f[2] + (1.0 - al)];
-                let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-6);
-                let fitted = slopes([0.5 * (v[0] / l + 1.0), 0.5 * (v[1] / l + 1.0), 0.5 * (v[2] / l + 1.0)]);
-                let (xm, xp) = (x.saturating_sub(1), (x + 1).min(s - 1));
-                let dx = (height.get(xp, y, 0) - height.get(xm, y, 0)) / (xp - xm).max(1) as f32;
-                let dy = (height.get(x, yp, 0) - height.get(x, ym, 0)) / (yp - ym).max(1) as f32;
-                let dl = (strength * strength * (dx * dx + dy * dy) + 1.0).sqrt();
-                let detail = slopes([
-                    0.5 * (-strength * dx / dl + 1.0),
-                    0.5 * (strength * dy / dl + 1.0),
-                    0.5 * (1.0 / dl + 1.0),
-                ]);
-                from_slopes(fitted, detail, &mut row[x * 3..x * 3 + 3]);
-            }
-        });
+        out.data_mut().par_chunks_mut(s * 3).enumerate().for_each_init(
+            || (vec![0.0f32; s * 3], vec![0.0f32; s]),
+            |(nrow, arow), (y, row)| {
+                pyramid::resample_row(&self.normal, &ncols, nrows[y], nrow);
+                pyramid::resample_row(&self.alpha, &acols, arows[y], arow);
+                let (ym, yp) = (y.saturating_sub(1), (y + 1).min(hh - 1));
+                let (hm, h0, hp) = (&hd[ym * s..(ym + 1) * s], &hd[y * s..(y + 1) * s], &hd[yp * s..(yp + 1) * s]);
+                let span_y = (yp - ym).max(1) as f32;
+                for x in 0..s {
+                    // `normal_map`'s blend of the fitted normal to flat outside the regions.
+                    let al = arow[x];
+                    let v = [al * nrow[3 * x], al * nrow[3 * x + 1], al * nrow[3 * x + 2] + (1.0 - al)];
+                    let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-6);
+                    let fitted = slopes([0.5 * (v[0] / l + 1.0), 0.5 * (v[1] / l + 1.0), 0.5 * (v[2] / l + 1.0)]);
+                    let (xm, xp) = (x.saturating_sub(1), (x + 1).min(s - 1));
+                    let dx = (h0[xp] - h0[xm]) / (xp - xm).max(1) as f32;
+                    let dy = (hp[x] - hm[x]) / span_y;
+                    let dl = (strength * strength * (dx * dx + dy * dy) + 1.0).sqrt();
+                    let detail = slopes([
+                        0.5 * (-strength * dx / dl + 1.0),
+                        0.5 * (strength * dy / dl + 1.0),
+                        0.5 * (1.0 / dl + 1.0),
+                    ]);
+                    from_slopes(fitted, detail, &mut row[x * 3..x * 3 + 3]);
+                }
+            },
+        );
         out
     }
 

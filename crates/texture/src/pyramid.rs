@@ -253,34 +253,43 @@ pub fn resize(img: &Image<f32>, width: usize, height: usize) -> Image<f32> {
     if img.dims() == (width, height) {
         return img.clone();
     }
-    let (ws, hs, c) = (img.width(), img.height(), img.channels());
-    let sx = ws as f32 / width as f32;
-    let sy = hs as f32 / height as f32;
-    // Per output column: the two source columns and the weight of the second.
-    let cols: Vec<(usize, usize, f32)> = (0..width)
-        .map(|x| {
-            let xs = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (ws - 1) as f32);
-            let x0 = xs.floor() as usize;
-            (x0, (x0 + 1).min(ws - 1), xs - x0 as f32)
-        })
-        .collect();
-    let src = img.data();
+    let c = img.channels();
+    let cols = bilinear_taps(img.width(), width);
+    let rows = bilinear_taps(img.height(), height);
     let mut out = Image::new(width, height, c, 0.0f32);
-    out.data_mut().par_chunks_mut(width * c).enumerate().for_each(|(y, row)| {
-        let ys = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (hs - 1) as f32);
-        let y0 = ys.floor() as usize;
-        let y1 = (y0 + 1).min(hs - 1);
-        let ay = ys - y0 as f32;
-        let (r0, r1) = (&src[y0 * ws * c..(y0 + 1) * ws * c], &src[y1 * ws * c..(y1 + 1) * ws * c]);
-        for (x, &(x0, x1, ax)) in cols.iter().enumerate() {
-            for ch in 0..c {
-                let top = r0[x0 * c + ch] * (1.0 - ax) + r0[x1 * c + ch] * ax;
-                let bot = r1[x0 * c + ch] * (1.0 - ax) + r1[x1 * c + ch] * ax;
-                row[x * c + ch] = top * (1.0 - ay) + bot * ay;
-            }
-        }
+    out.data_mut().par_chunks_mut(width * c).zip(rows.par_iter()).for_each(|(row, &ty)| {
+        resample_row(img, &cols, ty, row);
     });
     out
+}
+
+/// Per destination index of a bilinear resize from `src` to `dst` samples ([`resize`]'s
+/// mapping): the two source indices and the weight of the second.
+pub fn bilinear_taps(src: usize, dst: usize) -> Vec<(usize, usize, f32)> {
+    let scale = src as f32 / dst.max(1) as f32;
+    (0..dst)
+        .map(|x| {
+            let xs = ((x as f32 + 0.5) * scale - 0.5).clamp(0.0, src.saturating_sub(1) as f32);
+            let x0 = xs.floor() as usize;
+            (x0, (x0 + 1).min(src.saturating_sub(1)), xs - x0 as f32)
+        })
+        .collect()
+}
+
+/// One row of [`resize`]: `row` (`cols.len()` texels of `img`'s channels) from the
+/// source rows and weight of `ty` ([`bilinear_taps`]).
+pub fn resample_row(img: &Image<f32>, cols: &[(usize, usize, f32)], ty: (usize, usize, f32), row: &mut [f32]) {
+    let (ws, c) = (img.width(), img.channels());
+    let (y0, y1, ay) = ty;
+    let src = img.data();
+    let (r0, r1) = (&src[y0 * ws * c..(y0 + 1) * ws * c], &src[y1 * ws * c..(y1 + 1) * ws * c]);
+    for (x, &(x0, x1, ax)) in cols.iter().enumerate() {
+        for ch in 0..c {
+            let top = r0[x0 * c + ch] * (1.0 - ax) + r0[x1 * c + ch] * ax;
+            let bot = r1[x0 * c + ch] * (1.0 - ax) + r1[x1 * c + ch] * ax;
+            row[x * c + ch] = top * (1.0 - ay) + bot * ay;
+        }
+    }
 }
 
 /// Area-average downsampling by an integer `factor` (the mean of each block).
