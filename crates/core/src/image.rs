@@ -140,6 +140,35 @@ impl Image<f32> {
         (v00 * (1.0 - ax) + v10 * ax) * (1.0 - ay) + (v01 * (1.0 - ax) + v11 * ax) * ay
     }
 
+    /// Area-average downsampling by an integer `factor`: each output pixel is the mean
+    /// of its `factor × factor` block (the box-filtered mip level); a partial block at
+    /// the right or bottom edge is dropped. An image smaller than one block gives the
+    /// 1 × 1 mean of the whole image.
+    pub fn downsample_area(&self, factor: usize) -> Self {
+        use rayon::prelude::*;
+        let f = factor.max(1);
+        let (w, h, c) = ((self.width / f).max(1), (self.height / f).max(1), self.channels);
+        let mut out = Image::new(w, h, c, 0.0f32);
+        let (sw, sh) = (self.width, self.height);
+        // Blocks of f × f (of the whole image when it is smaller than one block).
+        let (fx, fy) = (f.min(sw), f.min(sh));
+        let inv = 1.0 / (fx * fy) as f32;
+        out.data.par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
+            for dy in 0..fy {
+                let src = &self.data[((y * f + dy).min(sh - 1) * sw) * c..];
+                for x in 0..w {
+                    for dx in 0..fx {
+                        let px = &src[(x * f + dx).min(sw - 1) * c..];
+                        for ch in 0..c {
+                            row[x * c + ch] += px[ch] * inv;
+                        }
+                    }
+                }
+            }
+        });
+        out
+    }
+
     /// Resizes with bilinear filtering (area-correct pixel-centre mapping:
     /// `x_src = (x_dst + 0.5) * w_src / w_dst - 0.5`).
     pub fn resize_bilinear(&self, width: usize, height: usize) -> Self {
@@ -183,6 +212,21 @@ mod tests {
         assert_eq!(img.pixel(2, 1), &[10, 11]);
         assert_eq!(img.get(1, 0, 1), 3);
         assert!(Image::from_vec(3, 2, 2, vec![0; 11]).is_err());
+    }
+
+    #[test]
+    fn area_downsampling_takes_block_means() {
+        // 5 × 4, two channels: 2 × 2 blocks, the fifth column dropped.
+        let img = Image::from_vec(5, 4, 2, (0..40).map(|v| v as f32).collect()).unwrap();
+        let d = img.downsample_area(2);
+        assert_eq!(d.dims(), (2, 2));
+        // Block (0, 0): pixels (0,0) (1,0) (0,1) (1,1), channel 0 = 0, 2, 10, 12.
+        assert_eq!(d.get(0, 0, 0), 6.0);
+        assert_eq!(d.get(1, 1, 1), (25.0 + 27.0 + 35.0 + 37.0) / 4.0);
+        assert_eq!(img.downsample_area(1).data(), img.data());
+        let all = img.downsample_area(8);
+        assert_eq!(all.dims(), (1, 1));
+        assert_eq!(all.get(0, 0, 0), (0..20).map(|k| 2.0 * k as f32).sum::<f32>() / 20.0);
     }
 
     #[test]

@@ -118,7 +118,16 @@ pub fn load_prediction(result: &Path) -> Result<Prediction> {
 /// `alignment`, `scale`, `correspondence` (`{mean_mm, median_mm, mean_offset_mm}` or
 /// `null`: same-vertex distances when the result has the ground truth's vertex order)
 /// ([`crate::GeometryReport`]); non-finite numbers are `null`.
-pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&Path>) -> serde_json::Value {
+///
+/// `albedo` holds `psnr_db` (the maps texel by texel, one UV layout) and
+/// `surface_psnr_db`, `surface_texels`, `surface_matched_fraction` (on the surface,
+/// [`crate::surface_albedo_psnr`]) where each was computed.
+pub fn report_json(
+    geo: &GeometryResult,
+    psnr_db: Option<f64>,
+    surface: Option<&crate::SurfacePsnr>,
+    heatmap: Option<&Path>,
+) -> serde_json::Value {
     let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
     let r = &geo.report;
     let mut doc = serde_json::json!({
@@ -149,8 +158,17 @@ pub fn report_json(geo: &GeometryResult, psnr_db: Option<f64>, heatmap: Option<&
             })),
         }
     });
-    if let Some(p) = psnr_db {
-        doc["albedo"] = serde_json::json!({ "psnr_db": p });
+    if psnr_db.is_some() || surface.is_some() {
+        let mut a = serde_json::json!({});
+        if let Some(p) = psnr_db {
+            a["psnr_db"] = num(p);
+        }
+        if let Some(s) = surface {
+            a["surface_psnr_db"] = num(s.psnr_db);
+            a["surface_texels"] = serde_json::json!(s.texels);
+            a["surface_matched_fraction"] = num(s.matched_fraction);
+        }
+        doc["albedo"] = a;
     }
     if let Some(h) = heatmap {
         doc["heatmap"] = serde_json::json!(h);

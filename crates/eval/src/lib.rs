@@ -456,13 +456,39 @@ pub fn same_uv_layout(a: &TriMesh, b: &TriMesh) -> bool {
 /// vertices are all in `face`.
 pub fn face_uv_mask(mesh: &TriMesh, face: &[u32], w: usize, h: usize) -> Image<u8> {
     let mut mask = Image::new(w, h, 1, 0u8);
+    for t in face_uv_texels(mesh, face, w, h) {
+        mask.set(t.x, t.y, 0, 255);
+    }
+    mask
+}
+
+/// A texel centre inside one of the mesh's UV triangles ([`face_uv_texels`]).
+#[derive(Clone, Copy, Debug)]
+pub struct UvTexel {
+    pub x: usize,
+    pub y: usize,
+    /// The triangle (index into `mesh.triangles`).
+    pub triangle: usize,
+    /// The texel centre's barycentric coordinates in it.
+    pub bary: [f64; 3],
+}
+
+/// Each texel of a `w`×`h` map whose centre lies in the UV triangle of a face whose
+/// three vertices are all in `face`, once (the first triangle that covers it), in
+/// raster order of the triangles.
+pub fn face_uv_texels(mesh: &TriMesh, face: &[u32], w: usize, h: usize) -> Vec<UvTexel> {
+    let mut out = Vec::new();
+    if w == 0 || h == 0 {
+        return out;
+    }
+    let mut seen = vec![false; w * h];
     let mut in_face = vec![false; mesh.positions.len()];
     for &v in face {
         if let Some(f) = in_face.get_mut(v as usize) {
             *f = true;
         }
     }
-    for (t, uvt) in mesh.triangles.iter().zip(&mesh.uv_triangles) {
+    for (ti, (t, uvt)) in mesh.triangles.iter().zip(&mesh.uv_triangles).enumerate() {
         if !t.iter().all(|&i| in_face.get(i as usize).copied().unwrap_or(false)) {
             continue;
         }
@@ -486,13 +512,128 @@ pub fn face_uv_mask(mesh: &TriMesh, face: &[u32], w: usize, h: usize) -> Image<u
                 let (px, py) = (x as f64, y as f64);
                 let w0 = ((p[1][0] - px) * (p[2][1] - py) - (p[2][0] - px) * (p[1][1] - py)) / area;
                 let w1 = ((p[2][0] - px) * (p[0][1] - py) - (p[0][0] - px) * (p[2][1] - py)) / area;
-                if w0 >= 0.0 && w1 >= 0.0 && w0 + w1 <= 1.0 {
-                    mask.set(x, y, 0, 255);
+                if w0 >= 0.0 && w1 >= 0.0 && w0 + w1 <= 1.0 && !seen[y * w + x] {
+                    seen[y * w + x] = true;
+                    out.push(UvTexel { x, y, triangle: ti, bary: [w0, w1, 1.0 - w0 - w1] });
                 }
             }
         }
     }
-    mask
+    out
+}
+
+/// The albedo compared on the surface ([`surface_albedo_psnr`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfacePsnr {
+    pub psnr_db: f64,
+    /// Ground-truth face texels compared.
+    pub texels: usize,
+    /// Of the ground-truth face texels, the share whose surface point has a result
+    /// surface point within [`SURFACE_PSNR_MAX_DISTANCE_M`].
+    pub matched_fraction: f64,
+}
+
+/// Farther than this from the result surface, a ground-truth surface point has no
+/// counterpart to compare its albedo with (5 mm: ten times the fitted faces' mean
+/// surface error; the eye openings and a cropped scan's edge fall out).
+pub const SURFACE_PSNR_MAX_DISTANCE_M: f64 = 5e-3;
+
+/// The albedo PSNR **on the surface**: every ground-truth face texel is taken to its
+/// surface point (its UV triangle's barycentrics on the ground-truth mesh), through
+/// the alignment `gt_to_pred` to the closest point of the result surface, and there
+/// compared with the result's albedo at that point's UV (bilinear; the result map
+/// first reduced by block means to the ground truth's resolution when it is an
+/// integer multiple of it). sRGB values as [`albedo_psnr`].
+///
+/// Unlike [`albedo_psnr`], which compares the two maps texel by texel and so needs one
+/// UV layout, this compares what the two textured surfaces show at the same place: it
+/// works across layouts (an external scan against the model's head), and a fit whose
+/// vertices slid along the surface (a correct surface, features drawn from the photos
+/// where the photos put them) is not charged for the slide in its texture. `None`
+/// when either side has no UVs or no texel matches.
+pub fn surface_albedo_psnr(
+    gt_mesh: &TriMesh,
+    gt_face: &[u32],
+    gt_albedo: &Image<f32>,
+    pred_mesh: &TriMesh,
+    pred_albedo: &Image<f32>,
+    gt_to_pred: &Similarity,
+) -> Option<SurfacePsnr> {
+    if !gt_mesh.has_uvs() || !pred_mesh.has_uvs() || gt_albedo.channels() < 3 || pred_albedo.channels() < 3 {
+        return None;
+    }
+    let (gw, gh) = gt_albedo.dims();
+    let (pw, ph) = pred_albedo.dims();
+    let f = pw / gw.max(1);
+    let pred =
+        if f >= 2 && pw == f * gw && ph == f * gh { pred_albedo.downsample_area(f) } else { pred_albedo.clone() };
+    let (pw, ph) = pred.dims();
+    let nv = pred_mesh.positions.len() as u32;
+    let (tris, uv_tris): (Vec<[u32; 3]>, Vec<[u32; 3]>) = pred_mesh
+        .triangles
+        .iter()
+        .zip(&pred_mesh.uv_triangles)
+        .filter(|(t, u)| t.iter().all(|&i| i < nv) && u.iter().all(|&i| (i as usize) < pred_mesh.uvs.len()))
+        .map(|(t, u)| (*t, *u))
+        .unzip();
+    let bvh = MeshBvh::new(&pred_mesh.positions, &tris);
+    let texels = face_uv_texels(gt_mesh, gt_face, gw, gh);
+    let total = texels.len();
+    let per: Vec<Option<f64>> = texels
+        .par_iter()
+        .map(|t| {
+            let tri = gt_mesh.triangles[t.triangle];
+            let mut p = [0.0f64; 3];
+            for (k, &v) in tri.iter().enumerate() {
+                let q = gt_mesh.positions.get(v as usize)?;
+                for a in 0..3 {
+                    p[a] += t.bary[k] * q[a] as f64;
+                }
+            }
+            let c = bvh.closest(gt_to_pred.apply(p))?;
+            if !(c.distance.is_finite() && c.distance <= SURFACE_PSNR_MAX_DISTANCE_M * gt_to_pred.scale.max(1e-9)) {
+                return None;
+            }
+            let pt = tris[c.triangle as usize].map(|v| to_f64(pred_mesh.positions[v as usize]));
+            let b = barycentric(c.point, pt);
+            let uvt = uv_tris[c.triangle as usize].map(|i| pred_mesh.uvs[i as usize]);
+            let u = (0..3).map(|k| b[k] * uvt[k][0] as f64).sum::<f64>();
+            let v = (0..3).map(|k| b[k] * uvt[k][1] as f64).sum::<f64>();
+            let (sx, sy) = ((u * pw as f64 - 0.5) as f32, (v * ph as f64 - 0.5) as f32);
+            let mut se = 0.0f64;
+            for ch in 0..3 {
+                let a = hifihead_core::colour::srgb_from_linear(gt_albedo.get(t.x, t.y, ch)) as f64;
+                let b = hifihead_core::colour::srgb_from_linear(pred.sample_bilinear(sx, sy, ch)) as f64;
+                se += (a - b).powi(2);
+            }
+            Some(se)
+        })
+        .collect();
+    let matched: Vec<f64> = per.into_iter().flatten().collect();
+    if matched.is_empty() {
+        return None;
+    }
+    let mse = matched.iter().sum::<f64>() / (3 * matched.len()) as f64;
+    Some(SurfacePsnr {
+        psnr_db: if mse <= 1e-12 { 120.0 } else { 10.0 * (1.0 / mse).log10() },
+        texels: matched.len(),
+        matched_fraction: matched.len() as f64 / total.max(1) as f64,
+    })
+}
+
+/// The barycentric coordinates of `p` (on or near the triangle's plane) in `t`.
+fn barycentric(p: [f64; 3], t: [[f64; 3]; 3]) -> [f64; 3] {
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let (v0, v1, v2) = (sub(t[1], t[0]), sub(t[2], t[0]), sub(p, t[0]));
+    let (d00, d01, d11, d20, d21) = (dot(v0, v0), dot(v0, v1), dot(v1, v1), dot(v2, v0), dot(v2, v1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() < 1e-30 {
+        return [1.0, 0.0, 0.0];
+    }
+    let b1 = ((d11 * d20 - d01 * d21) / den).clamp(0.0, 1.0);
+    let b2 = ((d00 * d21 - d01 * d20) / den).clamp(0.0, 1.0 - b1);
+    [1.0 - b1 - b2, b1, b2]
 }
 
 /// PSNR (dB) of `pred` against `gt` over the texels where `mask` is set, on
@@ -541,23 +682,7 @@ fn reduce_to(img: &Image<f32>, w: usize, h: usize) -> Image<f32> {
     if w == 0 || h == 0 || f < 2 || iw != f * w || ih != f * h {
         return img.resize_bilinear(w, h);
     }
-    let c = img.channels();
-    let inv = 1.0 / (f * f) as f32;
-    let mut out = Image::new(w, h, c, 0.0f32);
-    for y in 0..h {
-        for x in 0..w {
-            for ch in 0..c {
-                let mut sum = 0.0f32;
-                for dy in 0..f {
-                    for dx in 0..f {
-                        sum += img.get(x * f + dx, y * f + dy, ch);
-                    }
-                }
-                out.set(x, y, ch, sum * inv);
-            }
-        }
-    }
-    out
+    img.downsample_area(f)
 }
 
 #[cfg(test)]
@@ -652,5 +777,86 @@ mod tests {
         // A size that is no integer multiple is resampled (and compared).
         let odd = Image::new(12, 12, 3, 0.4f32);
         assert!(albedo_psnr(&gt, &odd, &mask).unwrap() > 100.0);
+    }
+
+    /// A 0.1 m square in the z = 0 plane, `n × n` vertices, UV (x, y) / 0.1 (flipped
+    /// in u when `flip_u`), moved by `shift` (m) along x.
+    fn plane(n: usize, flip_u: bool, shift: f32) -> TriMesh {
+        let l = 0.1f32;
+        let mut pos = vec![];
+        let mut uvs = vec![];
+        for j in 0..n {
+            for i in 0..n {
+                let (u, v) = (i as f32 / (n - 1) as f32, j as f32 / (n - 1) as f32);
+                pos.push([u * l + shift, v * l, 0.0]);
+                uvs.push([if flip_u { 1.0 - u } else { u }, v]);
+            }
+        }
+        let mut tris = vec![];
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                let a = (j * n + i) as u32;
+                tris.push([a, a + 1, a + n as u32]);
+                tris.push([a + 1, a + n as u32 + 1, a + n as u32]);
+            }
+        }
+        let mut m = TriMesh::new(pos, tris.clone());
+        m.uvs = uvs;
+        m.uv_triangles = tris;
+        m
+    }
+
+    /// A map of `size²` over the plane of [`plane`] whose texel at world `x` (m) shows
+    /// a sinusoid of 20 mm period.
+    fn stripes(size: usize, world_x: impl Fn(f32) -> f32) -> Image<f32> {
+        let mut img = Image::new(size, size, 3, 0.0f32);
+        for y in 0..size {
+            for x in 0..size {
+                let u = (x as f32 + 0.5) / size as f32;
+                let v = 0.3 + 0.2 * (std::f32::consts::TAU * world_x(u) / 0.02).sin();
+                (0..3).for_each(|c| img.set(x, y, c, v * (1.0 + 0.1 * c as f32)));
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn the_surface_psnr_compares_what_the_surfaces_show_at_one_place() {
+        let n = 21;
+        let gt = plane(n, false, 0.0);
+        // The interior (the square's border is where a slid copy has no counterpart).
+        let face: Vec<u32> = (0..(n * n) as u32)
+            .filter(|&k| {
+                let (i, j) = (k as usize % n, k as usize / n);
+                (3..n - 3).contains(&i) && (3..n - 3).contains(&j)
+            })
+            .collect();
+        let size = 128;
+        let albedo = stripes(size, |u| 0.1 * u);
+        let id = Similarity::IDENTITY;
+        let same = surface_albedo_psnr(&gt, &face, &albedo, &gt, &albedo, &id).unwrap();
+        assert!(same.psnr_db > 45.0 && same.matched_fraction > 0.999, "{same:?}");
+        // Another UV layout of the same textured surface: as good on the surface.
+        let flipped = plane(n, true, 0.0);
+        let albedo_flipped = stripes(size, |u| 0.1 * (1.0 - u));
+        assert!(!same_uv_layout(&gt, &flipped));
+        let other = surface_albedo_psnr(&gt, &face, &albedo, &flipped, &albedo_flipped, &id).unwrap();
+        assert!(other.psnr_db > 40.0, "{other:?}");
+        // The vertices slid 3 mm along the surface, the texture drawn where the surface
+        // now shows each point: texel by texel far off, on the surface still right.
+        let slid = plane(n, false, 0.003);
+        let albedo_slid = stripes(size, |u| 0.1 * u + 0.003);
+        let mask = face_uv_mask(&gt, &face, size, size);
+        let by_texel = albedo_psnr(&albedo, &albedo_slid, &mask).unwrap();
+        let on_surface = surface_albedo_psnr(&gt, &face, &albedo, &slid, &albedo_slid, &id).unwrap();
+        assert!(by_texel < 25.0, "texel by texel: {by_texel}");
+        assert!(on_surface.psnr_db > 40.0, "on the surface: {on_surface:?}");
+        // And the unslid texture on the slid surface is charged on the surface.
+        let wrong = surface_albedo_psnr(&gt, &face, &albedo, &slid, &albedo, &id).unwrap();
+        assert!(wrong.psnr_db < 25.0, "{wrong:?}");
+        // A surface 1 cm away matches nothing.
+        let mut far = gt.clone();
+        far.positions.iter_mut().for_each(|p| p[2] += 0.01);
+        assert!(surface_albedo_psnr(&gt, &face, &albedo, &far, &albedo, &id).is_none());
     }
 }

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use crate::{
-    albedo_psnr, evaluate_geometry, face_uv_mask, heatmap, io, same_uv_layout, EvalError, EvalOptions, GeometryResult,
-    GroundTruth, Result,
+    albedo_psnr, evaluate_geometry, face_uv_mask, heatmap, io, same_uv_layout, surface_albedo_psnr, EvalError,
+    EvalOptions, GeometryResult, GroundTruth, Result, SurfacePsnr, SURFACE_PSNR_MAX_DISTANCE_M,
 };
 
 /// What to evaluate.
@@ -47,6 +47,9 @@ pub struct Evaluation {
     /// Albedo PSNR (dB) over the face region's texels, when both sides have an albedo
     /// map in one UV layout.
     pub albedo_psnr_db: Option<f64>,
+    /// The albedo compared on the surface ([`surface_albedo_psnr`]), when both sides
+    /// have an albedo map (any UV layouts).
+    pub surface_albedo: Option<SurfacePsnr>,
     /// The heat-map written.
     pub heatmap: PathBuf,
     /// The `eval --json` document ([`io::report_json`]).
@@ -77,10 +80,14 @@ pub fn evaluate(req: &EvalRequest) -> Result<Evaluation> {
         }
         _ => None,
     };
+    let surface = match (&gt.albedo, &pred.albedo) {
+        (Some(a), Some(b)) => surface_albedo_psnr(&gt.mesh, &gt.face, a, &pred.mesh, b, &geo.gt_to_pred),
+        _ => None,
+    };
     let heat_path = req.heatmap.clone().unwrap_or_else(|| default_heatmap_path(&req.result));
     let img = heatmap::render_heatmap(&gt.mesh, &geo.errors_mm, req.heatmap_max_mm, req.heatmap_size.max(16));
     hifihead_core::io::write_srgb(&heat_path, &img).map_err(EvalError::WriteHeatmap)?;
-    let json = io::report_json(&geo, psnr, Some(&heat_path));
+    let json = io::report_json(&geo, psnr, surface.as_ref(), Some(&heat_path));
     let r = &geo.report;
     let mut text = format!(
         "geometry: mean {:.3} mm, median {:.3} mm, std {:.3} mm over {} points ({})\n  nose {:.3}  mouth {:.3}  forehead {:.3}  cheek {:.3} mm",
@@ -107,8 +114,25 @@ pub fn evaluate(req: &EvalRequest) -> Result<Evaluation> {
     }
     match psnr {
         Some(p) => text.push_str(&format!("\nalbedo: PSNR {p:.2} dB over the face region")),
-        None => text.push_str("\nalbedo: not compared (no albedo map on both sides in one UV layout)"),
+        None => text.push_str("\nalbedo: not compared texel by texel (no albedo map on both sides in one UV layout)"),
+    }
+    if let Some(s) = &surface {
+        text.push_str(&format!(
+            "\nalbedo on the surface: PSNR {:.2} dB over {} face texels ({:.1} % matched within {} mm)",
+            s.psnr_db,
+            s.texels,
+            100.0 * s.matched_fraction,
+            SURFACE_PSNR_MAX_DISTANCE_M * 1e3
+        ));
     }
     text.push_str(&format!("\nheat-map: {}", heat_path.display()));
-    Ok(Evaluation { ground_truth: gt, geometry: geo, albedo_psnr_db: psnr, heatmap: heat_path, json, text })
+    Ok(Evaluation {
+        ground_truth: gt,
+        geometry: geo,
+        albedo_psnr_db: psnr,
+        surface_albedo: surface,
+        heatmap: heat_path,
+        json,
+        text,
+    })
 }

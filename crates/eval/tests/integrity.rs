@@ -183,7 +183,7 @@ fn the_reverse_direction_catches_spurious_geometry() {
     let (n0, n1, nb) = (plain.report.reverse.count, r.report.reverse.count, blob.positions.len());
     assert!(n1 >= n0 + nb - 5 && n1 <= n0 + nb + 10, "{n0} + {nb} vs {n1}");
     assert!(r.report.reverse.mean_mm > 1.0, "{:?}", r.report.reverse);
-    let doc = io::report_json(&r, None, None);
+    let doc = io::report_json(&r, None, None, None);
     assert!(doc["geometry"]["reverse"]["mean_mm"].as_f64().unwrap() > 1.0, "{doc}");
     assert_eq!(doc["geometry"]["reverse"]["points"], r.report.reverse.count);
 }
@@ -299,6 +299,6 @@ fn the_area_weighted_mean() {
     let expected = 1000.0 * (0.1 + 0.5 * 0.05) / 1.25f64.sqrt();
     assert!((r.report.area_weighted_mean_mm - expected).abs() < 1e-2, "{:?} vs {expected}", r.report);
     assert!(r.report.mean_mm < expected - 5.0, "{:?}", r.report);
-    let doc = io::report_json(&r, None, None);
+    let doc = io::report_json(&r, None, None, None);
     assert!((doc["geometry"]["area_weighted_mean_mm"].as_f64().unwrap() - expected).abs() < 1e-2, "{doc}");
 }

@@ -750,32 +750,21 @@ fn keep_observed_tone(
     }
     diff.data_mut().par_iter_mut().zip(before.data().par_iter()).for_each(|(d, &b)| *d -= b);
     let low = pyramid::box_blur(&pyramid::box_blur(&diff, r), r);
-    // The confidence (unwrap size) at the texel's centre, bilinearly.
-    let scale = s as f32 / w.width().max(1) as f32;
-    let w_at = |x: usize, y: usize| bilinear_at(w, x, y, scale, 0).clamp(0.0, 1.0);
+    // The confidence (unwrap size) at the texels' centres, bilinearly, one row at a time.
+    let cols = pyramid::bilinear_taps(w.width(), s);
+    let rows = pyramid::bilinear_taps(w.height(), albedo.height());
+    let cols = &cols[x0..x0 + rw];
     albedo.data_mut().par_chunks_mut(s * 3).skip(y0).take(rh).enumerate().for_each(|(y, row)| {
-        for x in 0..rw {
-            let wk = w_at(x0 + x, y0 + y);
+        let mut wrow = vec![0.0f32; rw];
+        pyramid::resample_row(w, cols, rows[y0 + y], &mut wrow);
+        for (x, &wk) in wrow.iter().enumerate() {
+            let wk = wk.clamp(0.0, 1.0);
             for c in 0..3 {
                 let v = &mut row[(x0 + x) * 3 + c];
                 *v = (*v - wk * low.get(x, y, c)).clamp(0.0, 1.0);
             }
         }
     });
-}
-
-/// `img`'s channel `ch` at the position of texel `(x, y)` of a map `scale` times finer
-/// (pixel centres aligned, as [`pyramid::resize`]), bilinearly.
-fn bilinear_at(img: &Image<f32>, x: usize, y: usize, scale: f32, ch: usize) -> f32 {
-    let (w, h) = img.dims();
-    let fx = ((x as f32 + 0.5) / scale - 0.5).clamp(0.0, (w - 1) as f32);
-    let fy = ((y as f32 + 0.5) / scale - 0.5).clamp(0.0, (h - 1) as f32);
-    let (ix, iy) = (fx as usize, fy as usize);
-    let (jx, jy) = ((ix + 1).min(w - 1), (iy + 1).min(h - 1));
-    let (ax, ay) = (fx - ix as f32, fy - iy as f32);
-    let top = img.get(ix, iy, ch) * (1.0 - ax) + img.get(jx, iy, ch) * ax;
-    let bottom = img.get(ix, jy, ch) * (1.0 - ax) + img.get(jx, jy, ch) * ax;
-    top * (1.0 - ay) + bottom * ay
 }
 
 /// The slopes `(x/z, y/z)` of a tangent-space normal stored `(n + 1)/2` (z at least 0.05).
@@ -923,8 +912,8 @@ fn rw_even(r: (usize, usize, usize, usize)) -> bool {
 fn half_weighted(tex: &Image<f32>, wt: &Image<f32>) -> (Image<f32>, Image<f32>) {
     let mut tw = tex.clone();
     tw.data_mut().par_chunks_mut(3).zip(wt.data().par_iter()).for_each(|(px, &v)| px.iter_mut().for_each(|c| *c *= v));
-    let ts = pyramid::downsample_area(&tw, 2);
-    let ws = pyramid::downsample_area(wt, 2);
+    let ts = tw.downsample_area(2);
+    let ws = wt.downsample_area(2);
     let mut t = ts;
     t.data_mut().par_chunks_mut(3).zip(ws.data().par_iter()).for_each(|(px, &v)| {
         px.iter_mut().for_each(|c| *c = if v > 1e-6 { *c / v } else { 0.0 });

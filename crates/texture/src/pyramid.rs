@@ -292,27 +292,6 @@ pub fn resample_row(img: &Image<f32>, cols: &[(usize, usize, f32)], ty: (usize, 
     }
 }
 
-/// Area-average downsampling by an integer `factor` (the mean of each block).
-pub fn downsample_area(img: &Image<f32>, factor: usize) -> Image<f32> {
-    let f = factor.max(1);
-    let (w, h, c) = (img.width() / f, img.height() / f, img.channels());
-    let mut out = Image::new(w.max(1), h.max(1), c, 0.0f32);
-    let inv = 1.0 / (f * f) as f32;
-    out.data_mut().par_chunks_mut(w.max(1) * c).enumerate().for_each(|(y, row)| {
-        for x in 0..w {
-            for dy in 0..f {
-                for dx in 0..f {
-                    let px = img.pixel(x * f + dx, y * f + dy);
-                    for ch in 0..c {
-                        row[x * c + ch] += px[ch] * inv;
-                    }
-                }
-            }
-        }
-    });
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -299,8 +299,8 @@ fn reduce_weighted(target: &Image<f32>, confidence: &Image<f32>, l: usize) -> (I
     weighted.data_mut().par_chunks_mut(3).zip(confidence.data().par_iter()).for_each(|(px, &c)| {
         px.iter_mut().for_each(|v| *v *= c.max(0.0));
     });
-    let num = pyramid::downsample_area(&weighted, f);
-    let den = pyramid::downsample_area(&confidence.map(|c| c.max(0.0)), f);
+    let num = weighted.downsample_area(f);
+    let den = confidence.map(|c| c.max(0.0)).downsample_area(f);
     let mut img = num;
     for (px, &d) in img.data_mut().chunks_mut(3).zip(den.data()) {
         px.iter_mut().for_each(|v| *v = if d > 0.0 { *v / d } else { 0.0 });
