@@ -11,7 +11,8 @@ use crate::landmark_weight;
 /// The landmark loss of one view and its gradients.
 #[derive(Clone, Debug, Default)]
 pub struct LandmarkTerm {
-    /// `Σ w_l ‖π(X_l) − x_l‖² / Σ w_l` (pixels² of the view's camera).
+    /// `Σ w_l ρ(‖π(X_l) − x_l‖²) / Σ w_l` (pixels² of the view's camera; ρ the identity,
+    /// or the Cauchy kernel of [`landmark_term`]'s `scale_px`).
     pub loss: f64,
     /// `(vertex, dL/dX)` pairs in the head frame (several per landmark).
     pub vertex_grads: Vec<(u32, [f64; 3])>,
@@ -23,13 +24,23 @@ pub struct LandmarkTerm {
 
 /// Evaluates the term for `shape` (head frame) seen through `camera` at `pose`;
 /// targets that are not finite are skipped.
+///
+/// With `scale_px = c > 0` each landmark's squared residual `e` goes through the
+/// Cauchy kernel `ρ(e) = c² ln(1 + e/c²)`: quadratic (`≈ e`) within a few `c`, growing
+/// only logarithmically past it. A detector that puts a whole feature in the wrong
+/// place (dlib's mouth on a long upper lip, 10–20 px off in the crop) then pulls with
+/// a force that falls as 1/residual, and the depth and photo terms place the feature;
+/// agreeing landmarks (dlib's noise is ≈ 2–3 px) pull as before. `c ≤ 0` is the plain
+/// squared distance.
 pub fn landmark_term(
     model: &MorphableModel,
     shape: &[[f32; 3]],
     pose: &Pose,
     camera: &Camera,
     target: &[[f64; 2]],
+    scale_px: f64,
 ) -> LandmarkTerm {
+    let c2 = if scale_px > 0.0 { scale_px * scale_px } else { f64::INFINITY };
     let pts = model.landmark_points(shape, Some(pose));
     let r = pose.rotation_matrix();
     let t = pose.translation;
@@ -60,9 +71,13 @@ pub fn landmark_term(
         let u = camera.fx * p[0] / p[2] + camera.cx;
         let v = camera.fy * p[1] / p[2] + camera.cy;
         let (du, dv) = (u - x[0], v - x[1]);
-        let w = landmark_weight(l) / wsum;
-        out.loss += w * (du * du + dv * dv);
-        out.residual_px[l] = (du * du + dv * dv).sqrt();
+        let e = du * du + dv * dv;
+        out.residual_px[l] = e.sqrt();
+        // ρ(e) and ρ'(e) (both the identity's when c = ∞).
+        let (rho, drho) = if c2.is_finite() { (c2 * (e / c2).ln_1p(), 1.0 / (1.0 + e / c2)) } else { (e, 1.0) };
+        let w0 = landmark_weight(l) / wsum;
+        out.loss += w0 * rho;
+        let w = w0 * drho;
         // dL/dP = 2w Jπᵀ r.
         let iz = 1.0 / p[2];
         let gp = [
@@ -104,7 +119,7 @@ mod tests {
         let shape = model.shape(&[]);
         let camera = Camera::new(500.0, 500.0, 150.0, 150.0, 300, 300);
         let pose = Pose::new([0.05, 0.2, -0.03], [0.01, -0.005, 0.5]);
-        assert_eq!(landmark_term(&model, &shape, &pose, &camera, &[]).loss, 0.0, "no targets, no loss");
+        assert_eq!(landmark_term(&model, &shape, &pose, &camera, &[], 0.0).loss, 0.0, "no targets, no loss");
         // Targets: the projection at a nearby pose.
         let near = Pose::new([0.04, 0.22, -0.02], [0.012, -0.004, 0.49]);
         let target: Vec<[f64; 2]> = model
@@ -115,34 +130,42 @@ mod tests {
                 camera.project(q).unwrap()
             })
             .collect();
-        let term = landmark_term(&model, &shape, &pose, &camera, &target);
-        assert!(term.loss > 0.0);
-        for i in 0..6 {
-            let h = 1e-6;
-            let mut a = pose.params();
-            let mut b = pose.params();
-            a[i] += h;
-            b[i] -= h;
-            let fa = landmark_term(&model, &shape, &Pose::from_params(a), &camera, &target).loss;
-            let fb = landmark_term(&model, &shape, &Pose::from_params(b), &camera, &target).loss;
-            let fd = (fa - fb) / (2.0 * h);
-            assert!(
-                (fd - term.pose_grad[i]).abs() < 1e-3 * fd.abs().max(1.0),
-                "pose {i}: fd {fd} vs {}",
-                term.pose_grad[i]
-            );
+        // Plain squared distances, and the Cauchy kernel at a scale the residuals pass.
+        let plain = landmark_term(&model, &shape, &pose, &camera, &target, 0.0);
+        let robust = landmark_term(&model, &shape, &pose, &camera, &target, 2.0);
+        let worst = plain.residual_px.iter().copied().fold(0.0f64, f64::max);
+        assert!(worst > 4.0, "some residual ({worst:.1} px) is past the kernel's scale");
+        assert!(robust.loss < plain.loss, "the kernel lowers the loss: {} vs {}", robust.loss, plain.loss);
+        for c in [0.0, 2.0] {
+            let term = landmark_term(&model, &shape, &pose, &camera, &target, c);
+            assert!(term.loss > 0.0);
+            for i in 0..6 {
+                let h = 1e-6;
+                let mut a = pose.params();
+                let mut b = pose.params();
+                a[i] += h;
+                b[i] -= h;
+                let fa = landmark_term(&model, &shape, &Pose::from_params(a), &camera, &target, c).loss;
+                let fb = landmark_term(&model, &shape, &Pose::from_params(b), &camera, &target, c).loss;
+                let fd = (fa - fb) / (2.0 * h);
+                assert!(
+                    (fd - term.pose_grad[i]).abs() < 1e-3 * fd.abs().max(1.0),
+                    "pose {i}: fd {fd} vs {}",
+                    term.pose_grad[i]
+                );
+            }
+            // One vertex coordinate.
+            let v = term.vertex_grads[0].0;
+            let total: f64 = term.vertex_grads.iter().filter(|(u, _)| *u == v).map(|(_, g)| g[1]).sum();
+            let h = 1e-4f32;
+            let mut sa = shape.clone();
+            let mut sb = shape.clone();
+            sa[v as usize][1] += h;
+            sb[v as usize][1] -= h;
+            let fd = (landmark_term(&model, &sa, &pose, &camera, &target, c).loss
+                - landmark_term(&model, &sb, &pose, &camera, &target, c).loss)
+                / (2.0 * h as f64);
+            assert!((fd - total).abs() < 2e-2 * fd.abs().max(1.0), "vertex: fd {fd} vs {total}");
         }
-        // One vertex coordinate.
-        let v = term.vertex_grads[0].0;
-        let total: f64 = term.vertex_grads.iter().filter(|(u, _)| *u == v).map(|(_, g)| g[1]).sum();
-        let h = 1e-4f32;
-        let mut sa = shape.clone();
-        let mut sb = shape.clone();
-        sa[v as usize][1] += h;
-        sb[v as usize][1] -= h;
-        let fd = (landmark_term(&model, &sa, &pose, &camera, &target).loss
-            - landmark_term(&model, &sb, &pose, &camera, &target).loss)
-            / (2.0 * h as f64);
-        assert!((fd - total).abs() < 2e-2 * fd.abs().max(1.0), "vertex: fd {fd} vs {total}");
     }
 }

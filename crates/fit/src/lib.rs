@@ -140,6 +140,12 @@ pub struct LossWeights {
     pub albedo: f64,
     /// Depth truncation τ (mm).
     pub depth_truncation_mm: f64,
+    /// The scale `c` (pixels of the 300×300 crop) of the Cauchy kernel on each
+    /// landmark's squared residual ([`landmarks::landmark_term`]); 0 is the paper's
+    /// plain squared distance. 5 px is about twice dlib's noise: a landmark that
+    /// agrees pulls as with the plain loss, a misplaced feature 10–20 px off far less.
+    #[serde(default)]
+    pub lan_cauchy_px: f64,
 }
 
 impl Default for LossWeights {
@@ -153,6 +159,7 @@ impl Default for LossWeights {
             shape: 2e-3,
             albedo: 1e-3,
             depth_truncation_mm: 10.0,
+            lan_cauchy_px: 5.0,
         }
     }
 }

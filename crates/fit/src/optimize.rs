@@ -863,7 +863,8 @@ fn view_step(
     let mut landmark_pose = [0.0f64; 6];
     if losses.lan {
         let t = Instant::now();
-        let term = landmark_term(ctx.model, ctx.shape, &pose, &full_view.camera, &full_view.landmark_targets);
+        let term =
+            landmark_term(ctx.model, ctx.shape, &pose, &full_view.camera, &full_view.landmark_targets, w.lan_cauchy_px);
         let sc = w.lan * frac;
         rec.lan += sc * term.loss;
         landmark_vertices = term.vertex_grads.into_iter().map(|(v, g)| (v, g.map(|x| sc * x))).collect();
