@@ -63,8 +63,10 @@ impl Default for DetailOptions {
     }
 }
 
-/// Unit-variance blurred white noise of `w × h`, blurred `rx × ry` (two box passes).
-fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f32> {
+/// Blurred white noise of `w × h`, blurred `rx × ry` (two box passes), with the
+/// `(mean, 1/std)` that make it zero-mean and unit-variance: `(v − mean) · inv`
+/// (applied by the caller, in the pass that reads it).
+fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Noise {
     // One generator per row (seed ⊕ row), so rows fill in parallel and deterministically.
     let mut img = Image::new(w, h, 1, 0.0f32);
     img.data_mut().par_chunks_mut(w).enumerate().for_each(|(y, row)| {
@@ -83,9 +85,22 @@ fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Image<f
     let mean = rows(&|v| v as f64) / n;
     let var = rows(&|v| (v as f64 - mean).powi(2)) / n;
     let inv = if var > 0.0 { 1.0 / var.sqrt() } else { 0.0 };
-    let mut out = b;
-    out.data_mut().par_iter_mut().for_each(|v| *v = ((*v as f64 - mean) * inv) as f32);
-    out
+    Noise { raw: b, mean, inv }
+}
+
+/// [`blurred_noise`]'s field and its normalisation.
+struct Noise {
+    raw: Image<f32>,
+    mean: f64,
+    inv: f64,
+}
+
+impl Noise {
+    /// The zero-mean, unit-variance value at index `k`.
+    #[inline]
+    fn at(&self, k: usize) -> f32 {
+        ((self.raw.data()[k] as f64 - self.mean) * self.inv) as f32
+    }
 }
 
 /// The height field (texel units, ≤ 0 in pits) of `size²`, times `skin` (1 channel,
@@ -97,8 +112,8 @@ pub fn height_field(size: usize, skin: &Image<f32>, lateral_along_u: bool, opts:
     // horizontal pass is the cheap one).
     let mut wrinkles = blurred_noise(size, size, opts.seed.wrapping_add(1), 24, 2);
     if !lateral_along_u {
-        let src = wrinkles.clone();
-        wrinkles.data_mut().par_chunks_mut(size).enumerate().for_each(|(y, row)| {
+        let src = wrinkles.raw.clone();
+        wrinkles.raw.data_mut().par_chunks_mut(size).enumerate().for_each(|(y, row)| {
             for (x, v) in row.iter_mut().enumerate() {
                 *v = src.data()[x * size + y];
             }
@@ -111,10 +126,10 @@ pub fn height_field(size: usize, skin: &Image<f32>, lateral_along_u: bool, opts:
     // it drives, has zero mean: the detail adds texture, not a tone shift.
     const PIT_MEAN: f32 = 0.1429 * 1.5;
     h.data_mut().par_iter_mut().enumerate().for_each(|(k, v)| {
-        let p = pores.data()[k];
+        let p = pores.at(k);
         let pit = -(p - 0.7).max(0.0) * 1.5 + PIT_MEAN;
         let rough = 0.15 * p;
-        *v = skin.data().get(k).copied().unwrap_or(0.0) * (pit + rough + wr * 0.6 * wrinkles.data()[k]);
+        *v = skin.data().get(k).copied().unwrap_or(0.0) * (pit + rough + wr * 0.6 * wrinkles.at(k));
     });
     h
 }

@@ -220,11 +220,14 @@ pub fn box_blur_xy(img: &Image<f32>, rx: usize, ry: usize) -> Image<f32> {
                 pre[(x + 1) * c + ch] = pre[x * c + ch] + src[x * c + ch] as f64;
             }
         }
+        let inv_full = 1.0 / (2 * rx + 1) as f64;
         for x in 0..w {
             let a = x.saturating_sub(rx);
             let b = (x + rx + 1).min(w);
+            // Only the windows cut by the border need their own divisor.
+            let inv = if b - a == 2 * rx + 1 { inv_full } else { 1.0 / (b - a) as f64 };
             for ch in 0..c {
-                row[x * c + ch] = ((pre[b * c + ch] - pre[a * c + ch]) / (b - a) as f64) as f32;
+                row[x * c + ch] = ((pre[b * c + ch] - pre[a * c + ch]) * inv) as f32;
             }
         }
     });
