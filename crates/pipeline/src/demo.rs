@@ -181,9 +181,11 @@ fn run_into(inputs: &DemoInputs, dir: &Path, t_all: Instant) -> Result<DemoRepor
 
     let r = &evaluation.geometry.report;
     let rb = &base_eval.geometry.report;
-    let albedo_text = match evaluation.albedo_psnr_db {
-        Some(p) => format!("albedo PSNR {p:.2} dB"),
-        None => "albedo not compared".to_string(),
+    let albedo_text = match (evaluation.albedo_psnr_db, &evaluation.surface_albedo) {
+        (Some(p), Some(s)) => format!("albedo PSNR {p:.2} dB ({:.2} dB on the surface)", s.psnr_db),
+        (Some(p), None) => format!("albedo PSNR {p:.2} dB"),
+        (None, Some(s)) => format!("albedo PSNR {:.2} dB on the surface", s.psnr_db),
+        (None, None) => "albedo not compared".to_string(),
     };
     let fit = &built.fit;
     let text = format!(

@@ -76,6 +76,11 @@ fn demo_runs_end_to_end_and_reports_measurements() {
     let eval = &j["eval"];
     let psnr = eval["albedo"]["psnr_db"].as_f64().unwrap_or(f64::NAN);
     assert!(psnr > 12.0 && psnr < 100.0, "albedo PSNR {psnr}: {eval}");
+    // And on the surface: the same maps compared where the two surfaces meet, within a
+    // few dB of the texel-by-texel figure, nearly every face texel matched.
+    let surface = eval["albedo"]["surface_psnr_db"].as_f64().unwrap_or(f64::NAN);
+    assert!((surface - psnr).abs() < 5.0, "surface PSNR {surface} against {psnr}: {eval}");
+    assert!(eval["albedo"]["surface_matched_fraction"].as_f64().is_some_and(|f| f > 0.9), "{eval}");
     assert_eq!(eval["heatmap"], "eval_heatmap.png");
     assert!(eval["geometry"]["regions"]["nose"].as_f64().is_some_and(|v| v > 0.0), "{eval}");
     assert!(j["build"]["optimize"]["loss_final"].as_f64() < j["build"]["optimize"]["loss_initial"].as_f64());
