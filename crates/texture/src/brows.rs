@@ -69,6 +69,8 @@ pub struct BrowOptions {
     pub darkening: f32,
     /// Height of a hair in the detail height field's units (texel-sized steps).
     pub height: f32,
+    /// The brows' tone from the photographs, under the hairs ([`photo_brow_tone`]).
+    pub tone: BrowToneOptions,
 }
 
 impl Default for BrowOptions {
@@ -81,6 +83,7 @@ impl Default for BrowOptions {
             width_mm: 0.07,
             darkening: 0.45,
             height: 1.2,
+            tone: BrowToneOptions::default(),
         }
     }
 }
@@ -342,6 +345,150 @@ pub fn photo_darkening(
     }
     let f = ((band_p / band_m) / (ring_p / ring_m)).clamp(0.0, 1.0);
     Some((((1.0 - f) * sum_c / sum_c2.max(1e-12)) as f32).clamp(0.0, max))
+}
+
+/// How [`photo_brow_tone`] reads the brows' tone from the photographs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct BrowToneOptions {
+    /// The fraction of the photographed darkening taken over (0 = off): the photos'
+    /// brow-scale residual is noisy (shading, fringe shadows), so it is shrunk.
+    pub gain: f32,
+    /// The band: the texels the hairs cover, grown by this many mm.
+    pub grow_mm: f32,
+    /// The brow's own scale: the log-ratio is averaged within this radius, mm.
+    pub inner_mm: f32,
+    /// The surroundings it is compared with: the skin within this radius, mm.
+    pub outer_mm: f32,
+    /// Directions of the fitted mesh's ambient occlusion that delights it (0: none).
+    pub occlusion_directions: usize,
+    /// The side of the occlusion's shadow map per direction.
+    pub occlusion_map_size: usize,
+}
+
+impl Default for BrowToneOptions {
+    fn default() -> Self {
+        BrowToneOptions {
+            gain: 0.5,
+            grow_mm: 2.0,
+            inner_mm: 2.0,
+            outer_mm: 8.0,
+            occlusion_directions: 16,
+            occlusion_map_size: 192,
+        }
+    }
+}
+
+/// The brows' tone as the photographs show it, where the model albedo is lighter.
+#[derive(Clone, Debug)]
+pub struct BrowTone {
+    /// `(x0, y0, width, height)` of [`BrowTone::factor`] in the photo's texels.
+    pub rect: (usize, usize, usize, usize),
+    /// The luminance factor per texel of `rect` (1 outside the band, ≤ 1).
+    pub factor: Image<f32>,
+    /// Its mean over the band (weighted by the band's feathered edge).
+    pub mean_factor: f32,
+}
+
+/// The brows' tone from the delit photographs. The model albedo's brows are a
+/// low-dimensional fit and come out lighter and thinner than the subject's, while the
+/// photographs show them where they saw the skin. Over the band the hairs cover (grown
+/// by [`BrowToneOptions::grow_mm`]), the log-luminance ratio `ln(photo / (model · ao))`
+/// averaged at the brow's scale (`inner_mm`, confidence-weighted) is compared with the
+/// same ratio over the skin around it (`outer_mm`, band excluded). The difference
+/// cancels the tone and light errors the brows share with their surroundings, as in
+/// [`photo_darkening`]; `occlusion` (the fitted mesh's ambient occlusion per texel,
+/// when given) removes the darkening the brow ridge and the eye socket's corner owe to
+/// their shape. Only darkening is taken (`min(·, 0)`: a brow is darker than its skin, a
+/// highlight on the brow ridge is not albedo), scaled by `gain`, and weighted by the
+/// band's feathered edge and the photo trust: `factor = exp(gain · d · band · trust)`.
+/// `photo`, `model`, `trust` and `occlusion` share one square size `n`; the strands
+/// are at any size. `None` when less than a third of the band was seen.
+pub fn photo_brow_tone(
+    strands: &Strands,
+    photo: &Image<f32>,
+    model: &Image<f32>,
+    trust: &Image<f32>,
+    occlusion: Option<&Image<f32>>,
+    opts: &BrowToneOptions,
+) -> Option<BrowTone> {
+    use crate::pyramid::{box_blur, resize};
+    let n = photo.width();
+    if n == 0 || photo.dims() != (n, n) || model.dims() != (n, n) || trust.dims() != (n, n) || photo.channels() < 3 {
+        return None;
+    }
+    if model.channels() < 3 || opts.gain <= 0.0 || strands.stats.texels_per_mm <= 0.0 {
+        return None;
+    }
+    let occlusion = occlusion.filter(|o| o.dims() == (n, n));
+    let tpm = strands.stats.texels_per_mm * n as f32 / strands.cover.width().max(1) as f32;
+    let texels = |mm: f32| (mm * tpm).round().max(1.0) as usize;
+    // Two box passes of radius r: σ² = 2r(r + 1)/3, so r ≈ 1.2σ − ½ for a Gaussian of σ.
+    let gauss_r = |mm: f32| ((mm * tpm * 1.2 - 0.5).round().max(1.0)) as usize;
+    let (grow, feather_r) = (texels(opts.grow_mm), texels(0.8));
+    let (ri, ro) = (gauss_r(opts.inner_mm), gauss_r(opts.outer_mm));
+    let cover = resize(&strands.cover, n, n);
+    // Work in the hairs' bounding box, grown by everything that reads around it.
+    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for (k, &c) in cover.data().iter().enumerate() {
+        if c > 0.01 {
+            let (x, y) = (k % n, k / n);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+    }
+    if x0 == usize::MAX {
+        return None;
+    }
+    let margin = grow + feather_r + 2 * ro.max(ri) + 1;
+    let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
+    let (x1, y1) = ((x1 + margin).min(n - 1), (y1 + margin).min(n - 1));
+    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    let hairs = cover.crop(x0, y0, w, h).ok()?.map(|c| if c > 0.01 { 1.0f32 } else { 0.0 });
+    let band = box_blur(&hairs, grow).map(|v| if v > 1e-6 { 1.0f32 } else { 0.0 });
+    let feather = box_blur(&band, feather_r);
+    let lum = |d: &[f32]| 0.2126 * d[0] + 0.7152 * d[1] + 0.0722 * d[2];
+    let nn = w * h;
+    let (mut lr, mut obs, mut obs_out) = (vec![0.0f32; nn], vec![0.0f32; nn], vec![0.0f32; nn]);
+    let (mut band_all, mut band_seen) = (0.0f64, 0.0f64);
+    for k in 0..nn {
+        let g = (y0 + k / w) * n + x0 + k % w;
+        let t = trust.data()[g].clamp(0.0, 1.0);
+        let (p, m) = (lum(&photo.data()[g * 3..g * 3 + 3]), lum(&model.data()[g * 3..g * 3 + 3]));
+        let b = band.data()[k];
+        band_all += b as f64;
+        if t <= 0.0 || p <= 0.0 || m <= 1e-3 {
+            continue;
+        }
+        band_seen += (b * t) as f64;
+        let ao = occlusion.map_or(1.0, |o| o.data()[g].clamp(0.05, 1.0));
+        lr[k] = (p.max(1e-3) / (m * ao)).ln();
+        obs[k] = t;
+        obs_out[k] = t * (1.0 - b);
+    }
+    if band_all <= 0.0 || band_seen < band_all / 3.0 {
+        return None;
+    }
+    let img = |v: Vec<f32>| Image::from_vec(w, h, 1, v).ok();
+    let weighted = |wt: &[f32]| img(lr.iter().zip(wt).map(|(a, b)| a * b).collect());
+    let blur2 = |i: &Image<f32>, r: usize| box_blur(&box_blur(i, r), r);
+    let inner_num = blur2(&weighted(&obs)?, ri);
+    let inner_den = blur2(&img(obs.clone())?, ri);
+    let outer_num = blur2(&weighted(&obs_out)?, ro);
+    let outer_den = blur2(&img(obs_out)?, ro);
+    let mut factor = Image::new(w, h, 1, 1.0f32);
+    let (mut sf, mut sw) = (0.0f64, 0.0f64);
+    for k in 0..nn {
+        let (b, t) = (feather.data()[k], obs[k]);
+        let (id, od) = (inner_den.data()[k], outer_den.data()[k]);
+        if b <= 0.0 || t <= 0.0 || id <= 1e-4 || od <= 1e-4 {
+            continue;
+        }
+        let d = (inner_num.data()[k] / id - outer_num.data()[k] / od).min(0.0);
+        let f = (opts.gain * d * b * t).exp();
+        factor.data_mut()[k] = f;
+        sf += (f * b) as f64;
+        sw += b as f64;
+    }
+    Some(BrowTone { rect: (x0, y0, w, h), factor, mean_factor: if sw > 0.0 { (sf / sw) as f32 } else { 1.0 } })
 }
 
 /// Darkens `albedo` under the hairs by `darkening` × coverage and raises them in
@@ -624,6 +771,62 @@ mod tests {
         // Unseen brows: no measurement.
         let blind = Image::new(n, n, 1, 0.0f32);
         assert!(photo_darkening(&strands, &dark, &model, &blind, 3.0, 0.85).is_none());
+    }
+
+    #[test]
+    fn the_brow_tone_follows_the_photographed_brows_not_their_light_or_shape() {
+        let s = 512;
+        let strands = draw_strands(s, &test_guide(), &BrowOptions::default());
+        let n = 256;
+        let model = Image::new(n, n, 3, 0.5f32);
+        let trust = Image::new(n, n, 1, 1.0f32);
+        let opts = BrowToneOptions::default();
+        let in_hairs = |x: usize, y: usize| strands.cover.get(x * s / n, y * s / n, 0) > 0.0;
+        let painted = |skin: f32, brow: f32| {
+            let mut p = Image::new(n, n, 3, skin);
+            for y in 0..n {
+                for x in 0..n {
+                    if in_hairs(x, y) {
+                        (0..3).for_each(|c| p.set(x, y, c, brow));
+                    }
+                }
+            }
+            p
+        };
+        let all_one = |t: &BrowTone| t.factor.data().iter().all(|&f| (1.0 - 1e-5..=1.0).contains(&f));
+        // Photos as the model (under dimmer light): nothing changes.
+        let flat = photo_brow_tone(&strands, &painted(0.4, 0.4), &model, &trust, None, &opts).unwrap();
+        assert!(all_one(&flat), "{}", flat.mean_factor);
+        // Dark brows: the band darkens, never brightens, by at most the gain's share of
+        // the photographed ratio (0.4).
+        let dark = photo_brow_tone(&strands, &painted(0.4, 0.16), &model, &trust, None, &opts).unwrap();
+        let floor = 0.4f32.powf(opts.gain) - 1e-3;
+        assert!(dark.factor.data().iter().all(|&f| (floor..=1.0).contains(&f)));
+        assert!((floor..0.93).contains(&dark.mean_factor), "{}", dark.mean_factor);
+        let (x0, y0, w, h) = dark.rect;
+        assert!(x0 + w <= n && y0 + h <= n && h < n, "{:?}", dark.rect);
+        // The same photos under light 0.6× as bright: the ring cancels it.
+        let dim = photo_brow_tone(&strands, &painted(0.24, 0.096), &model, &trust, None, &opts).unwrap();
+        assert!((dim.mean_factor - dark.mean_factor).abs() < 1e-3, "{} {}", dim.mean_factor, dark.mean_factor);
+        // Brows brighter than the model's (a highlight on the ridge): not albedo.
+        let bright = photo_brow_tone(&strands, &painted(0.4, 0.6), &model, &trust, None, &opts).unwrap();
+        assert!(all_one(&bright));
+        // The darkening the fitted shape's occlusion explains is not the brows'.
+        let mut ao = Image::new(n, n, 1, 1.0f32);
+        for y in 0..n {
+            for x in 0..n {
+                if in_hairs(x, y) {
+                    ao.set(x, y, 0, 0.4);
+                }
+            }
+        }
+        let shaded = photo_brow_tone(&strands, &painted(0.4, 0.16), &model, &trust, Some(&ao), &opts).unwrap();
+        assert!(shaded.mean_factor > 0.995, "{}", shaded.mean_factor);
+        // Unseen brows, or no gain: no measurement.
+        let blind = Image::new(n, n, 1, 0.0f32);
+        assert!(photo_brow_tone(&strands, &painted(0.4, 0.16), &model, &blind, None, &opts).is_none());
+        let off = BrowToneOptions { gain: 0.0, ..opts };
+        assert!(photo_brow_tone(&strands, &painted(0.4, 0.16), &model, &trust, None, &off).is_none());
     }
 
     #[test]

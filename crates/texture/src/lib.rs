@@ -73,6 +73,7 @@ use std::time::Instant;
 
 use hifihead_core::{Image, TriMesh};
 use hifihead_morph::rpb::{Part, RegionalBases};
+use hifihead_render::preview::{vertex_occlusion, PreviewMaterial, PreviewMesh};
 use hifihead_render::uv::{rasterize_uv, Coverage, UvOptions};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -263,6 +264,9 @@ pub struct TextureReport {
     /// The eyebrow hairs' darkening under full cover, when measured from the photos
     /// (`full`; else the default of the brow options applied).
     pub brow_darkening: Option<f32>,
+    /// The mean luminance factor the photographs' brow tone put on the brow band
+    /// (`full`, [`brows::photo_brow_tone`]; 1 = as the model had it), when measured.
+    pub brow_tone: Option<f32>,
     /// The light–albedo scale from the skin's chromaticity ([`tone`]), when the caller
     /// applied one (the pipeline does, unless `--no-skin-tone-prior`).
     pub skin_tone: Option<tone::ToneScale>,
@@ -369,6 +373,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     // `full`'s background and photo trust at the unwrap size, for the brows' darkness.
     let mut brow_ref: Option<(Image<f32>, Image<f32>)> = None;
     let mut brow_darkening = None;
+    let mut brow_tone = None;
     let mut residual_report = None;
     if let (true, Some(uv)) = (method.unwraps(), uv.as_ref()) {
         let t = Instant::now();
@@ -530,16 +535,38 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
             // (`keep_observed_tone`): the whole map when the pores modulate the albedo,
             // else only around the brow strands (below).
             let hp_r = (2 * s / n).max(1);
+            let strands = opts.detail.brows.as_ref().map(|g| brows::draw_strands(s, g, &opts.detail.brow));
+            // The brows as dark as the photographs show them (before anything keeps
+            // the observed tone: this is the observed tone).
+            if let (Some(st), Some((m, w)), Some(photo)) = (&strands, &brow_ref, &unwrap_img) {
+                let tone_opts = &opts.detail.brow.tone;
+                // The fitted shape's ambient occlusion, so the brow ridge's and the eye
+                // socket's shading is not read as the brows' darkness.
+                let occlusion = if tone_opts.gain > 0.0 && tone_opts.occlusion_directions > 0 {
+                    let ao = vertex_occlusion(
+                        &[PreviewMesh { mesh, material: PreviewMaterial::default() }],
+                        tone_opts.occlusion_directions,
+                        tone_opts.occlusion_map_size,
+                    )
+                    .map_err(|e| TextureError::Input(format!("ambient occlusion of the fitted mesh: {e}")))?;
+                    ao.first().map(|ao| unwrap::texel_weights(mesh, uv, ao))
+                } else {
+                    None
+                };
+                if let Some(tone) = brows::photo_brow_tone(st, photo, m, w, occlusion.as_ref(), tone_opts) {
+                    apply_luminance_factor(&mut albedo, &tone.factor, tone.rect, n);
+                    brow_tone = Some(tone.mean_factor);
+                }
+            }
             let mut before =
                 (brow_ref.is_some() && opts.detail.albedo_strength != 0.0).then(|| ((0, 0, s, s), albedo.clone()));
             detail::modulate_albedo(&mut albedo, &h, opts.detail.albedo_strength);
-            let desc = match &opts.detail.brows {
-                Some(g) => {
-                    let strands = brows::draw_strands(s, g, &opts.detail.brow);
+            let desc = match &strands {
+                Some(strands) => {
                     // As dark as the photographed brows where the photos saw them
                     // (faint brows get faint hairs, dark ones dark hairs).
                     let dark = match (&brow_ref, &unwrap_img) {
-                        (Some((m, w)), Some(photo)) => brows::photo_darkening(&strands, photo, m, w, 3.0, 0.85),
+                        (Some((m, w)), Some(photo)) => brows::photo_darkening(strands, photo, m, w, 3.0, 0.85),
                         _ => None,
                     };
                     brow_darkening = dark;
@@ -547,7 +574,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                         before = observed_rect(std::slice::from_ref(&strands.cover), 3 * hp_r)
                             .and_then(|r| albedo.crop(r.0, r.1, r.2, r.3).ok().map(|c| (r, c)));
                     }
-                    brows::apply_strands(&mut albedo, &mut h, &strands, dark.unwrap_or(opts.detail.brow.darkening));
+                    brows::apply_strands(&mut albedo, &mut h, strands, dark.unwrap_or(opts.detail.brow.darkening));
                     "procedural pores, fine wrinkles and eyebrow strands along the fitted brows (seeded; not learned, not measured), none on the eyes, weaker on the lips"
                 }
                 None => "procedural pores and fine wrinkles (seeded noise; not learned, not measured), none on the eyes, weaker on the lips",
@@ -587,6 +614,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         observed_fraction: observed,
         normal_map: normal_desc,
         brow_darkening,
+        brow_tone,
         skin_tone: None,
         regional: regional_maps.map(|r| r.fit.report),
         residual: residual_report,
@@ -762,6 +790,26 @@ fn keep_observed_tone(
             for c in 0..3 {
                 let v = &mut row[(x0 + x) * 3 + c];
                 *v = (*v - wk * low.get(x, y, c)).clamp(0.0, 1.0);
+            }
+        }
+    });
+}
+
+/// Multiplies the three channels of `albedo` (`s × s`) by `factor`, which covers
+/// `rect` of an `n × n` map (resized to the albedo's size), where it differs from 1.
+fn apply_luminance_factor(albedo: &mut Image<f32>, factor: &Image<f32>, rect: (usize, usize, usize, usize), n: usize) {
+    let s = albedo.width();
+    let (x0, y0) = (rect.0 * s / n, rect.1 * s / n);
+    let (w, h) = (((rect.0 + rect.2) * s / n).min(s) - x0, ((rect.1 + rect.3) * s / n).min(s) - y0);
+    if w == 0 || h == 0 {
+        return;
+    }
+    let f = pyramid::resize(factor, w, h);
+    albedo.data_mut().par_chunks_mut(s * 3).skip(y0).take(h).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            let k = f.data()[y * w + x];
+            if k != 1.0 {
+                row[(x0 + x) * 3..(x0 + x) * 3 + 3].iter_mut().for_each(|v| *v *= k);
             }
         }
     });
