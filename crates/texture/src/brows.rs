@@ -289,21 +289,7 @@ pub fn photo_darkening(
     // The ring: texels near the hairs (a box dilation of the cover) without hair, in
     // the hairs' bounding box grown by the ring.
     let r = (ring_mm * strands.stats.texels_per_mm).round().max(1.0) as usize;
-    let (mut bx0, mut by0, mut bx1, mut by1) = (usize::MAX, usize::MAX, 0usize, 0usize);
-    for (k, &c) in strands.cover.data().iter().enumerate() {
-        if c > 0.0 {
-            let (x, y) = (k % s, k / s);
-            bx0 = bx0.min(x);
-            by0 = by0.min(y);
-            bx1 = bx1.max(x);
-            by1 = by1.max(y);
-        }
-    }
-    if bx0 == usize::MAX {
-        return None;
-    }
-    let (bx0, by0) = (bx0.saturating_sub(r), by0.saturating_sub(r));
-    let (bx1, by1) = ((bx1 + r).min(s - 1), (by1 + r).min(s - 1));
+    let (bx0, by0, bx1, by1) = crate::pyramid::bounds_above(&strands.cover, 0.0, r)?;
     let (bw, bh) = (bx1 - bx0 + 1, by1 - by0 + 1);
     let crop = strands.cover.crop(bx0, by0, bw, bh).ok()?;
     let near = crate::pyramid::box_blur(&crop.map(|c| if c > 0.0 { 1.0 } else { 0.0 }), r);
@@ -428,19 +414,8 @@ pub fn photo_brow_tone(
     let (ri, ro) = (gauss_r(opts.inner_mm), gauss_r(opts.outer_mm));
     let cover = resize(&strands.cover, n, n);
     // Work in the hairs' bounding box, grown by everything that reads around it.
-    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
-    for (k, &c) in cover.data().iter().enumerate() {
-        if c > 0.01 {
-            let (x, y) = (k % n, k / n);
-            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
-        }
-    }
-    if x0 == usize::MAX {
-        return None;
-    }
     let margin = grow + feather_r + 2 * ro.max(ri) + 1;
-    let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
-    let (x1, y1) = ((x1 + margin).min(n - 1), (y1 + margin).min(n - 1));
+    let (x0, y0, x1, y1) = crate::pyramid::bounds_above(&cover, 0.01, margin)?;
     let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
     let hairs = cover.crop(x0, y0, w, h).ok()?.map(|c| if c > 0.01 { 1.0f32 } else { 0.0 });
     let band = box_blur(&hairs, grow).map(|v| if v > 1e-6 { 1.0f32 } else { 0.0 });

@@ -975,24 +975,10 @@ fn half_weighted(tex: &Image<f32>, wt: &Image<f32>) -> (Image<f32>, Image<f32>) 
 /// texel has weight.
 fn observed_rect(weights: &[Image<f32>], margin: usize) -> Option<(usize, usize, usize, usize)> {
     let (w, h) = weights.first()?.dims();
-    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
-    for wt in weights {
-        for y in 0..h {
-            for x in 0..w {
-                if wt.data()[y * w + x] > 0.0 {
-                    x0 = x0.min(x);
-                    y0 = y0.min(y);
-                    x1 = x1.max(x);
-                    y1 = y1.max(y);
-                }
-            }
-        }
-    }
-    if x0 == usize::MAX {
-        return None;
-    }
-    let (x0, y0) = (x0.saturating_sub(margin), y0.saturating_sub(margin));
-    let (mut x1, mut y1) = ((x1 + margin).min(w - 1), (y1 + margin).min(h - 1));
+    let (x0, y0, mut x1, mut y1) = weights
+        .iter()
+        .filter_map(|wt| pyramid::bounds_above(wt, 0.0, margin))
+        .reduce(|a, b| (a.0.min(b.0), a.1.min(b.1), a.2.max(b.2), a.3.max(b.3)))?;
     // Even sides where the map allows (the rectangle then halves exactly).
     if !(x1 - x0 + 1).is_multiple_of(2) && x1 + 1 < w {
         x1 += 1;

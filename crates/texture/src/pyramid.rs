@@ -199,6 +199,23 @@ pub fn pull_push(values: &Image<f32>, weight: &Image<f32>) -> Image<f32> {
     out
 }
 
+/// The bounding box `(x0, y0, x1, y1)` (inclusive) of the texels of the first channel
+/// above `above`, grown by `margin` and clamped to the image; `None` when there are none.
+pub fn bounds_above(img: &Image<f32>, above: f32, margin: usize) -> Option<(usize, usize, usize, usize)> {
+    let (w, h) = img.dims();
+    let c = img.channels().max(1);
+    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
+    for (k, px) in img.data().chunks(c).enumerate() {
+        if px[0] > above {
+            let (x, y) = (k % w, k / w);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+    }
+    (x0 != usize::MAX).then(|| {
+        (x0.saturating_sub(margin), y0.saturating_sub(margin), (x1 + margin).min(w - 1), (y1 + margin).min(h - 1))
+    })
+}
+
 /// Box blur of radius `r` (a `(2r + 1)²` mean, the window clamped at the borders).
 pub fn box_blur(img: &Image<f32>, r: usize) -> Image<f32> {
     box_blur_xy(img, r, r)
