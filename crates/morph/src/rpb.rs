@@ -42,7 +42,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use hifihead_core::dot::{bf16_from_f32, f32_from_bf16};
+use hifihead_core::dot::bf16_from_f32;
 use hifihead_core::Image;
 use rayon::prelude::*;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -151,7 +151,10 @@ impl BasisPart {
                 return bad("weight: negative or non-finite value".into());
             }
         }
-        if self.mean.iter().any(|v| !v.is_finite()) || self.basis.iter().any(|&b| !f32_from_bf16(b).is_finite()) {
+        // A bfloat16 is non-finite when its 8 exponent bits are all set; the basis is
+        // millions of values, so checked on the bits, in parallel chunks.
+        let bad_bf16 = |b: &[u16]| b.iter().fold(false, |acc, &v| acc | (v & 0x7f80 == 0x7f80));
+        if self.mean.iter().any(|v| !v.is_finite()) || self.basis.par_chunks(1 << 16).any(bad_bf16) {
             return bad("non-finite value".into());
         }
         Ok(())
@@ -964,6 +967,7 @@ pub fn read_dataset_triplet(dir: &Path, name: &str, lo: u32, hi: u32, encoding: 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use hifihead_core::dot::f32_from_bf16;
 
     fn labels(s: u32) -> UvLabelMap {
         // Left half region 0, right half region 1, bottom rows unlabelled.
@@ -1112,6 +1116,19 @@ mod tests {
         let e = RegionalBases::from_bytes(&bytes, &path).unwrap_err().to_string();
         assert!(e.contains("x.rpb.safetensors") && e.contains("checksum"), "{e}");
         assert_eq!(beside_model(Path::new("/m/default-ab.safetensors")), Path::new("/m/default-ab.rpb.safetensors"));
+        // A non-finite basis value (bf16 ±∞ or NaN, anywhere in the basis) is refused.
+        for bad in [0x7f80u16, 0xff80, 0x7fc1] {
+            let mut broken = rb.clone();
+            let basis = &mut broken.regions[1].parts[Part::AlbedoHi.index()].basis;
+            let last = basis.len() - 1;
+            basis[last] = bad;
+            let e = broken.validate().unwrap_err().to_string();
+            assert!(e.contains("non-finite") && e.contains(&broken.regions[1].name), "{bad:#x}: {e}");
+        }
+        // The largest finite bf16 is fine.
+        let mut big = rb.clone();
+        big.regions[0].parts[Part::NormalHi.index()].basis[0] = 0x7f7f;
+        big.validate().unwrap();
     }
 
     #[test]

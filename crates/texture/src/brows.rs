@@ -444,11 +444,10 @@ pub fn photo_brow_tone(
     }
     let img = |v: Vec<f32>| Image::from_vec(w, h, 1, v).ok();
     let weighted = |wt: &[f32]| img(lr.iter().zip(wt).map(|(a, b)| a * b).collect());
-    let blur2 = |i: &Image<f32>, r: usize| box_blur(&box_blur(i, r), r);
-    let inner_num = blur2(&weighted(&obs)?, ri);
-    let inner_den = blur2(&img(obs.clone())?, ri);
-    let outer_num = blur2(&weighted(&obs_out)?, ro);
-    let outer_den = blur2(&img(obs_out)?, ro);
+    let inner_num = crate::pyramid::box_blur2(&weighted(&obs)?, ri);
+    let inner_den = crate::pyramid::box_blur2(&img(obs.clone())?, ri);
+    let outer_num = crate::pyramid::box_blur2(&weighted(&obs_out)?, ro);
+    let outer_den = crate::pyramid::box_blur2(&img(obs_out)?, ro);
     let mut factor = Image::new(w, h, 1, 1.0f32);
     let (mut sf, mut sw) = (0.0f64, 0.0f64);
     for k in 0..nn {

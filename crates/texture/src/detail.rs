@@ -22,7 +22,7 @@ use rayon::prelude::*;
 
 use hifihead_core::{Image, SplitMix64};
 
-use crate::pyramid::box_blur_xy;
+use crate::pyramid::{box_columns, box_row};
 
 /// Options of the procedural layer.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -67,23 +67,33 @@ impl Default for DetailOptions {
 /// `(mean, 1/std)` that make it zero-mean and unit-variance: `(v − mean) · inv`
 /// (applied by the caller, in the pass that reads it).
 fn blurred_noise(w: usize, h: usize, seed: u64, rx: usize, ry: usize) -> Noise {
-    // One generator per row (seed ⊕ row), so rows fill in parallel and deterministically.
-    let mut img = Image::new(w, h, 1, 0.0f32);
-    img.data_mut().par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        let mut rng = SplitMix64::new(seed ^ (y as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
-        for v in row.iter_mut() {
-            *v = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
-        }
-    });
-    let b = box_blur_xy(&box_blur_xy(&img, rx, ry), rx, ry);
+    // One generator per row (seed ⊕ row), so rows fill in parallel and deterministically;
+    // each row is drawn and blurred horizontally in one go.
+    let mut rows = Image::new(w, h, 1, 0.0f32);
+    rows.data_mut().par_chunks_mut(w.max(1)).enumerate().for_each_init(
+        || (vec![0.0f32; w], vec![0.0f64; 1]),
+        |(buf, acc), (y, row)| {
+            let mut rng = SplitMix64::new(seed ^ (y as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+            for v in buf.iter_mut() {
+                *v = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
+            }
+            box_row(buf, row, 1, rx, acc);
+            buf.copy_from_slice(row);
+            box_row(buf, row, 1, rx, acc);
+        },
+    );
+    let b = box_columns(&box_columns(&rows, ry), ry);
     let n = b.data().len().max(1) as f64;
-    // Row sums in parallel, added in row order (the same result on any thread count).
-    let rows = |f: &(dyn Fn(f32) -> f64 + Sync)| -> f64 {
-        let per_row: Vec<f64> = b.data().par_chunks(w.max(1)).map(|r| r.iter().map(|&v| f(v)).sum()).collect();
-        per_row.iter().sum()
-    };
-    let mean = rows(&|v| v as f64) / n;
-    let var = rows(&|v| (v as f64 - mean).powi(2)) / n;
+    // Row sums of v and v² in parallel, added in row order (the same result on any
+    // thread count).
+    let per_row: Vec<(f64, f64)> = b
+        .data()
+        .par_chunks(w.max(1))
+        .map(|r| r.iter().fold((0.0, 0.0), |(s, q), &v| (s + v as f64, q + (v as f64) * (v as f64))))
+        .collect();
+    let (sum, sq) = per_row.iter().fold((0.0, 0.0), |(s, q), &(a, b)| (s + a, q + b));
+    let mean = sum / n;
+    let var = (sq / n - mean * mean).max(0.0);
     let inv = if var > 0.0 { 1.0 / var.sqrt() } else { 0.0 };
     Noise { raw: b, mean, inv }
 }

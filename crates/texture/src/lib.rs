@@ -412,8 +412,8 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
             Some(r) => {
                 let crop =
                     |img: &Image<f32>| img.crop(r.0, r.1, r.2, r.3).map_err(|e| TextureError::Input(e.to_string()));
-                let tc = textures.iter().map(crop).collect::<Result<Vec<_>>>()?;
-                let wc = weights.iter().map(crop).collect::<Result<Vec<_>>>()?;
+                let tc = textures.par_iter().map(crop).collect::<Result<Vec<_>>>()?;
+                let wc = weights.par_iter().map(crop).collect::<Result<Vec<_>>>()?;
                 let bc = if method == TextureMethod::Full && rw_even(r) {
                     // `full` reads I_init only at the regional fit's size and for the
                     // brows' darkness (its residual comes from the per-view unwraps):
@@ -654,7 +654,7 @@ impl RegionalMaps {
         // Feather inwards over 1/128 of the side (8 texels at 1024²): the seam to the
         // model albedo outside the face does not show.
         let r = (cov.width() / 128).max(1);
-        let blurred = pyramid::box_blur(&pyramid::box_blur(&cov, r), r);
+        let blurred = pyramid::box_blur2(&cov, r);
         let alpha = Image::from_vec(
             cov.width(),
             cov.height(),
@@ -777,7 +777,7 @@ fn keep_observed_tone(
         return;
     }
     diff.data_mut().par_iter_mut().zip(before.data().par_iter()).for_each(|(d, &b)| *d -= b);
-    let low = pyramid::box_blur(&pyramid::box_blur(&diff, r), r);
+    let low = pyramid::box_blur2(&diff, r);
     // The confidence (unwrap size) at the texels' centres, bilinearly, one row at a time.
     let cols = pyramid::bilinear_taps(w.width(), s);
     let rows = pyramid::bilinear_taps(w.height(), albedo.height());

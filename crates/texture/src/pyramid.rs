@@ -223,45 +223,112 @@ pub fn box_blur(img: &Image<f32>, r: usize) -> Image<f32> {
 
 /// Box blur with separate radii along x and y.
 pub fn box_blur_xy(img: &Image<f32>, rx: usize, ry: usize) -> Image<f32> {
+    blur_passes(img, rx, ry, 1)
+}
+
+/// Two box passes of radius `r` (≈ a Gaussian of σ ≈ 0.8 r): `box_blur(&box_blur(img, r), r)`
+/// with one image less and the horizontal passes fused.
+pub fn box_blur2(img: &Image<f32>, r: usize) -> Image<f32> {
+    blur_passes(img, r, r, 2)
+}
+
+/// Two box passes with separate radii along x and y (as [`box_blur2`]).
+pub fn box_blur2_xy(img: &Image<f32>, rx: usize, ry: usize) -> Image<f32> {
+    blur_passes(img, rx, ry, 2)
+}
+
+/// `passes` box passes of radii `rx × ry`: the horizontal ones row by row in place, the
+/// vertical ones as running sums over bands of rows (in parallel). Every pass is a
+/// running sum in f64: its cost does not grow with the radius.
+fn blur_passes(img: &Image<f32>, rx: usize, ry: usize, passes: usize) -> Image<f32> {
     let (w, h, c) = (img.width(), img.height(), img.channels());
-    if w == 0 || h == 0 {
+    if w == 0 || h == 0 || c == 0 {
         return img.clone();
     }
-    let mut tmp = Image::new(w, h, c, 0.0f32);
-    tmp.data_mut().par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
-        let src = &img.data()[y * w * c..(y + 1) * w * c];
-        // Prefix sums per channel.
-        let mut pre = vec![0.0f64; (w + 1) * c];
-        for x in 0..w {
-            for ch in 0..c {
-                pre[(x + 1) * c + ch] = pre[x * c + ch] + src[x * c + ch] as f64;
+    let mut cur = Image::new(w, h, c, 0.0f32);
+    cur.data_mut().par_chunks_mut(w * c).enumerate().for_each_init(
+        || (vec![0.0f32; w * c], vec![0.0f64; c]),
+        |(buf, acc), (y, row)| {
+            row.copy_from_slice(&img.data()[y * w * c..(y + 1) * w * c]);
+            for _ in 0..passes {
+                buf.copy_from_slice(row);
+                box_row(buf, row, c, rx, acc);
+            }
+        },
+    );
+    for _ in 0..passes {
+        cur = box_columns(&cur, ry);
+    }
+    cur
+}
+
+/// The box mean of radius `r` along one row of `c` interleaved channels, the window
+/// clamped at the ends (`acc`: `c` scratch sums).
+pub(crate) fn box_row(src: &[f32], out: &mut [f32], c: usize, r: usize, acc: &mut [f64]) {
+    let w = src.len() / c.max(1);
+    if w == 0 {
+        return;
+    }
+    acc.iter_mut().for_each(|a| *a = 0.0);
+    for x in 0..r.min(w - 1) + 1 {
+        for ch in 0..c {
+            acc[ch] += src[x * c + ch] as f64;
+        }
+    }
+    for x in 0..w {
+        if x > 0 {
+            if x + r < w {
+                for ch in 0..c {
+                    acc[ch] += src[(x + r) * c + ch] as f64;
+                }
+            }
+            if x > r {
+                for ch in 0..c {
+                    acc[ch] -= src[(x - r - 1) * c + ch] as f64;
+                }
             }
         }
-        let inv_full = 1.0 / (2 * rx + 1) as f64;
-        for x in 0..w {
-            let a = x.saturating_sub(rx);
-            let b = (x + rx + 1).min(w);
-            // Only the windows cut by the border need their own divisor.
-            let inv = if b - a == 2 * rx + 1 { inv_full } else { 1.0 / (b - a) as f64 };
-            for ch in 0..c {
-                row[x * c + ch] = ((pre[b * c + ch] - pre[a * c + ch]) * inv) as f32;
-            }
+        let n = ((x + r).min(w - 1) - x.saturating_sub(r) + 1) as f64;
+        for ch in 0..c {
+            out[x * c + ch] = (acc[ch] / n) as f32;
         }
-    });
+    }
+}
+
+/// The box mean of radius `r` down the columns: bands of rows in parallel, each a
+/// running sum of whole rows.
+pub(crate) fn box_columns(img: &Image<f32>, r: usize) -> Image<f32> {
+    let (w, h, c) = (img.width(), img.height(), img.channels());
+    let stride = w * c;
+    let band = (h / (4 * rayon::current_num_threads().max(1))).max(16);
+    let src = img.data();
     let mut out = Image::new(w, h, c, 0.0f32);
-    // Vertical: per output row, a mean over the window of rows.
-    out.data_mut().par_chunks_mut(w * c).enumerate().for_each(|(y, row)| {
-        let a = y.saturating_sub(ry);
-        let b = (y + ry + 1).min(h);
-        for sy in a..b {
-            let src = &tmp.data()[sy * w * c..(sy + 1) * w * c];
-            for (o, s) in row.iter_mut().zip(src) {
-                *o += s;
+    out.data_mut().par_chunks_mut(band * stride).enumerate().for_each(|(b, rows)| {
+        let y0 = b * band;
+        let mut acc = vec![0.0f64; stride];
+        for sy in y0.saturating_sub(r)..(y0 + r + 1).min(h) {
+            for (a, &v) in acc.iter_mut().zip(&src[sy * stride..(sy + 1) * stride]) {
+                *a += v as f64;
             }
         }
-        let inv = 1.0 / (b - a) as f32;
-        for o in row.iter_mut() {
-            *o *= inv;
+        for (i, row) in rows.chunks_mut(stride).enumerate() {
+            let y = y0 + i;
+            if i > 0 {
+                if y + r < h {
+                    for (a, &v) in acc.iter_mut().zip(&src[(y + r) * stride..(y + r + 1) * stride]) {
+                        *a += v as f64;
+                    }
+                }
+                if y > r {
+                    for (a, &v) in acc.iter_mut().zip(&src[(y - r - 1) * stride..(y - r) * stride]) {
+                        *a -= v as f64;
+                    }
+                }
+            }
+            let inv = 1.0 / ((y + r).min(h - 1) - y.saturating_sub(r) + 1) as f64;
+            for (o, &a) in row.iter_mut().zip(acc.iter()) {
+                *o = (a * inv) as f32;
+            }
         }
     });
     out
@@ -385,6 +452,44 @@ mod tests {
             let b = img.resize_bilinear(w, h);
             let err = a.data().iter().zip(b.data()).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
             assert!(err < 1e-5, "{w}×{h}: {err}");
+        }
+    }
+
+    #[test]
+    fn box_blur_passes_match_the_direct_windowed_means() {
+        // Against the definition (a mean over the clamped window), on uneven sizes, with
+        // radii larger than the image and more than one channel.
+        let (w, h, c) = (37, 23, 2);
+        let mut rng = hifihead_core::SplitMix64::new(3);
+        let data: Vec<f32> = (0..w * h * c).map(|_| rng.below(2001) as f32 / 1000.0 - 1.0).collect();
+        let img = Image::from_vec(w, h, c, data).unwrap();
+        let direct = |img: &Image<f32>, rx: usize, ry: usize| {
+            let mut out = Image::new(w, h, c, 0.0f32);
+            for y in 0..h {
+                for x in 0..w {
+                    for ch in 0..c {
+                        let (mut s, mut n) = (0.0f64, 0.0f64);
+                        for sy in y.saturating_sub(ry)..(y + ry + 1).min(h) {
+                            for sx in x.saturating_sub(rx)..(x + rx + 1).min(w) {
+                                s += img.get(sx, sy, ch) as f64;
+                                n += 1.0;
+                            }
+                        }
+                        out.set(x, y, ch, (s / n) as f32);
+                    }
+                }
+            }
+            out
+        };
+        for (rx, ry) in [(0, 0), (1, 2), (5, 1), (40, 3), (2, 30)] {
+            let want = direct(&img, rx, ry);
+            let got = box_blur_xy(&img, rx, ry);
+            let worst = want.data().iter().zip(got.data()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "box {rx}×{ry}: off by {worst}");
+            let want2 = direct(&want, rx, ry);
+            let got2 = box_blur2_xy(&img, rx, ry);
+            let worst = want2.data().iter().zip(got2.data()).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "two boxes {rx}×{ry}: off by {worst}");
         }
     }
 

@@ -144,7 +144,7 @@ pub fn fit_regional(
     // σ-scaled f32 rows of every region's low part (small: 512² texels at most).
     let rows: Vec<Vec<f32>> = bases
         .regions
-        .iter()
+        .par_iter()
         .map(|r| {
             let bp = r.part(Part::AlbedoLo);
             let k = r.components();
@@ -187,40 +187,57 @@ pub fn fit_regional(
             let mut g = vec![0.0f64; kt];
             let (mut ra, mut rb) = (Vec::new(), Vec::new());
             let mut diff: Vec<(usize, f64)> = Vec::new();
+            let (mut dense, mut touched) = (vec![0.0f64; kt], Vec::new());
             for &t in chunk {
                 let (x, y) = (t % l, t / l);
-                for c in 0..3 {
-                    let wd = data_w[t] as f64;
-                    let m = row_of(t, c, &mut ra);
-                    if wd > 0.0 {
-                        let res = target_at(t, c) - m;
-                        for &(i, a) in &ra {
-                            g[i] += wd * a * res;
-                            for &(j, b) in &ra {
-                                h[i * kt + j] += wd * a * b;
-                            }
+                // The TV term's pairs: only where the regions differ; inside one region
+                // the term is 10⁴ times weaker than the data and would cost half the
+                // solve (module docs).
+                let mut pairs = [0usize; 2];
+                let mut np = 0;
+                if tv > 0.0 {
+                    for nb in [(x + 1 < l).then(|| t + 1), (y + 1 < l).then(|| t + l)].into_iter().flatten() {
+                        if !entries[nb].is_empty() && !same_regions(&entries[t], &entries[nb]) {
+                            pairs[np] = nb;
+                            np += 1;
                         }
                     }
-                    if tv > 0.0 {
-                        for nb in [(x + 1 < l).then(|| t + 1), (y + 1 < l).then(|| t + l)].into_iter().flatten() {
-                            // Only pairs where the regions differ: inside one region the
-                            // term is 10⁴ times weaker than the data and would cost half
-                            // the solve (module docs).
-                            if entries[nb].is_empty() || same_regions(&entries[t], &entries[nb]) {
-                                continue;
-                            }
-                            let mb = row_of(nb, c, &mut rb);
-                            diff.clear();
-                            diff.extend(ra.iter().copied());
-                            diff.extend(rb.iter().map(|&(i, b)| (i, -b)));
-                            let res = -(m - mb);
-                            for &(i, a) in &diff {
-                                g[i] += tv * a * res;
-                                for &(j, b) in &diff {
-                                    h[i * kt + j] += tv * a * b;
-                                }
+                }
+                let wd = data_w[t] as f64;
+                for c in 0..3 {
+                    if let ([(k, j, w)], true) = (entries[t].as_slice(), wd > 0.0) {
+                        // One region (most texels): its row is contiguous, and so is its
+                        // block of H (the upper triangle: H is mirrored after the sum).
+                        let (k, j) = (*k as usize, *j as usize);
+                        let r = &bases.regions[k];
+                        let kk = r.components();
+                        let (o, w) = (offsets[k], *w as f64);
+                        let a = &rows[k][(3 * j + c) * kk..(3 * j + c + 1) * kk];
+                        let res = target_at(t, c) - w * r.part(Part::AlbedoLo).mean[3 * j + c] as f64;
+                        let s = wd * w * w;
+                        for (i, &ai) in a.iter().enumerate() {
+                            let ai = ai as f64;
+                            g[o + i] += wd * w * ai * res;
+                            let sa = s * ai;
+                            let hr = &mut h[(o + i) * kt + o + i..(o + i) * kt + o + kk];
+                            for (hv, &bj) in hr.iter_mut().zip(&a[i..]) {
+                                *hv += sa * bj as f64;
                             }
                         }
+                    } else if wd > 0.0 {
+                        let m = row_of(t, c, &mut ra);
+                        add_upper(&mut h, &mut g, kt, &ra, wd, target_at(t, c) - m, &mut dense, &mut touched);
+                    }
+                    if np == 0 {
+                        continue;
+                    }
+                    let m = row_of(t, c, &mut ra);
+                    for &nb in &pairs[..np] {
+                        let mb = row_of(nb, c, &mut rb);
+                        diff.clear();
+                        diff.extend(ra.iter().copied());
+                        diff.extend(rb.iter().map(|&(i, b)| (i, -b)));
+                        add_upper(&mut h, &mut g, kt, &diff, tv, -(m - mb), &mut dense, &mut touched);
                     }
                 }
             }
@@ -235,6 +252,12 @@ pub fn fit_regional(
             },
         );
     let mut h = h;
+    // Summed on and above the diagonal only.
+    for i in 0..kt {
+        for j in 0..i {
+            h[i * kt + j] = h[j * kt + i];
+        }
+    }
     for i in 0..kt {
         h[i * kt + i] += opts.prior_weight.max(1e-9);
     }
@@ -242,22 +265,30 @@ pub fn fit_regional(
         .ok_or_else(|| TextureError::Input("regional fit: the normal equations are not positive definite".into()))?;
 
     // Report: weighted RMS at the mean and at the fit.
-    let (mut e0, mut e1, mut wsum) = (0.0f64, 0.0f64, 0.0f64);
-    let mut ra = Vec::new();
-    for &t in &held {
-        let wd = data_w[t] as f64;
-        if wd <= 0.0 {
-            continue;
-        }
-        for c in 0..3 {
-            let m = row_of(t, c, &mut ra);
-            let p = m + ra.iter().map(|&(i, a)| a * x[i]).sum::<f64>();
-            let y = target_at(t, c);
-            e0 += wd * (y - m).powi(2);
-            e1 += wd * (y - p).powi(2);
-            wsum += wd;
-        }
-    }
+    // Per chunk of texels in parallel, summed in chunk order.
+    let sums: Vec<[f64; 3]> = held
+        .par_chunks(4096)
+        .map(|chunk| {
+            let mut acc = [0.0f64; 3];
+            let mut ra = Vec::new();
+            for &t in chunk {
+                let wd = data_w[t] as f64;
+                if wd <= 0.0 {
+                    continue;
+                }
+                for c in 0..3 {
+                    let m = row_of(t, c, &mut ra);
+                    let p = m + ra.iter().map(|&(i, a)| a * x[i]).sum::<f64>();
+                    let y = target_at(t, c);
+                    acc[0] += wd * (y - m).powi(2);
+                    acc[1] += wd * (y - p).powi(2);
+                    acc[2] += wd;
+                }
+            }
+            acc
+        })
+        .collect();
+    let [e0, e1, wsum] = sums.iter().fold([0.0f64; 3], |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2]]);
     let coefficients: Vec<Vec<f32>> = bases
         .regions
         .iter()
@@ -277,6 +308,43 @@ pub fn fit_regional(
         fit_ms: crate::ms(t0),
     };
     Ok(RegionalFit { coefficients, report })
+}
+
+/// `H += s · a aᵀ` on and above the diagonal and `g += s · a · res`, for the sparse
+/// row `a` (column, value; a column may repeat: its values add up first, in `dense`,
+/// `kt` zeros on entry and on return).
+#[allow(clippy::too_many_arguments)]
+fn add_upper(
+    h: &mut [f64],
+    g: &mut [f64],
+    kt: usize,
+    a: &[(usize, f64)],
+    s: f64,
+    res: f64,
+    dense: &mut [f64],
+    touched: &mut Vec<usize>,
+) {
+    touched.clear();
+    for &(i, v) in a {
+        if dense[i] == 0.0 {
+            touched.push(i);
+        }
+        dense[i] += v;
+    }
+    // Columns whose values cancelled to 0 would be pushed twice: keep them unique.
+    touched.sort_unstable();
+    touched.dedup();
+    for (p, &i) in touched.iter().enumerate() {
+        let vi = s * dense[i];
+        g[i] += vi * res;
+        for &j in &touched[p..] {
+            let (lo, hi) = if i <= j { (i, j) } else { (j, i) };
+            h[lo * kt + hi] += vi * dense[j];
+        }
+    }
+    for &i in touched.iter() {
+        dense[i] = 0.0;
+    }
 }
 
 /// Whether two texels are held by the same single region.
