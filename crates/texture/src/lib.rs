@@ -20,7 +20,8 @@
 //!      caller may first set its lightness by [`tone`]), plus, where the photos saw
 //!      the face (by the feathered confidence), the fine detail the views agree on: a
 //!      per-texel consensus of the per-view residuals, its finest Laplacian band(s)
-//!      shrunk by a garrote ([`TextureOptions::residual_bands`]); plus the procedural
+//!      shrunk by a garrote ([`TextureOptions::residual_bands`]), and its low band
+//!      where all views show it beyond what light explains ([`low_band`]); plus the procedural
 //!      detail layer ([`detail`]) with eyebrow hairs as dark as the photographed
 //!      brows ([`brows`]); the regional fit replaces the model albedo as the
 //!      background only with [`TextureOptions::regional_background`] (off: it
@@ -64,6 +65,7 @@ pub mod blend;
 pub mod brows;
 pub mod detail;
 pub mod detail_net;
+pub mod low_band;
 pub mod pyramid;
 pub mod regional;
 pub mod tone;
@@ -203,6 +205,9 @@ pub struct TextureOptions {
     /// albedo PSNR on synthetic captures (DESIGN §7b); `full` still takes the fit's
     /// normal map and, when the bases are stored finer than the unwrap, their fine band.
     pub regional_background: bool,
+    /// `full` takes the photos' low band where the views agree on it beyond what light
+    /// explains ([`low_band`]); `None`: the model's low band everywhere.
+    pub low_band: Option<low_band::LowBandOptions>,
 }
 
 impl Default for TextureOptions {
@@ -221,6 +226,7 @@ impl Default for TextureOptions {
             detail: DetailOptions::default(),
             regional: RegionalFitOptions::default(),
             regional_background: false,
+            low_band: Some(low_band::LowBandOptions::default()),
         }
     }
 }
@@ -274,6 +280,8 @@ pub struct TextureReport {
     pub regional: Option<RegionalFitReport>,
     /// `full`'s photo residual: which of its finest bands the photographs resolve.
     pub residual: Option<ResidualReport>,
+    /// `full`'s photo low band ([`low_band`]), when it ran.
+    pub low_band: Option<low_band::LowBandReport>,
     pub timings: TextureTimings,
     pub warnings: Vec<String>,
 }
@@ -375,6 +383,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
     let mut brow_darkening = None;
     let mut brow_tone = None;
     let mut residual_report = None;
+    let mut low_band_report = None;
     if let (true, Some(uv)) = (method.unwraps(), uv.as_ref()) {
         let t = Instant::now();
         let feathered = unwrap::smooth_vertex_weights(inputs.face, &mesh.triangles, opts.region_feather_rings);
@@ -481,7 +490,19 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
                 let first_band = tpp.map_or(0, |p| (0..16).find(|&k| (1u64 << k) as f64 >= p).unwrap_or(16));
                 let bands = opts.residual_bands.clamp(1, 8);
                 residual_report = Some(ResidualReport { texels_per_pixel: tpp, first_band, bands });
-                let full = compose_full(&textures, &weights, &m, &w, opts, rect, first_band);
+                let mut full = compose_full(&textures, &weights, &m, &w, opts, rect, first_band);
+                // The photos' low band where they all show it and light cannot
+                // explain it; the background the brows' tone is measured against
+                // takes it too.
+                if let (Some(r), Some(lb)) = (rect, opts.low_band.as_ref()) {
+                    if let Some((corr, rep)) = low_band::photo_low_band(&textures, &weights, &full, &w, r, lb) {
+                        if rep.gain.iter().any(|&g| g > 0.0) {
+                            add_in_rect(&mut full, &corr, r);
+                            add_in_rect(&mut m, &corr, r);
+                        }
+                        low_band_report = Some(rep);
+                    }
+                }
                 brow_ref = Some((m, w.clone()));
                 full
             }
@@ -618,6 +639,7 @@ pub fn build_maps(inputs: &TextureInputs, opts: &TextureOptions) -> Result<Textu
         skin_tone: None,
         regional: regional_maps.map(|r| r.fit.report),
         residual: residual_report,
+        low_band: low_band_report,
         timings,
         warnings,
     };
@@ -948,6 +970,22 @@ fn compose_full(
     }
     out.data_mut().par_iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
     out
+}
+
+/// `img[rect] ← clamp(img[rect] + add, 0, 1)` (`add`: the rectangle's size, the same
+/// channels).
+fn add_in_rect(img: &mut Image<f32>, add: &Image<f32>, rect: (usize, usize, usize, usize)) {
+    let (n, c) = (img.width(), img.channels());
+    let (x0, y0, rw, rh) = rect;
+    if add.dims() != (rw, rh) || add.channels() != c {
+        return;
+    }
+    img.data_mut().par_chunks_mut(n * c).skip(y0).take(rh).enumerate().for_each(|(y, row)| {
+        let src = &add.data()[y * rw * c..(y + 1) * rw * c];
+        for (v, &a) in row[x0 * c..(x0 + rw) * c].iter_mut().zip(src) {
+            *v = (*v + a).clamp(0.0, 1.0);
+        }
+    });
 }
 
 /// Whether a rectangle's sides are even (it halves exactly).

@@ -144,45 +144,69 @@ fn unwrap_recovers_the_albedo_and_leaves_unseen_texels_at_zero_confidence() {
 }
 
 #[test]
-fn full_method_keeps_the_model_tone_and_takes_no_broad_photo_difference() {
+fn full_method_takes_a_broad_photo_difference_only_through_its_low_band() {
     let mesh = shapes::head_like(60, 80);
     let tex = albedo();
     let shots = shots(&mesh, &tex);
     let views = inputs_for(&shots);
     let face = vec![1.0f32; mesh.positions.len()];
     // The model albedo is right in pattern but 25 % too dark and too blue: a broad
-    // difference of the kind unmodelled shadows and occlusion put between the delit
-    // photos and the fit, which `full` leaves to the fit (its fine bands only differ).
+    // difference every view shows, far above the floor for shared light errors.
     let model = tex.map(|v| v * 0.75);
     let mut model_tinted = model.clone();
     for px in model_tinted.data_mut().chunks_mut(3) {
         px[2] = (px[2] * 1.2).min(1.0);
     }
     let inputs = test_inputs(&mesh, &views, &face, Some(&model_tinted));
-    let mut opts =
-        TextureOptions { method: TextureMethod::Full, unwrap_size: SIZE, output_size: SIZE, ..Default::default() };
-    opts.detail.albedo_strength = 0.0;
-    let maps = build_maps(&inputs, &opts).unwrap();
-    let conf = maps.confidence.as_ref().unwrap();
-    let (mut d_model, mut d_photo, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
-    for y in 0..SIZE {
-        for x in 0..SIZE {
-            if conf.get(x, y, 0) < 0.8 {
-                continue;
+    // Mean albedo − model and albedo − photo over the well-seen texels, per channel.
+    let run = |low_band| {
+        let mut opts = TextureOptions {
+            method: TextureMethod::Full,
+            unwrap_size: SIZE,
+            output_size: SIZE,
+            low_band,
+            ..Default::default()
+        };
+        opts.detail.albedo_strength = 0.0;
+        let maps = build_maps(&inputs, &opts).unwrap();
+        let conf = maps.confidence.as_ref().unwrap();
+        let (mut d_model, mut d_photo, mut n) = ([0.0f64; 3], [0.0f64; 3], 0usize);
+        for y in 0..SIZE {
+            for x in 0..SIZE {
+                if conf.get(x, y, 0) < 0.8 {
+                    continue;
+                }
+                for c in 0..3 {
+                    d_model[c] += (maps.albedo.get(x, y, c) - model_tinted.get(x, y, c)) as f64;
+                    d_photo[c] += (maps.albedo.get(x, y, c) - tex.get(x, y, c)) as f64;
+                }
+                n += 1;
             }
-            for c in 0..3 {
-                d_model[c] += (maps.albedo.get(x, y, c) - model_tinted.get(x, y, c)) as f64;
-                d_photo[c] += (maps.albedo.get(x, y, c) - tex.get(x, y, c)) as f64;
-            }
-            n += 1;
         }
-    }
-    assert!(n > 1000, "{n}");
+        assert!(n > 1000, "{n}");
+        (d_model.map(|v| v / n as f64), d_photo.map(|v| v / n as f64), maps)
+    };
+    // Without the low band the seen texels keep the model's mean, not the photos'
+    // (0.03–0.1 away): only the fine bands come from the photos.
+    let (m, p, _) = run(None);
     for c in 0..3 {
-        let (m, p) = (d_model[c] / n as f64, d_photo[c] / n as f64);
-        // The seen texels keep the model's mean, not the photos' (0.03–0.1 away).
-        assert!(m.abs() < 0.01 && p.abs() > 0.02, "channel {c}: mean − model {m}, mean − photo {p}");
+        assert!(m[c].abs() < 0.01 && p[c].abs() > 0.02, "channel {c}: mean − model {}, mean − photo {}", m[c], p[c]);
     }
+    // With it (the default) the photos' tone is taken where every view agrees on it
+    // and it is well above the floor for light (red and green: 25 % of the albedo);
+    // blue's 10 % is at the floor (RMS ≈ 0.03), so little of it.
+    let (m2, p2, maps) = run(TextureOptions::default().low_band);
+    let report = maps.report.low_band.expect("the low band ran");
+    for c in 0..2 {
+        assert!(report.gain[c] > 0.8, "{report:?}");
+        assert!(
+            p2[c].abs() < 0.3 * p[c].abs() && m2[c].abs() > 0.02,
+            "channel {c}: mean − model {}, mean − photo {}",
+            m2[c],
+            p2[c]
+        );
+    }
+    assert!(report.gain[2] < 0.5 && (m2[2] - m[2]).abs() < 0.02, "{report:?}");
     // The detail layer is on: the normal map is not flat on the skin.
     let tilted = maps.normal.data().chunks(3).filter(|p| p[2] < 0.999).count();
     assert!(tilted > SIZE * SIZE / 4, "{tilted}");
