@@ -300,7 +300,9 @@ pub(crate) fn box_row(src: &[f32], out: &mut [f32], c: usize, r: usize, acc: &mu
 pub(crate) fn box_columns(img: &Image<f32>, r: usize) -> Image<f32> {
     let (w, h, c) = (img.width(), img.height(), img.channels());
     let stride = w * c;
-    let band = (h / (4 * rayon::current_num_threads().max(1))).max(16);
+    // A fixed band height (not one per thread): the sums, and so the result to the
+    // last bit, are the same on any number of cores.
+    let band = 64;
     let src = img.data();
     let mut out = Image::new(w, h, c, 0.0f32);
     out.data_mut().par_chunks_mut(band * stride).enumerate().for_each(|(b, rows)| {
