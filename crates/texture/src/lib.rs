@@ -16,8 +16,9 @@
 //!    bases ([`TextureInputs::regional`]): their 512² albedo part fitted to `I_init`,
 //!    the coefficients applied to their high-resolution albedo and normal parts.
 //! 4. **Final maps** ([`build_maps`]), by [`TextureMethod`]:
-//!    * `full` — the model albedo at the fitted coefficients, its tone kept (the
-//!      caller may first set its lightness by [`tone`]), plus, where the photos saw
+//!    * `full` — the model albedo at the fitted coefficients, its tone kept unless
+//!      every view shows otherwise (the caller may first set its lightness by
+//!      [`tone`]), plus, where the photos saw
 //!      the face (by the feathered confidence), the fine detail the views agree on: a
 //!      per-texel consensus of the per-view residuals, its finest Laplacian band(s)
 //!      shrunk by a garrote ([`TextureOptions::residual_bands`]), and its low band
@@ -857,7 +858,8 @@ fn from_slopes(a: [f32; 2], b: [f32; 2], out: &mut [f32]) {
 /// fine bands only.
 ///
 /// * `model` is the background: the model albedo at the fitted coefficients (or the
-///   regional fit). Its tone stands: the fit already chose the albedo that explains
+///   regional fit). Its tone stands here (the caller adds the photos' low band only
+///   where every view shows it beyond light, [`low_band`]): the fit already chose the albedo that explains
 ///   the photographs under the fitted light, and what the delit photos add at low and
 ///   middle frequencies is mostly what that light cannot say — cast shadows in the eye
 ///   sockets and under the nose, ambient occlusion, specular highlights (measured: a

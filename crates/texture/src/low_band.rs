@@ -92,6 +92,10 @@ pub fn photo_low_band(
         || w.dims() != (n, nh)
         || textures.iter().chain(weights).any(|t| t.dims() != (n, nh))
         || textures.len() != weights.len()
+        || albedo.channels() != 3
+        || w.channels() != 1
+        || textures.iter().any(|t| t.channels() != 3)
+        || weights.iter().any(|u| u.channels() != 1)
     {
         return None;
     }
