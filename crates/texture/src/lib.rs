@@ -22,7 +22,8 @@
 //!      the face (by the feathered confidence), the fine detail the views agree on: a
 //!      per-texel consensus of the per-view residuals, its finest Laplacian band(s)
 //!      shrunk by a garrote ([`TextureOptions::residual_bands`]), and its low band
-//!      where all views show it beyond what light explains ([`low_band`]); plus the procedural
+//!      where all views show it beyond what light explains, with its middle band as far
+//!      as the low band took ([`low_band`]); plus the procedural
 //!      detail layer ([`detail`]) with eyebrow hairs as dark as the photographed
 //!      brows ([`brows`]); the regional fit replaces the model albedo as the
 //!      background only with [`TextureOptions::regional_background`] (off: it

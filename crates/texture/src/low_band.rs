@@ -25,6 +25,10 @@
 //!
 //! The correction `w · s · gain · L` is added to the albedo: `w` the feathered
 //! confidence, `s = clamp(n_eff − 1, 0, 1)` (none where one view alone saw the skin).
+//!
+//! The **middle band** ([`LowBandOptions::middle_radius`]) is the same estimate over
+//! what the low band left, at a smaller radius, without a floor, and with its gain per
+//! channel multiplied by the low band's ([`photo_low_band`] says why).
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -47,11 +51,16 @@ pub struct LowBandOptions {
     /// skin texture 0.07 (DESIGN §7b). 0.03 measured no loss on any of eight
     /// synthetic captures.
     pub floor: f32,
+    /// Radius (as [`Self::radius`]) of the middle band: a second pass over what the
+    /// low band left, with no floor of its own and its gain per channel multiplied by
+    /// the low band's (0: no middle band). 2 ≈ σ 0.6 mm on the face, the 640×480
+    /// photos' own resolution at half the 1024² unwrap.
+    pub middle_radius: usize,
 }
 
 impl Default for LowBandOptions {
     fn default() -> Self {
-        LowBandOptions { radius: 12, floor: 0.03 }
+        LowBandOptions { radius: 12, floor: 0.03, middle_radius: 2 }
     }
 }
 
@@ -66,18 +75,38 @@ pub struct LowBandReport {
     pub floor: f32,
     /// The gain applied per channel (0: the model's low band kept).
     pub gain: [f32; 3],
+    /// The middle band's own gain per channel (its view spread against its total,
+    /// no floor); `None` when it did not run (no low-band gain, or turned off).
+    pub middle_own_gain: Option<[f32; 3]>,
+    /// The gain applied to the middle band: its own times the low band's.
+    pub middle_gain: [f32; 3],
 }
 
-/// The correction (3 channels, `rect`'s size: `(x0, y0, width, height)` of the
-/// `albedo`'s square) to add to `albedo`, and the report; `None` when no texel of
-/// `rect` was seen by two views.
+/// The low band alone: the correction (3 channels, `rect`'s size: `(x0, y0, width,
+/// height)` of the `albedo`'s square) to add to `albedo`, and the report; `None` when
+/// no texel of `rect` was seen by two views ([`LowBandOptions::middle_radius`] is
+/// not read).
 ///
 /// `textures[i]`, `weights[i]`: view i's delit unwrap and weight (the albedo's size);
 /// `w`: the feathered confidence (1 channel, the albedo's size).
-pub fn photo_low_band(
+pub fn photo_low_band_only(
     textures: &[Image<f32>],
     weights: &[Image<f32>],
     albedo: &Image<f32>,
+    w: &Image<f32>,
+    rect: (usize, usize, usize, usize),
+    opts: &LowBandOptions,
+) -> Option<(Image<f32>, LowBandReport)> {
+    band_on(textures, weights, albedo, None, w, rect, opts)
+}
+
+/// [`photo_low_band_only`] against `albedo` plus `added` (3 channels, `rect`'s size)
+/// when given.
+fn band_on(
+    textures: &[Image<f32>],
+    weights: &[Image<f32>],
+    albedo: &Image<f32>,
+    added: Option<&Image<f32>>,
     w: &Image<f32>,
     rect: (usize, usize, usize, usize),
     opts: &LowBandOptions,
@@ -96,6 +125,7 @@ pub fn photo_low_band(
         || w.channels() != 1
         || textures.iter().any(|t| t.channels() != 3)
         || weights.iter().any(|u| u.channels() != 1)
+        || added.is_some_and(|a| a.dims() != (rw, rh) || a.channels() != 3)
     {
         return None;
     }
@@ -121,7 +151,8 @@ pub fn photo_low_band(
                     let h = (y / 2) * hw + x / 2;
                     uu.data_mut()[h] += uk;
                     for c in 0..3 {
-                        ur.data_mut()[h * 3 + c] += uk * (t.data()[k * 3 + c] - albedo.data()[k * 3 + c]);
+                        let base = albedo.data()[k * 3 + c] + added.map_or(0.0, |a| a.data()[(y * rw + x) * 3 + c]);
+                        ur.data_mut()[h * 3 + c] += uk * (t.data()[k * 3 + c] - base);
                     }
                 }
             }
@@ -228,8 +259,47 @@ pub fn photo_low_band(
         noise_rms: noise.map(|v| v.sqrt() as f32),
         floor: opts.floor,
         gain,
+        middle_own_gain: None,
+        middle_gain: [0.0; 3],
     };
     Some((out, report))
+}
+
+/// The low band ([`photo_low_band_only`]) and, where it took anything, the middle
+/// band: the same estimate at [`LowBandOptions::middle_radius`] over the residual the
+/// low band left, without a floor, its gain per channel multiplied by the low band's.
+///
+/// Why the product: on its own the middle band cannot tell light from albedo — the
+/// captures of the model's own population show a consistent middle-band residual as
+/// large as a real scanned skin's (their moles and freckles photographed off their
+/// place, shading in the creases), DESIGN §7b. The low band's gain is the evidence
+/// that the model albedo misses this subject's skin at all; where it is 0 the model's
+/// middle band is kept too, where it is high the photos' middle band is taken as far
+/// as the views agree on it.
+pub fn photo_low_band(
+    textures: &[Image<f32>],
+    weights: &[Image<f32>],
+    albedo: &Image<f32>,
+    w: &Image<f32>,
+    rect: (usize, usize, usize, usize),
+    opts: &LowBandOptions,
+) -> Option<(Image<f32>, LowBandReport)> {
+    let (mut corr, mut report) = photo_low_band_only(textures, weights, albedo, w, rect, opts)?;
+    if opts.middle_radius == 0 || report.gain.iter().all(|&g| g <= 0.0) {
+        return Some((corr, report));
+    }
+    let mid_opts = LowBandOptions { radius: opts.middle_radius, floor: 0.0, middle_radius: 0 };
+    if let Some((mid, mid_report)) = band_on(textures, weights, albedo, Some(&corr), w, rect, &mid_opts) {
+        let g: [f32; 3] = std::array::from_fn(|c| report.gain[c] * mid_report.gain[c]);
+        corr.data_mut().par_chunks_mut(3).zip(mid.data().par_chunks(3)).for_each(|(o, m)| {
+            for c in 0..3 {
+                o[c] += report.gain[c] * m[c];
+            }
+        });
+        report.middle_own_gain = Some(mid_report.gain);
+        report.middle_gain = g;
+    }
+    Some((corr, report))
 }
 
 #[cfg(test)]
@@ -239,6 +309,16 @@ mod tests {
     /// Four views of a 64² square: the truth is `albedo + offset(x)` seen through each
     /// view's own smooth light error `err_i(x, y)`.
     fn views(offset: f32, err: f32) -> (Vec<Image<f32>>, Vec<Image<f32>>, Image<f32>, Image<f32>) {
+        views_striped(offset, err, 0.0)
+    }
+
+    /// As [`views`], with vertical stripes of ±`stripes` and a period of 16 texels on
+    /// the truth (a middle-band pattern every view shows).
+    fn views_striped(
+        offset: f32,
+        err: f32,
+        stripes: f32,
+    ) -> (Vec<Image<f32>>, Vec<Image<f32>>, Image<f32>, Image<f32>) {
         let n = 64;
         let albedo = Image::new(n, n, 3, 0.4f32);
         let w = Image::new(n, n, 1, 1.0f32);
@@ -249,7 +329,8 @@ mod tests {
                 for x in 0..n {
                     let phase = i as f32 * 1.7;
                     let e = err * ((x as f32 / 9.0 + phase).sin() + (y as f32 / 11.0 - phase).cos());
-                    let o = offset * if x < n / 2 { 1.0 } else { -1.0 };
+                    let o = offset * if x < n / 2 { 1.0 } else { -1.0 }
+                        + stripes * if (x / 8) % 2 == 0 { 1.0 } else { -1.0 };
                     for c in 0..3 {
                         t.set(x, y, c, 0.4 + o + e);
                     }
@@ -263,7 +344,7 @@ mod tests {
 
     #[test]
     fn the_views_agreed_tone_is_taken_and_their_light_or_a_faint_residual_is_not() {
-        let opts = LowBandOptions { radius: 64, floor: 0.03 }; // 4 texels at 64²
+        let opts = LowBandOptions { radius: 64, floor: 0.03, middle_radius: 0 }; // 4 texels at 64²
         let rect = (0, 0, 64, 64);
         // A large offset all views agree on: taken nearly whole.
         let (t, u, a, w) = views(0.12, 0.0);
@@ -289,5 +370,56 @@ mod tests {
         assert!(photo_low_band(&t[..1], &u[..1], &a, &w, rect, &opts).is_none());
         // Mismatched sizes are refused, not read out of bounds.
         assert!(photo_low_band(&t, &u, &a, &w, (10, 10, 64, 64), &opts).is_none());
+    }
+
+    /// The stripes' contrast in `corr` (channel 0): the mean over their light columns
+    /// minus the mean over their dark ones, on row 32 away from the step.
+    fn stripe_contrast(corr: &Image<f32>) -> f32 {
+        let (mut hi, mut lo) = (0.0f32, 0.0f32);
+        for x in 4..28 {
+            let v = corr.get(x, 32, 0);
+            if (x / 8) % 2 == 0 {
+                hi += v;
+            } else {
+                lo += v;
+            }
+        }
+        (hi - lo) / 12.0
+    }
+
+    #[test]
+    fn the_middle_band_is_taken_only_from_a_subject_whose_broad_tone_the_model_misses() {
+        // Half-side radii 2 (low) and 1 (middle) at 64².
+        let opts = LowBandOptions { radius: 64, floor: 0.03, middle_radius: 16 };
+        let rect = (0, 0, 64, 64);
+        let low_only = LowBandOptions { middle_radius: 0, ..opts };
+        // A broad offset and stripes that every view shows: the low band's gain is
+        // high, so the stripes come in through the middle band.
+        let (t, u, a, w) = views_striped(0.12, 0.0, 0.05);
+        let (corr, rep) = photo_low_band(&t, &u, &a, &w, rect, &opts).unwrap();
+        let (low, low_rep) = photo_low_band(&t, &u, &a, &w, rect, &low_only).unwrap();
+        assert!(rep.gain.iter().all(|&g| g > 0.9), "{rep:?}");
+        assert_eq!(rep.gain, low_rep.gain);
+        assert!(low_rep.middle_own_gain.is_none() && low_rep.middle_gain == [0.0; 3]);
+        let own = rep.middle_own_gain.expect("the middle band ran");
+        assert!(own.iter().all(|&g| g > 0.8), "{rep:?}");
+        for c in 0..3 {
+            assert!((rep.middle_gain[c] - own[c] * rep.gain[c]).abs() < 1e-6);
+        }
+        let (with, without) = (stripe_contrast(&corr), stripe_contrast(&low));
+        assert!(with > 0.05 && with > 2.0 * without, "stripes {with} with the middle band, {without} without");
+        // The same stripes where the model's broad tone is right: the low band takes
+        // nothing, and neither does the middle band (on their own, views agreeing on a
+        // middle-band pattern is what creases and misplaced moles do too).
+        let (t, u, a, w) = views_striped(0.0, 0.0, 0.05);
+        let (corr, rep) = photo_low_band(&t, &u, &a, &w, rect, &opts).unwrap();
+        assert_eq!(rep.gain, [0.0; 3], "{rep:?}");
+        assert!(rep.middle_own_gain.is_none());
+        assert!(corr.data().iter().all(|&v| v == 0.0));
+        // Stripes that differ per view (light): the middle band's own gain falls.
+        let (t, u, a, w) = views_striped(0.12, 0.08, 0.05);
+        let (_, noisy) = photo_low_band(&t, &u, &a, &w, rect, &opts).unwrap();
+        let own_noisy = noisy.middle_own_gain.expect("the middle band ran");
+        assert!(own_noisy[0] < own[0], "{own_noisy:?} against {own:?}");
     }
 }
