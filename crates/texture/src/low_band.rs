@@ -82,31 +82,27 @@ pub struct LowBandReport {
     pub middle_gain: [f32; 3],
 }
 
-/// The low band alone: the correction (3 channels, `rect`'s size: `(x0, y0, width,
-/// height)` of the `albedo`'s square) to add to `albedo`, and the report; `None` when
-/// no texel of `rect` was seen by two views ([`LowBandOptions::middle_radius`] is
-/// not read).
+/// The correction (3 channels, `rect`'s size: `(x0, y0, width, height)` of the
+/// `albedo`'s square) to add to `albedo`, and the report; `None` when no texel of
+/// `rect` was seen by two views.
 ///
 /// `textures[i]`, `weights[i]`: view i's delit unwrap and weight (the albedo's size);
 /// `w`: the feathered confidence (1 channel, the albedo's size).
-pub fn photo_low_band_only(
+///
+/// Where the low band took anything and [`LowBandOptions::middle_radius`] is not 0,
+/// the middle band follows: the same estimate over the residual the low band left, at
+/// that radius, without a floor, its gain per channel multiplied by the low band's.
+/// Why the product: on its own the middle band cannot tell light from albedo — the
+/// captures of the model's own population show a consistent middle-band residual as
+/// large as a real scanned skin's (their moles and freckles photographed off their
+/// place, shading in the creases), DESIGN §7b. The low band's gain is the evidence
+/// that the model albedo misses this subject's skin at all; where it is 0 the model's
+/// middle band is kept too, where it is high the photos' middle band is taken as far
+/// as the views agree on it.
+pub fn photo_low_band(
     textures: &[Image<f32>],
     weights: &[Image<f32>],
     albedo: &Image<f32>,
-    w: &Image<f32>,
-    rect: (usize, usize, usize, usize),
-    opts: &LowBandOptions,
-) -> Option<(Image<f32>, LowBandReport)> {
-    band_on(textures, weights, albedo, None, w, rect, opts)
-}
-
-/// [`photo_low_band_only`] against `albedo` plus `added` (3 channels, `rect`'s size)
-/// when given.
-fn band_on(
-    textures: &[Image<f32>],
-    weights: &[Image<f32>],
-    albedo: &Image<f32>,
-    added: Option<&Image<f32>>,
     w: &Image<f32>,
     rect: (usize, usize, usize, usize),
     opts: &LowBandOptions,
@@ -125,17 +121,16 @@ fn band_on(
         || w.channels() != 1
         || textures.iter().any(|t| t.channels() != 3)
         || weights.iter().any(|u| u.channels() != 1)
-        || added.is_some_and(|a| a.dims() != (rw, rh) || a.channels() != 3)
     {
         return None;
     }
-    // At half the side (the band is smooth: a quarter of the work), radius halved.
-    let radius = (opts.radius * n).div_ceil(2048).max(1);
+    // At half the side (the bands are smooth: a quarter of the work), radii halved.
+    let half_radius = |r: usize| (r * n).div_ceil(2048).max(1);
     let (hw, hh) = (rw.div_ceil(2), rh.div_ceil(2));
     let at = |y: usize, x: usize| (y0 + y) * n + x0 + x;
-    // Per view: the box²-blurred sums of u·r and u over 2×2 texels (u the view's
-    // weight, r = T − albedo).
-    let per_view: Vec<(Image<f32>, Image<f32>)> = textures
+    // Per view: the sums of u·r and u over 2×2 texels (u the view's weight,
+    // r = T − albedo).
+    let sums: Vec<(Image<f32>, Image<f32>)> = textures
         .par_iter()
         .zip(weights.par_iter())
         .map(|(t, u)| {
@@ -151,12 +146,11 @@ fn band_on(
                     let h = (y / 2) * hw + x / 2;
                     uu.data_mut()[h] += uk;
                     for c in 0..3 {
-                        let base = albedo.data()[k * 3 + c] + added.map_or(0.0, |a| a.data()[(y * rw + x) * 3 + c]);
-                        ur.data_mut()[h * 3 + c] += uk * (t.data()[k * 3 + c] - base);
+                        ur.data_mut()[h * 3 + c] += uk * (t.data()[k * 3 + c] - albedo.data()[k * 3 + c]);
                     }
                 }
             }
-            (pyramid::box_blur2(&ur, radius), pyramid::box_blur2(&uu, radius))
+            (ur, uu)
         })
         .collect();
     // The feathered confidence at the half size (2×2 means).
@@ -170,9 +164,75 @@ fn band_on(
         }
     }
     wh.iter_mut().zip(&cnt).for_each(|(v, &c)| *v /= c.max(1.0));
-    // Per half-size row: the views' mean low band (and how far past one view it is
-    // seen: 0 for one view, no evidence; 1 from two equal views on) and the row's sums
-    // of the weight, L² and the noise.
+    let blurred = |sums: &[(Image<f32>, Image<f32>)], r: usize| -> Vec<(Image<f32>, Image<f32>)> {
+        sums.par_iter().map(|(ur, uu)| (pyramid::box_blur2(ur, r), pyramid::box_blur2(uu, r))).collect()
+    };
+    let (mut half, low) = band(&blurred(&sums, half_radius(opts.radius)), &wh, (hw, hh), opts.floor)?;
+    let mut report = LowBandReport {
+        total_rms: low.total.map(|v| v.sqrt() as f32),
+        noise_rms: low.noise.map(|v| v.sqrt() as f32),
+        floor: opts.floor,
+        gain: low.gain,
+        middle_own_gain: None,
+        middle_gain: [0.0; 3],
+    };
+    if report.gain.iter().all(|&g| g <= 0.0) {
+        return Some((Image::new(rw, rh, 3, 0.0f32), report));
+    }
+    if opts.middle_radius > 0 {
+        // The residual the low band left, `r − w·low`: the low band is smooth at 2×2
+        // texels, so its sums are u's sums times its half-size value.
+        let left: Vec<(Image<f32>, Image<f32>)> = sums
+            .into_par_iter()
+            .map(|(mut ur, uu)| {
+                for (k, px) in ur.data_mut().chunks_mut(3).enumerate() {
+                    let uw = uu.data()[k] * wh[k];
+                    px.iter_mut().zip(&half.data()[k * 3..k * 3 + 3]).for_each(|(v, l)| *v -= uw * l);
+                }
+                (ur, uu)
+            })
+            .collect();
+        if let Some((mid, m)) = band(&blurred(&left, half_radius(opts.middle_radius)), &wh, (hw, hh), 0.0) {
+            let g: [f32; 3] = std::array::from_fn(|c| report.gain[c] * m.gain[c]);
+            half.data_mut().par_chunks_mut(3).zip(mid.data().par_chunks(3)).for_each(|(o, v)| {
+                for c in 0..3 {
+                    o[c] += report.gain[c] * v[c];
+                }
+            });
+            report.middle_own_gain = Some(m.gain);
+            report.middle_gain = g;
+        }
+    }
+    let mut out = pyramid::resize(&half, rw, rh);
+    out.data_mut().par_chunks_mut(rw * 3).enumerate().for_each(|(y, row)| {
+        for x in 0..rw {
+            let wk = w.data()[at(y, x)];
+            row[x * 3..x * 3 + 3].iter_mut().for_each(|v| *v *= wk);
+        }
+    });
+    Some((out, report))
+}
+
+/// One band's statistics ([`band`]): mean squares per channel of the views' mean
+/// and of its noise, and the gain.
+struct BandStats {
+    total: [f64; 3],
+    noise: [f64; 3],
+    gain: [f32; 3],
+}
+
+/// From the views' blurred sums (half size `hw × hh`), the band `seen · gain · L` at
+/// the half size (not yet times the confidence) and its statistics; `None` when no
+/// texel was seen by two views.
+fn band(
+    per_view: &[(Image<f32>, Image<f32>)],
+    wh: &[f32],
+    (hw, hh): (usize, usize),
+    floor: f32,
+) -> Option<(Image<f32>, BandStats)> {
+    // Per half-size row: the views' mean band (and how far past one view it is seen:
+    // 0 for one view, no evidence; 1 from two equal views on) and the row's sums of
+    // the weight, L² and the noise.
     type Row = (Vec<f32>, Vec<f32>, f64, [f64; 3], [f64; 3]);
     let rows: Vec<Row> = (0..hh)
         .into_par_iter()
@@ -226,7 +286,7 @@ fn band_on(
     if sw <= 0.0 {
         return None;
     }
-    let f2 = (opts.floor as f64).powi(2);
+    let f2 = (floor as f64).powi(2);
     let total = st.map(|v| v / sw);
     let noise = sn.map(|v| v / sw);
     let gain: [f32; 3] = std::array::from_fn(|c| {
@@ -236,9 +296,8 @@ fn band_on(
             0.0
         }
     });
-    let mut out = Image::new(rw, rh, 3, 0.0f32);
+    let mut half = Image::new(hw, hh, 3, 0.0f32);
     if gain.iter().any(|&g| g > 0.0) {
-        let mut half = Image::new(hw, hh, 3, 0.0f32);
         half.data_mut().par_chunks_mut(hw * 3).zip(rows.par_iter()).for_each(|(row, (low, seen, ..))| {
             for x in 0..hw {
                 for c in 0..3 {
@@ -246,60 +305,8 @@ fn band_on(
                 }
             }
         });
-        out = pyramid::resize(&half, rw, rh);
-        out.data_mut().par_chunks_mut(rw * 3).enumerate().for_each(|(y, row)| {
-            for x in 0..rw {
-                let wk = w.data()[at(y, x)];
-                row[x * 3..x * 3 + 3].iter_mut().for_each(|v| *v *= wk);
-            }
-        });
     }
-    let report = LowBandReport {
-        total_rms: total.map(|v| v.sqrt() as f32),
-        noise_rms: noise.map(|v| v.sqrt() as f32),
-        floor: opts.floor,
-        gain,
-        middle_own_gain: None,
-        middle_gain: [0.0; 3],
-    };
-    Some((out, report))
-}
-
-/// The low band ([`photo_low_band_only`]) and, where it took anything, the middle
-/// band: the same estimate at [`LowBandOptions::middle_radius`] over the residual the
-/// low band left, without a floor, its gain per channel multiplied by the low band's.
-///
-/// Why the product: on its own the middle band cannot tell light from albedo — the
-/// captures of the model's own population show a consistent middle-band residual as
-/// large as a real scanned skin's (their moles and freckles photographed off their
-/// place, shading in the creases), DESIGN §7b. The low band's gain is the evidence
-/// that the model albedo misses this subject's skin at all; where it is 0 the model's
-/// middle band is kept too, where it is high the photos' middle band is taken as far
-/// as the views agree on it.
-pub fn photo_low_band(
-    textures: &[Image<f32>],
-    weights: &[Image<f32>],
-    albedo: &Image<f32>,
-    w: &Image<f32>,
-    rect: (usize, usize, usize, usize),
-    opts: &LowBandOptions,
-) -> Option<(Image<f32>, LowBandReport)> {
-    let (mut corr, mut report) = photo_low_band_only(textures, weights, albedo, w, rect, opts)?;
-    if opts.middle_radius == 0 || report.gain.iter().all(|&g| g <= 0.0) {
-        return Some((corr, report));
-    }
-    let mid_opts = LowBandOptions { radius: opts.middle_radius, floor: 0.0, middle_radius: 0 };
-    if let Some((mid, mid_report)) = band_on(textures, weights, albedo, Some(&corr), w, rect, &mid_opts) {
-        let g: [f32; 3] = std::array::from_fn(|c| report.gain[c] * mid_report.gain[c]);
-        corr.data_mut().par_chunks_mut(3).zip(mid.data().par_chunks(3)).for_each(|(o, m)| {
-            for c in 0..3 {
-                o[c] += report.gain[c] * m[c];
-            }
-        });
-        report.middle_own_gain = Some(mid_report.gain);
-        report.middle_gain = g;
-    }
-    Some((corr, report))
+    Some((half, BandStats { total, noise, gain }))
 }
 
 #[cfg(test)]
