@@ -24,7 +24,10 @@
 //!   share of the residual that is neither.
 //!
 //! The correction `w · s · gain · L` is added to the albedo: `w` the feathered
-//! confidence, `s = clamp(n_eff − 1, 0, 1)` (none where one view alone saw the skin).
+//! confidence, `s = q + (1 − q) · gain` with `q = clamp(n_eff − 1, 0, 1)`: a texel one
+//! view alone saw carries no spread of its own, so it takes the band at the gain once
+//! more (the gain is the evidence, from the texels several views saw, that this
+//! subject's band is albedo).
 //!
 //! The **middle band** ([`LowBandOptions::middle_radius`]) is the same estimate over
 //! what the low band left, at a smaller radius, without a floor, and with its gain per
@@ -167,7 +170,7 @@ pub fn photo_low_band(
     let blurred = |sums: &[(Image<f32>, Image<f32>)], r: usize| -> Vec<(Image<f32>, Image<f32>)> {
         sums.par_iter().map(|(ur, uu)| (pyramid::box_blur2(ur, r), pyramid::box_blur2(uu, r))).collect()
     };
-    let (mut half, low) = band(&blurred(&sums, half_radius(opts.radius)), &wh, (hw, hh), opts.floor)?;
+    let (mut half, low) = band(&blurred(&sums, half_radius(opts.radius)), &wh, (hw, hh), opts.floor, [1.0; 3])?;
     let mut report = LowBandReport {
         total_rms: low.total.map(|v| v.sqrt() as f32),
         noise_rms: low.noise.map(|v| v.sqrt() as f32),
@@ -192,7 +195,8 @@ pub fn photo_low_band(
                 (ur, uu)
             })
             .collect();
-        if let Some((mid, m)) = band(&blurred(&left, half_radius(opts.middle_radius)), &wh, (hw, hh), 0.0) {
+        if let Some((mid, m)) = band(&blurred(&left, half_radius(opts.middle_radius)), &wh, (hw, hh), 0.0, report.gain)
+        {
             let g: [f32; 3] = std::array::from_fn(|c| report.gain[c] * m.gain[c]);
             half.data_mut().par_chunks_mut(3).zip(mid.data().par_chunks(3)).for_each(|(o, v)| {
                 for c in 0..3 {
@@ -229,6 +233,7 @@ fn band(
     wh: &[f32],
     (hw, hh): (usize, usize),
     floor: f32,
+    prior: [f32; 3],
 ) -> Option<(Image<f32>, BandStats)> {
     // Per half-size row: the views' mean band (and how far past one view it is seen:
     // 0 for one view, no evidence; 1 from two equal views on) and the row's sums of
@@ -301,7 +306,8 @@ fn band(
         half.data_mut().par_chunks_mut(hw * 3).zip(rows.par_iter()).for_each(|(row, (low, seen, ..))| {
             for x in 0..hw {
                 for c in 0..3 {
-                    row[x * 3 + c] = seen[x] * gain[c] * low[3 * x + c];
+                    let sv = seen[x] + (1.0 - seen[x]) * prior[c] * gain[c];
+                    row[x * 3 + c] = sv * gain[c] * low[3 * x + c];
                 }
             }
         });
@@ -377,6 +383,28 @@ mod tests {
         assert!(photo_low_band(&t[..1], &u[..1], &a, &w, rect, &opts).is_none());
         // Mismatched sizes are refused, not read out of bounds.
         assert!(photo_low_band(&t, &u, &a, &w, (10, 10, 64, 64), &opts).is_none());
+    }
+
+    #[test]
+    fn texels_one_view_alone_saw_take_the_band_at_its_gain_again() {
+        let opts = LowBandOptions { radius: 64, floor: 0.03, middle_radius: 0 };
+        let rect = (0, 0, 64, 64);
+        // A consistent offset just over the floor (gain ≈ 0.44); views 1–3 do not see
+        // the columns x < 16.
+        let (t, mut u, a, w) = views(0.04, 0.0);
+        for ui in &mut u[1..] {
+            for y in 0..64 {
+                for x in 0..16 {
+                    ui.set(x, y, 0, 0.0);
+                }
+            }
+        }
+        let (corr, rep) = photo_low_band(&t, &u, &a, &w, rect, &opts).unwrap();
+        let g = rep.gain[0];
+        assert!(g > 0.3 && g < 0.6, "{rep:?}");
+        let (one, many) = (corr.get(4, 32, 0), corr.get(24, 32, 0));
+        assert!((many - g * 0.04).abs() < 0.005, "{many} against {}", g * 0.04);
+        assert!((one - g * many).abs() < 0.005, "one view {one}, several {many}, gain {g}");
     }
 
     /// The stripes' contrast in `corr` (channel 0): the mean over their light columns
