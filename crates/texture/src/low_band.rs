@@ -225,9 +225,12 @@ struct BandStats {
     gain: [f32; 3],
 }
 
-/// From the views' blurred sums (half size `hw × hh`), the band `seen · gain · L` at
-/// the half size (not yet times the confidence) and its statistics; `None` when no
-/// texel was seen by two views.
+/// From the views' blurred sums (half size `hw × hh`), the band `s · gain · L` at the
+/// half size (not yet times the confidence) and its statistics; `None` when no texel
+/// was seen by two views. `s = q + (1 − q) · prior · gain`, `q = clamp(n_eff − 1, 0,
+/// 1)`: `prior · gain` is the gain the caller applies in the end (the low band's
+/// times this one's for the middle band), which a texel one view alone saw takes
+/// once more.
 fn band(
     per_view: &[(Image<f32>, Image<f32>)],
     wh: &[f32],
